@@ -1,0 +1,58 @@
+"""robust_ts: robust nonlinear tracking control of robot arms in the task space, on Pinocchio.
+
+Typical use::
+
+    import robust_ts as rts
+    sc = rts.scenarios.paper_two_link()
+    res = sc.run()
+    print(rts.summary(res))
+"""
+
+from robust_ts import scenarios
+from robust_ts.bounds import FixedBounds, MassIntervalBounds, PolynomialBound
+from robust_ts.control import ControllerDiagnostics, ExponentialDecay, Posture, RobustTaskSpaceController
+from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
+from robust_ts.metrics import lyapunov_violations, settling_time, summary
+from robust_ts.model import RobotModel, Terms, bundled_urdf
+from robust_ts.result import Result
+from robust_ts.scenarios import Scenario
+from robust_ts.simulate import simulate
+from robust_ts.tasks import PositionTask, Task, TaskState
+from robust_ts.trajectories import Circle, MinimumJerk
+from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Circle",
+    "ControllerDiagnostics",
+    "ExponentialDecay",
+    "FixedBounds",
+    "Friction",
+    "InvalidArgument",
+    "MassIntervalBounds",
+    "MinimumJerk",
+    "Payload",
+    "Perturbation",
+    "Plant",
+    "PolynomialBound",
+    "PositionTask",
+    "Posture",
+    "Result",
+    "RobotModel",
+    "RobustTSError",
+    "RobustTaskSpaceController",
+    "Scenario",
+    "SimulationDiverged",
+    "SplitModel",
+    "Task",
+    "TaskState",
+    "Terms",
+    "UnknownFrame",
+    "bundled_urdf",
+    "lyapunov_violations",
+    "scenarios",
+    "settling_time",
+    "simulate",
+    "summary",
+]

@@ -1,0 +1,49 @@
+"""Small input checks shared by the public constructors and calls."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from robust_ts.errors import InvalidArgument
+
+
+def vector(value: npt.ArrayLike, size: int, name: str) -> np.ndarray:
+    """Return ``value`` as a finite float vector of length ``size``.
+
+    Raises:
+        InvalidArgument: naming ``name`` when the shape is wrong or an entry is
+            NaN or infinite.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgument(f"`{name}` must be a float vector of length {size}, got {value!r}") from exc
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.shape != (size,):
+        raise InvalidArgument(f"`{name}` must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidArgument(f"`{name}` must be finite, got {arr}")
+    return arr
+
+
+def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float, checking that it is positive (or zero)."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgument(f"`{name}` must be a number, got {value!r}") from exc
+    ok = x >= 0.0 if allow_zero else x > 0.0
+    if not (ok and np.isfinite(x)):
+        expected = "non-negative" if allow_zero else "positive"
+        raise InvalidArgument(f"`{name}` must be {expected} and finite, got {value!r}")
+    return x
+
+
+def per_joint(value: npt.ArrayLike, size: int, name: str) -> np.ndarray:
+    """Broadcast a scalar or a length-``size`` vector to a float vector."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    return vector(arr, size, name)

@@ -1,0 +1,10 @@
+"""Controllers: callables ``controller(t, q, v) -> tau``."""
+
+from robust_ts.control.robust import (
+    ControllerDiagnostics,
+    ExponentialDecay,
+    Posture,
+    RobustTaskSpaceController,
+)
+
+__all__ = ["ControllerDiagnostics", "ExponentialDecay", "Posture", "RobustTaskSpaceController"]

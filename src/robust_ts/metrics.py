@@ -1,0 +1,97 @@
+"""Numbers that summarise a run: errors, settling, effort and the paper's inequalities."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from robust_ts.result import Result
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, threshold: float) -> float | None:
+    """First time after which ``|error|`` stays below ``threshold`` to the end.
+
+    ``error`` is ``(N,)`` (one coordinate or a norm). Returns ``None`` if the
+    last sample is not below the threshold.
+    """
+    above = np.nonzero(np.abs(error) >= threshold)[0]
+    if above.size == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
+def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root mean square along ``axis``."""
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def window(result: Result, t_from: float = 0.0, t_to: float | None = None) -> np.ndarray:
+    """Boolean mask of the samples with ``t_from ≤ t ≤ t_to``."""
+    t_to = result.t[-1] if t_to is None else t_to
+    return (result.t >= t_from - 1e-12) & (result.t <= t_to + 1e-12)
+
+
+def lyapunov_violations(result: Result, rtol: float = 1e-7, atol: float = 1e-9) -> int:
+    r"""Samples where ``V̇ > −α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47) beyond round-off.
+
+    The tolerance is ``atol + rtol·(|V̇| + |bound| + εφ)``.
+    """
+    if result.dV is None or result.dV_bound is None:
+        raise ValueError("result has no Lyapunov analysis (simulate a RobustTaskSpaceController)")
+    scale = np.abs(result.dV) + np.abs(result.dV_bound) + np.nan_to_num(result.phi) * 1.0
+    bad = result.dV > result.dV_bound + atol + rtol * scale
+    return int(np.count_nonzero(bad))
+
+
+def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tail: float = 5.0) -> dict[str, Any]:
+    """A JSON-ready summary: settling times, RMS / max errors, torque and the paper's inequalities.
+
+    Args:
+        result: A simulation result.
+        thresholds: Error levels in [m] for the settling times.
+        tail: Length in [s] of the final window for the tail RMS.
+    """
+    t, e = result.t, result.e
+    m = e.shape[1]
+    names = [f"X{i + 1}" for i in range(m)]
+    out: dict[str, Any] = {
+        "duration": float(t[-1]) if len(t) else 0.0,
+        "samples": len(result),
+        "status": result.meta.get("status", "ok"),
+        "mode": result.meta.get("mode"),
+        "control_period": result.meta.get("control_period"),
+    }
+    settle: dict[str, dict[str, float | None]] = {}
+    for thr in thresholds:
+        key = f"{thr * 1e3:g}mm" if thr < 1e-2 else f"{thr * 1e2:g}cm"
+        settle[key] = {n: settling_time(t, e[:, i], thr) for i, n in enumerate(names)}
+        settle[key]["norm"] = settling_time(t, result.error_norm, thr)
+    out["settling_time"] = settle
+    tail_mask = window(result, t[-1] - tail) if len(t) else np.zeros(0, bool)
+    out["rms_error"] = {n: float(v) for n, v in zip(names, rms(e))}
+    out["max_error"] = {n: float(v) for n, v in zip(names, np.max(np.abs(e), axis=0))}
+    out[f"rms_error_last_{tail:g}s"] = {n: float(v) for n, v in zip(names, rms(e[tail_mask]))}
+    out["final_error"] = {n: float(v) for n, v in zip(names, e[-1])}
+    out["max_torque"] = [float(v) for v in np.max(np.abs(result.tau), axis=0)]
+    out["torque_total_variation_per_s"] = float(np.sum(np.abs(np.diff(result.tau, axis=0))) / max(t[-1] - t[0], 1e-12))
+    if result.dV is not None and result.dV_bound is not None and np.all(np.isfinite(result.dV_bound)):
+        out["lyapunov_violations"] = lyapunov_violations(result)
+        out["lyapunov_holds"] = out["lyapunov_violations"] == 0
+        out["min_lyapunov_margin"] = float(np.min(result.dV_bound - result.dV))
+    if result.delta_A is not None and result.rho is not None and np.all(np.isfinite(result.rho)):
+        gap = result.rho - result.delta_A
+        out["min_rho_minus_delta_A"] = float(np.min(gap))
+        positive_rho = result.rho > 0
+        if np.any(positive_rho):
+            out["max_delta_A_over_rho"] = float(np.max(result.delta_A[positive_rho] / result.rho[positive_rho]))
+        out["rho_bound_holds"] = bool(np.all(gap >= 0))
+    if result.A_upper is not None and result.eig_max is not None and np.all(np.isfinite(result.A_upper)):
+        out["eigen_bounds_hold"] = bool(
+            np.all(result.eig_max <= result.A_upper * (1 + 1e-12))
+            and np.all(result.eig_min >= result.A_lower * (1 - 1e-12))
+        )
+    out["wall_time"] = result.meta.get("wall_time")
+    return out

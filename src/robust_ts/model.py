@@ -1,0 +1,318 @@
+r"""A rigid-body model of one arm and the terms task-space control needs.
+
+:class:`RobotModel` owns one ``pin.Model`` and its own ``pin.Data`` and gives,
+in a single Pinocchio pass (``computeAllTerms``), every term of
+
+.. math::  M(q)\,\ddot q + h(q, \dot q) = \tau, \qquad h = C(q,\dot q)\dot q + g(q),
+           \qquad \ddot x = J \ddot q + \dot J \dot q
+
+for the end-effector frame: the joint-space inertia ``M`` (CRBA), the
+non-linear effects ``h`` (RNEA at zero acceleration), the 6×nv frame Jacobian
+``J`` and the drift ``J̇q̇`` (the *classical* frame acceleration at q̈ = 0), both
+expressed LOCAL_WORLD_ALIGNED, and the frame pose.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from robust_ts._validate import vector
+from robust_ts.errors import InvalidArgument, UnknownFrame
+
+#: End-effector frames of the arms that ``example_robot_data`` ships.
+DEFAULT_EE_FRAMES: dict[str, str] = {
+    "panda": "panda_hand_tcp",
+    "panda_collision": "panda_hand_tcp",
+    "ur3": "tool0",
+    "ur3_limited": "tool0",
+    "ur3_gripper": "tool0",
+    "ur5": "tool0",
+    "ur5_limited": "tool0",
+    "ur5_gripper": "tool0",
+    "ur10": "tool0",
+    "ur10_limited": "tool0",
+    "z1": "gripperStator",
+    "xarm7": "link_eef",
+    "kinova": "j2s6s200_end_effector",
+    "so100": "Fixed_Jaw",
+    "so101": "gripper_link",
+    "double_pendulum": "link2",
+    "double_pendulum_simple": "link2",
+    "double_pendulum_continuous": "link2",
+    "asr_twodof": "link2",
+}
+
+
+def bundled_urdf(name: str = "two_link_elbow") -> Path:
+    """Path of a URDF shipped inside the package (works from a wheel)."""
+    path = Path(str(resources.files("robust_ts") / "urdf" / f"{name}.urdf"))
+    if not path.is_file():
+        raise FileNotFoundError(f"no bundled URDF named {name!r} (looked for {path})")
+    return path
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Dynamics and kinematics of the model at one state.
+
+    Attributes:
+        M: Joint-space inertia matrix, symmetric positive definite. ``(nv, nv)``
+        h: Non-linear effects ``C(q, q̇) q̇ + g(q)`` in [N·m]. ``(nv,)``
+        J: End-effector frame Jacobian, LOCAL_WORLD_ALIGNED, rows
+            ``(vx, vy, vz, wx, wy, wz)``. ``(6, nv)``
+        dJv: ``J̇ q̇``: classical frame acceleration at ``q̈ = 0``, same
+            frame and row order as ``J``. ``(6,)``
+        pose: End-effector placement in the world frame.
+    """
+
+    M: np.ndarray
+    h: np.ndarray
+    J: np.ndarray
+    dJv: np.ndarray
+    pose: pin.SE3
+
+
+class RobotModel:
+    """One arm: a Pinocchio model, its data and an end-effector frame.
+
+    Args:
+        model: The kinematic tree; it is copied, so the caller's model is
+            never changed.
+        ee_frame: Name of the end-effector (task) frame.
+        visual_model: Optional visual geometry, for the viewer.
+        collision_model: Optional collision geometry.
+        gravity: Gravity vector in [m/s²]; ``None`` keeps the model's.
+        name: A label for plots and reports.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        ee_frame: str,
+        *,
+        visual_model: pin.GeometryModel | None = None,
+        collision_model: pin.GeometryModel | None = None,
+        gravity: npt.ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
+        if not isinstance(model, pin.Model):
+            raise InvalidArgument(f"`model` must be a pinocchio.Model, got {type(model).__name__}")
+        self.model: pin.Model = model.copy()
+        if gravity is not None:
+            self.model.gravity.linear = vector(gravity, 3, "gravity")
+        self.visual_model = visual_model
+        self.collision_model = collision_model
+        self.name = name or model.name
+        self.ee_frame = ee_frame
+        self.ee_frame_id = self.frame_id(ee_frame)
+        self.data: pin.Data = self.model.createData()
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        ee_frame: str = "tool",
+        gravity: npt.ArrayLike | None = (0.0, 0.0, -9.8),
+        *,
+        package_dirs: list[str] | None = None,
+        load_geometry: bool = True,
+    ) -> RobotModel:
+        """Load an arm from a URDF file.
+
+        Args:
+            path: The URDF file.
+            ee_frame: Name of the end-effector frame.
+            gravity: Gravity vector in [m/s²] (the paper uses 9.8 m/s² along −z);
+                ``None`` keeps Pinocchio's default (−9.81 z).
+            package_dirs: Where ``package://`` mesh paths are looked up.
+            load_geometry: Also load the visual geometry (for the viewer).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"URDF file not found: {path}")
+        visual = None
+        if load_geometry:
+            dirs = package_dirs if package_dirs is not None else [str(path.parent)]
+            model, _, visual = pin.buildModelsFromUrdf(str(path), dirs)
+        else:
+            model = pin.buildModelFromUrdf(str(path))
+        return cls(model, ee_frame, visual_model=visual, gravity=gravity, name=path.stem)
+
+    @classmethod
+    def from_example_robot_data(
+        cls, name: str, ee_frame: str | None = None, gravity: npt.ArrayLike | None = None
+    ) -> RobotModel:
+        """Load one of the arms that ``example_robot_data`` ships (``"panda"``, ``"ur5"``, ...).
+
+        Args:
+            name: The robot's name in ``example_robot_data``.
+            ee_frame: End-effector frame; defaults to the arm's tool frame
+                (:data:`DEFAULT_EE_FRAMES`) or, for an arm not listed, the
+                last frame of the model.
+            gravity: Gravity vector; ``None`` keeps the model's.
+        """
+        import example_robot_data as erd
+
+        try:
+            robot = erd.load(name)
+        except Exception as exc:  # erd raises ImportError/ValueError/KeyError
+            raise InvalidArgument(f"example_robot_data cannot load {name!r}: {exc}") from exc
+        frame = ee_frame or DEFAULT_EE_FRAMES.get(name) or robot.model.frames[len(robot.model.frames) - 1].name
+        return cls(
+            robot.model,
+            frame,
+            visual_model=robot.visual_model,
+            collision_model=robot.collision_model,
+            gravity=gravity,
+            name=name,
+        )
+
+    def copy(self) -> RobotModel:
+        """An independent copy (new ``pin.Model`` and ``pin.Data``)."""
+        return RobotModel(
+            self.model,
+            self.ee_frame,
+            visual_model=self.visual_model,
+            collision_model=self.collision_model,
+            name=self.name,
+        )
+
+    # ------------------------------------------------------------- properties
+    @property
+    def nq(self) -> int:
+        """Size of the configuration vector."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Number of degrees of freedom (size of q̇, τ)."""
+        return int(self.model.nv)
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of every frame of the model."""
+        return [f.name for f in self.model.frames]
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """Joint effort limits from the URDF in [N·m]."""
+        return np.array(self.model.effortLimit, dtype=float)
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """Joint velocity limits from the URDF in [rad/s]."""
+        return np.array(self.model.velocityLimit, dtype=float)
+
+    @property
+    def neutral(self) -> np.ndarray:
+        """The neutral configuration."""
+        return np.array(pin.neutral(self.model))
+
+    def frame_id(self, name: str) -> int:
+        """Index of frame ``name``; an unknown name lists the frames that exist."""
+        if not isinstance(name, str) or not self.model.existFrame(name):
+            raise UnknownFrame(
+                f"frame {name!r} not in model {self.model.name!r}; frames: {', '.join(self.frame_names)}"
+            )
+        return int(self.model.getFrameId(name))
+
+    # ------------------------------------------------------------------- math
+    def check_state(self, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Validate a state: shapes ``(nq,)``, ``(nv,)`` and finite values."""
+        return vector(q, self.nq, "q"), vector(v, self.nv, "v")
+
+    def terms(self, q: npt.ArrayLike, v: npt.ArrayLike) -> Terms:
+        """M, h, J, J̇q̇ and the end-effector pose at ``(q, v)``, in one pass.
+
+        Uses ``computeAllTerms`` (CRBA, RNEA with q̈ = 0, joint Jacobians and
+        the zero-acceleration spatial accelerations), then the frame's
+        placement, Jacobian and classical acceleration.
+        """
+        q, v = self.check_state(q, v)
+        return self._terms(q, v, self.ee_frame_id)
+
+    def _terms(self, q: np.ndarray, v: np.ndarray, fid: int) -> Terms:
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        return Terms(
+            M=data.M.copy(),
+            h=data.nle.copy(),
+            J=J,
+            dJv=acc.vector,
+            pose=pin.SE3(data.oMf[fid]),
+        )
+
+    def forward_dynamics(self, q: npt.ArrayLike, v: npt.ArrayLike, tau: npt.ArrayLike) -> np.ndarray:
+        """Joint accelerations ``q̈ = M⁻¹ (τ − h)`` by the ABA (no friction)."""
+        q, v = self.check_state(q, v)
+        tau = vector(tau, self.nv, "tau")
+        return np.array(pin.aba(self.model, self.data, q, v, tau))
+
+    def frame_pose(self, q: npt.ArrayLike, frame: str | None = None) -> pin.SE3:
+        """World placement of ``frame`` (default: the end effector) at ``q``."""
+        q = vector(q, self.nq, "q")
+        fid = self.ee_frame_id if frame is None else self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return pin.SE3(self.data.oMf[fid])
+
+    def joint_positions(self, q: npt.ArrayLike) -> np.ndarray:
+        """World positions of every joint origin, base to tip. ``(njoints, 3)``"""
+        q = vector(q, self.nq, "q")
+        pin.forwardKinematics(self.model, self.data, q)
+        return np.array([self.data.oMi[i].translation for i in range(self.model.njoints)])
+
+    def inverse_kinematics(
+        self,
+        position: npt.ArrayLike,
+        q_seed: npt.ArrayLike | None = None,
+        *,
+        rotation: npt.ArrayLike | None = None,
+        axes: Sequence[int] | None = None,
+        tol: float = 1e-10,
+        max_iter: int = 500,
+        damping: float = 1e-6,
+    ) -> np.ndarray:
+        """Configuration placing the end effector at ``position`` (and ``rotation``).
+
+        Damped least squares from ``q_seed``, which picks the IK branch (e.g.
+        elbow-up). ``position`` is a 3-vector; ``axes`` restricts which of its
+        rows are enforced (indices into x, y, z), e.g. ``(0, 2)`` for a planar arm.
+
+        Raises:
+            InvalidArgument: if the target is not reached to ``tol``.
+        """
+        q = self.neutral if q_seed is None else vector(q_seed, self.nq, "q_seed").copy()
+        target_p = vector(position, 3, "position")
+        target_R = None if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
+        rows = [0, 1, 2] if axes is None else [int(a) for a in axes]
+        if target_R is not None:
+            rows += [3, 4, 5]
+        fid = self.ee_frame_id
+        err = np.zeros(6)
+        for _ in range(max_iter):
+            pin.framesForwardKinematics(self.model, self.data, q)
+            oMf = self.data.oMf[fid]
+            err[:3] = target_p - oMf.translation
+            if target_R is not None:
+                err[3:] = pin.log3(target_R @ oMf.rotation.T)
+            e = err[rows]
+            if np.linalg.norm(e) < tol:
+                return q
+            J = pin.computeFrameJacobian(self.model, self.data, q, fid, pin.LOCAL_WORLD_ALIGNED)[rows]
+            dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(len(rows)), e)
+            q = pin.integrate(self.model, q, dq)
+        raise InvalidArgument(f"inverse kinematics did not reach {target_p} (residual {np.linalg.norm(e):.3g} > {tol})")
+
+    def __repr__(self) -> str:
+        return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r})"

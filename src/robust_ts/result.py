@@ -1,0 +1,206 @@
+r"""The record of one simulation: arrays over time, analysed with the true plant.
+
+For a :class:`~robust_ts.control.RobustTaskSpaceController` each sample also
+carries the paper's closed-loop quantities, computed from the *true* plant
+(``A = (J M⁻¹ Jᵀ)⁻¹`` with the true ``M`` and ``ë = drift − J q̈`` with the
+true ``q̈``):
+
+.. math::
+    r = \alpha e + \dot e,\quad \Delta A = A(\dot r + K e + \alpha r) + u_r \ \text{(Eq. 24)},\quad
+    \dot V = K e^\top \dot e + r^\top \dot r \ \text{(Eq. 29)}
+
+and the bound ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` it is checked against (Eq. 30, 47).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_OPTIONAL = (
+    "V", "dV", "dV_bound", "u_r", "rho", "phi", "delta_A", "A_upper", "A_lower",
+    "eig_min", "eig_max", "sigma",
+)  # fmt: skip
+
+
+@dataclass
+class Result:
+    """Arrays over the ``N`` samples of a run.
+
+    Attributes:
+        t: Sample times in [s]. ``(N,)``
+        q, v: Joint positions and velocities. ``(N, nq)``, ``(N, nv)``
+        tau: Applied torque (held value in sampled-data mode). ``(N, nv)``
+        x, x_des: True task coordinates and the reference. ``(N, m)``
+        e, de: True task error ``x_d − x`` and its derivative. ``(N, m)``
+        V: Lyapunov function ``½K‖e‖² + ½‖r‖²`` (Eq. 28). ``(N,)``
+        dV: Its exact time derivative from the true q̈. ``(N,)``
+        dV_bound: ``−α(K‖e‖² + ‖r‖²) + εφ(t)`` (Eq. 47). ``(N,)``
+        u_r: Robust term (Eq. 42). ``(N, m)``
+        rho: ρ(Z, t) used. ``(N,)``
+        phi: φ(t). ``(N,)``
+        delta_A: True ‖ΔA‖ (Eq. 23). ``(N,)``
+        A_upper, A_lower: ``Ā``, ``A̲`` used by the controller. ``(N,)``
+        eig_min, eig_max: Extreme eigenvalues of the true ``J M⁻¹ Jᵀ``. ``(N,)``
+        sigma: The controller's conditioning monitor ``sqrt(λmin/λmax)``. ``(N,)``
+        meta: Mode, periods, wall time, status and the controller's settings.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    x: np.ndarray
+    x_des: np.ndarray
+    e: np.ndarray
+    de: np.ndarray
+    V: np.ndarray | None = None
+    dV: np.ndarray | None = None
+    dV_bound: np.ndarray | None = None
+    u_r: np.ndarray | None = None
+    rho: np.ndarray | None = None
+    phi: np.ndarray | None = None
+    delta_A: np.ndarray | None = None
+    A_upper: np.ndarray | None = None
+    A_lower: np.ndarray | None = None
+    eig_min: np.ndarray | None = None
+    eig_max: np.ndarray | None = None
+    sigma: np.ndarray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------ properties
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def error_norm(self) -> np.ndarray:
+        """‖e(t)‖ in task units. ``(N,)``"""
+        return np.linalg.norm(self.e, axis=1)
+
+    @property
+    def lyapunov_margin(self) -> np.ndarray | None:
+        """``dV_bound − dV`` (≥ 0 where the inequality of Eq. 47 holds). ``(N,)``"""
+        if self.dV is None or self.dV_bound is None:
+            return None
+        return self.dV_bound - self.dV
+
+    # ------------------------------------------------------------------- I/O
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write to ``.npz`` atomically (a temporary file renamed into place)."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        arrays = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "meta"}
+        arrays = {k: v for k, v in arrays.items() if v is not None}
+        arrays["meta_json"] = np.array(json.dumps(self.meta, default=_jsonable))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(fh, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Result:
+        """Read a result written by :meth:`save`."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            kwargs: dict[str, Any] = {k: data[k] for k in data.files if k != "meta_json"}
+            kwargs["meta"] = json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
+        return cls(**kwargs)
+
+    # --------------------------------------------------------------- analysis
+    @classmethod
+    def from_samples(
+        cls,
+        *,
+        t: np.ndarray,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        diagnostics: list,
+        plant: Any,
+        controller: Any,
+        analyse: bool = True,
+        meta: dict[str, Any] | None = None,
+    ) -> Result:
+        """Build a result from raw samples, analysing each with the true plant."""
+        meta = dict(meta or {})
+        task = getattr(controller, "task", None)
+        reference = getattr(controller, "reference", None)
+        n = len(t)
+        if task is None or reference is None:
+            empty = np.zeros((n, 0))
+            return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta)
+        meta.update(_controller_settings(controller))
+        robot = plant.robot
+        frame = getattr(controller, "frame", None) or task.frame or robot.ee_frame
+        fid = robot.frame_id(frame)
+        m = task.m
+        x, x_des, e, de = (np.zeros((n, m)) for _ in range(4))
+        K = getattr(controller, "K", None)
+        alpha = getattr(controller, "alpha", None)
+        epsilon = getattr(controller, "epsilon", None)
+        full = analyse and K is not None and alpha is not None
+        opt = {name: np.full(n, np.nan) for name in _OPTIONAL if name != "u_r"}
+        u_r = np.zeros((n, m))
+        for i in range(n):
+            ref = reference(float(t[i]))
+            terms = robot._terms(q[i], v[i], fid)
+            ts = task.state(terms, v[i], ref)
+            x[i], x_des[i], e[i], de[i] = ts.x, ts.x + ts.e, ts.e, ts.de
+            d = diagnostics[i] if i < len(diagnostics) else None
+            if not full:
+                continue
+            qdd = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
+            dde = ts.drift - ts.J @ qdd
+            r = alpha * ts.e + ts.de
+            dr = alpha * ts.de + dde
+            Phi = ts.J @ np.linalg.solve(terms.M, ts.J.T)  # true J M⁻¹ Jᵀ = A⁻¹
+            lam = np.linalg.eigvalsh(Phi)
+            ur = getattr(d, "u_r", None)
+            if ur is not None:
+                u_r[i] = ur
+            opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ts.e + alpha * r) + u_r[i])
+            opt["V"][i] = 0.5 * K * (ts.e @ ts.e) + 0.5 * (r @ r)
+            opt["dV"][i] = K * (ts.e @ ts.de) + r @ dr
+            opt["eig_min"][i], opt["eig_max"][i] = lam[0], lam[-1]
+            if d is not None:
+                opt["rho"][i], opt["phi"][i] = d.rho, d.phi
+                opt["A_upper"][i], opt["A_lower"][i], opt["sigma"][i] = d.A_upper, d.A_lower, d.sigma
+                if epsilon is not None:
+                    opt["dV_bound"][i] = -alpha * (K * (ts.e @ ts.e) + r @ r) + epsilon * d.phi
+        result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta)
+        if full:
+            result.u_r = u_r
+            for name, arr in opt.items():
+                setattr(result, name, arr)
+        return result
+
+
+def _controller_settings(controller: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {"controller": type(controller).__name__}
+    for name in ("K", "alpha", "epsilon"):
+        if hasattr(controller, name):
+            out[name] = float(getattr(controller, name))
+    for name in ("rho", "phi", "bounds", "task"):
+        if hasattr(controller, name):
+            out[name] = repr(getattr(controller, name))
+    return out
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return repr(obj)

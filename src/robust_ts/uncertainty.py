@@ -1,0 +1,242 @@
+r"""The controller's *known* model and the *true* plant it is tested on.
+
+The true plant (paper Eq. 1) is
+
+.. math::  M(q)\ddot q + h(q,\dot q) + F_d \dot q + F_s(\dot q) + T_d(t) = \tau ,
+
+with ``M``, ``h`` from a perturbed copy of the URDF, viscous friction ``F_d``,
+Coulomb friction ``F_s`` (a smooth sign, :class:`Friction`) and a disturbance
+``T_d`` the controller does not know. :class:`SplitModel` builds both sides
+from one :class:`~robust_ts.model.RobotModel`; building one never changes the
+other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from robust_ts._validate import per_joint, positive, vector
+from robust_ts.errors import InvalidArgument
+from robust_ts.model import RobotModel
+
+
+def _per_body(value: float | npt.ArrayLike | dict[str, float], model: pin.Model, name: str) -> np.ndarray:
+    """Factors for the moving bodies (joints 1..njoints-1), from a scalar, an array or {joint name: factor}."""
+    nb = model.njoints - 1
+    if isinstance(value, dict):
+        out = np.ones(nb)
+        for joint, factor in value.items():
+            if not model.existJointName(joint):
+                names = ", ".join(model.names[1:])
+                raise InvalidArgument(f"`{name}`: unknown joint {joint!r}; joints: {names}")
+            out[model.getJointId(joint) - 1] = float(factor)
+        return out
+    return per_joint(value, nb, name)
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A point mass rigidly held by the end-effector frame.
+
+    Attributes:
+        mass: Mass in [kg].
+        offset: Position of the mass in the end-effector frame in [m].
+    """
+
+    mass: float
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        positive(self.mass, "payload mass", allow_zero=True)
+        vector(self.offset, 3, "payload offset")
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A change of a model's parameters, applied to a copy of it.
+
+    Scalars apply to every moving body; arrays give one factor per joint
+    (body), in joint order; dicts map joint names to factors.
+
+    Attributes:
+        mass_scale: Factor on each body's whole spatial inertia (mass and
+            rotational inertia together, COM kept): the case for which
+            ``lo·M_k ⪯ M ⪯ hi·M_k`` holds exactly.
+        inertia_scale: Extra factor on the rotational inertia about the COM only.
+        com_offset: Shift of each body's COM in its joint frame in [m],
+            ``{joint name: (x, y, z)}``.
+        length_scale: Factor on each link's length: the translation from a
+            joint to its child joints and frames, and the COM of its body.
+        payload: An extra point mass at the end effector.
+    """
+
+    mass_scale: float | npt.ArrayLike | dict[str, float] = 1.0
+    inertia_scale: float | npt.ArrayLike | dict[str, float] = 1.0
+    com_offset: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    length_scale: float | npt.ArrayLike | dict[str, float] = 1.0
+    payload: Payload | None = None
+
+    def apply(self, robot: RobotModel) -> RobotModel:
+        """A perturbed, independent copy of ``robot`` (``robot`` is not changed)."""
+        out = robot.copy()
+        model = out.model
+        mass = _per_body(self.mass_scale, model, "mass_scale")
+        rot = _per_body(self.inertia_scale, model, "inertia_scale")
+        length = _per_body(self.length_scale, model, "length_scale")
+        if np.any(mass <= 0) or np.any(rot <= 0) or np.any(length <= 0):
+            raise InvalidArgument("mass_scale, inertia_scale and length_scale must be positive")
+        for joint, offset in self.com_offset.items():
+            if not model.existJointName(joint):
+                raise InvalidArgument(f"`com_offset`: unknown joint {joint!r}; joints: {', '.join(model.names[1:])}")
+            j = model.getJointId(joint)
+            Y = model.inertias[j]
+            model.inertias[j] = pin.Inertia(Y.mass, Y.lever + vector(offset, 3, "com_offset"), Y.inertia)
+        for j in range(1, model.njoints):
+            Y = model.inertias[j]
+            model.inertias[j] = pin.Inertia(
+                Y.mass * mass[j - 1], Y.lever * length[j - 1], Y.inertia * mass[j - 1] * rot[j - 1]
+            )
+            parent = model.parents[j]
+            if parent > 0:
+                M = model.jointPlacements[j]
+                model.jointPlacements[j] = pin.SE3(M.rotation, M.translation * length[parent - 1])
+        for f in model.frames:
+            if f.parentJoint > 0 and f.type != pin.FrameType.JOINT:
+                f.placement = pin.SE3(f.placement.rotation, f.placement.translation * length[f.parentJoint - 1])
+        if self.payload is not None and self.payload.mass > 0:
+            frame = model.frames[out.ee_frame_id]
+            point = pin.Inertia(self.payload.mass, np.asarray(self.payload.offset, float), np.zeros((3, 3)))
+            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(point)
+        out.data = model.createData()
+        return out
+
+
+@dataclass(frozen=True)
+class Friction:
+    r"""Joint friction ``F_d q̇ + F_s(q̇)``.
+
+    The Coulomb part is a smooth sign so that the plant stays a smooth ODE:
+
+    .. math::  F_s(\dot q)_i = f_{s,i} \tanh(\dot q_i / w)
+
+    with width ``w`` [rad/s] (default 0.01 rad/s: 76 % of ``f_s`` at
+    ``w``, 99.9 % at ``4 w``).
+
+    Attributes:
+        viscous: ``F_d`` diagonal in [N·m·s/rad], scalar or per joint.
+        coulomb: ``f_s`` in [N·m], scalar or per joint.
+        width: Smoothing width ``w`` in [rad/s].
+    """
+
+    viscous: float | npt.ArrayLike = 0.0
+    coulomb: float | npt.ArrayLike = 0.0
+    width: float = 0.01
+
+    def __post_init__(self) -> None:
+        positive(self.width, "friction width")
+
+
+Disturbance = Callable[[float], np.ndarray]
+
+
+class Plant:
+    r"""The simulated robot: a (true) model plus friction and a disturbance.
+
+    Its forward dynamics are ``q̈ = aba(q, q̇, τ − F_d q̇ − F_s(q̇) − T_d(t))``
+    (``aba`` ignores URDF damping; friction is modelled here).
+
+    Args:
+        robot: The true rigid-body model.
+        friction: Joint friction; ``None`` for none.
+        disturbance: ``T_d``: a constant (scalar or per joint) or a function of
+            time returning an ``(nv,)`` torque in [N·m].
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        friction: Friction | None = None,
+        disturbance: float | npt.ArrayLike | Disturbance | None = None,
+    ) -> None:
+        self.robot = robot
+        self.friction = friction
+        nv = robot.nv
+        self._disturbance_fn: Disturbance | None
+        if disturbance is None:
+            self._disturbance_fn, self._disturbance_const = None, np.zeros(nv)
+        elif callable(disturbance):
+            self._disturbance_fn, self._disturbance_const = disturbance, np.zeros(nv)
+        else:
+            self._disturbance_fn, self._disturbance_const = None, per_joint(disturbance, nv, "disturbance")
+        self._viscous = np.zeros(nv) if friction is None else per_joint(friction.viscous, nv, "viscous")
+        self._coulomb = np.zeros(nv) if friction is None else per_joint(friction.coulomb, nv, "coulomb")
+        self._width = 1.0 if friction is None else friction.width
+
+    @property
+    def nq(self) -> int:
+        return self.robot.nq
+
+    @property
+    def nv(self) -> int:
+        return self.robot.nv
+
+    def disturbance(self, t: float) -> np.ndarray:
+        """``T_d(t)`` in [N·m]."""
+        if self._disturbance_fn is None:
+            return self._disturbance_const
+        return vector(self._disturbance_fn(t), self.nv, "disturbance(t)")
+
+    def friction_torque(self, v: np.ndarray) -> np.ndarray:
+        """``F_d q̇ + F_s(q̇)`` in [N·m]."""
+        return self._viscous * v + self._coulomb * np.tanh(v / self._width)
+
+    def external_torque(self, t: float, v: np.ndarray) -> np.ndarray:
+        """Everything the rigid-body model leaves out: ``F_d q̇ + F_s(q̇) + T_d(t)``."""
+        return self.friction_torque(v) + self.disturbance(t)
+
+    def acceleration(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``q̈`` of the plant under torque ``tau`` (no input checks: hot path)."""
+        rob = self.robot
+        return pin.aba(rob.model, rob.data, q, v, tau - self.external_torque(t, v))
+
+    def __repr__(self) -> str:
+        disturbance = self._disturbance_fn or self._disturbance_const
+        return f"Plant({self.robot!r}, friction={self.friction}, disturbance={disturbance})"
+
+
+class SplitModel:
+    """The known model a controller uses and the true plant it runs on, from one robot.
+
+    Args:
+        robot: The nominal model (e.g. loaded from the URDF).
+        known: Perturbation giving the controller's model from ``robot``.
+        true: Perturbation giving the plant's rigid-body model from ``robot``.
+        friction: The plant's joint friction (unknown to the controller).
+        disturbance: The plant's disturbance torque ``T_d``.
+
+    Attributes:
+        known: The controller's :class:`RobotModel`.
+        true: The simulated :class:`Plant`.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        known: Perturbation | None = None,
+        true: Perturbation | None = None,
+        friction: Friction | None = None,
+        disturbance: float | npt.ArrayLike | Disturbance | None = None,
+    ) -> None:
+        self.nominal = robot
+        self.known_perturbation = known or Perturbation()
+        self.true_perturbation = true or Perturbation()
+        self.known: RobotModel = self.known_perturbation.apply(robot)
+        self.true: Plant = Plant(self.true_perturbation.apply(robot), friction, disturbance)
+
+    def __repr__(self) -> str:
+        return f"SplitModel(known={self.known_perturbation}, true={self.true_perturbation}, plant={self.true})"

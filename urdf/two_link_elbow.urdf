@@ -1,0 +1,1 @@
+../src/robust_ts/urdf/two_link_elbow.urdf
