@@ -1,0 +1,1 @@
+"""Pictures of a run: matplotlib figures (:mod:`robust_ts.viz.plots`)."""
