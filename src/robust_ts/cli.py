@@ -28,10 +28,14 @@ def _run(scenario: Any) -> tuple[Result, bool]:
 
 def _fmt(x: Any, scale: float = 1.0, unit: str = "") -> str:
     if x is None:
-        return "never"
+        return "n/a"
     if isinstance(x, bool):
         return "yes" if x else "NO"
     return f"{x * scale:.4g}{unit}"
+
+
+def _settle(t: float | None) -> str:
+    return "never" if t is None else f"{t:.3g}"
 
 
 def print_table(rows: dict[str, dict[str, Any]]) -> None:
@@ -42,8 +46,9 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
     lines: list[tuple[str, list[str]]] = []
     for i in range(m):
         key = f"X{i + 1}"
-        lines.append((f"settle <1 cm {key} [s]", [_fmt(rows[n]["settling_time"]["1cm"][key]) for n in names]))
-        lines.append((f"settle <1 mm {key} [s]", [_fmt(rows[n]["settling_time"]["1mm"][key]) for n in names]))
+        for level in ("1cm", "1mm"):
+            values = [rows[n]["settling_time"][level][key] for n in names]
+            lines.append((f"stays < {level[:-2]} {level[-2:]} {key} after [s]", [_settle(v) for v in values]))
     for i in range(m):
         key = f"X{i + 1}"
         lines.append((f"RMS error {key} [mm]", [_fmt(rows[n]["rms_error"][key], 1e3) for n in names]))

@@ -81,12 +81,11 @@ def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tai
         out["lyapunov_violations"] = lyapunov_violations(result)
         out["lyapunov_holds"] = out["lyapunov_violations"] == 0
         out["min_lyapunov_margin"] = float(np.min(result.dV_bound - result.dV))
-    if result.delta_A is not None and result.rho is not None and np.all(np.isfinite(result.rho)):
+    has_rho = result.rho is not None and np.all(np.isfinite(result.rho)) and np.any(result.rho > 0)
+    if result.delta_A is not None and has_rho:
         gap = result.rho - result.delta_A
         out["min_rho_minus_delta_A"] = float(np.min(gap))
-        positive_rho = result.rho > 0
-        if np.any(positive_rho):
-            out["max_delta_A_over_rho"] = float(np.max(result.delta_A[positive_rho] / result.rho[positive_rho]))
+        out["max_delta_A_over_rho"] = float(np.max(result.delta_A / np.maximum(result.rho, 1e-300)))
         out["rho_bound_holds"] = bool(np.all(gap >= 0))
     if result.A_upper is not None and result.eig_max is not None and np.all(np.isfinite(result.A_upper)):
         out["eigen_bounds_hold"] = bool(

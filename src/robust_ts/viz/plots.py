@@ -74,7 +74,7 @@ def plot_error_comparison(results: dict[str, Result], ax: Axes | None = None) ->
     """‖e(t)‖ of several runs (e.g. robust vs baselines) on one log axis."""
     ax = _axes(ax)
     for k, (name, res) in enumerate(results.items()):
-        ax.semilogy(res.t, np.maximum(res.error_norm, 1e-12) * 1e3, f"C{k}", lw=1.3, label=name)
+        ax.semilogy(res.t, np.maximum(res.error_norm, 1e-6) * 1e3, f"C{k}", lw=1.3, label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("‖e‖ [mm]")
     ax.legend(loc="best", fontsize=8)

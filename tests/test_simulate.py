@@ -1,0 +1,120 @@
+"""The simulator: both modes, results on disk, and failures that keep their data."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robust_ts as rts
+
+
+def test_result_round_trips_through_npz(paper_run, tmp_path):
+    path = paper_run.save(tmp_path / "run.npz")
+    assert [p.name for p in tmp_path.iterdir()] == ["run.npz"]  # no temporary file left behind
+    back = rts.Result.load(path)
+    for name in ("t", "q", "v", "tau", "x", "x_des", "e", "de", "V", "dV", "delta_A", "rho", "u_r"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(paper_run, name))
+    assert back.meta["mode"] == "continuous" and back.meta["K"] == 1.0
+
+
+def test_any_callable_is_a_controller(two_link):
+    plant = rts.Plant(two_link)
+
+    def gravity_hold(t, q, v):
+        return pin.rnea(two_link.model, two_link.data, q, v * 0, v * 0) - 5.0 * v
+
+    q0 = np.array([0.5, -0.5])
+    res = rts.simulate(plant, gravity_hold, q0, np.zeros(2), 0.5)
+    assert res.q.shape == (501, 2) and res.x.shape == (501, 0)
+    np.testing.assert_allclose(res.q[-1], q0, atol=1e-9)  # gravity compensated exactly, at rest
+
+
+def test_sampled_data_holds_the_torque(two_link):
+    plant = rts.Plant(two_link)
+    calls = []
+
+    def ctrl(t, q, v):
+        calls.append(t)
+        return np.array([100.0 * np.sin(20 * t), 0.0])
+
+    res = rts.simulate(plant, ctrl, np.zeros(2), np.zeros(2), 0.1, control_period=0.01)
+    assert len(calls) == 11
+    held = res.tau[:, 0].reshape(-1)[:100].reshape(10, 10)
+    assert np.all(held == held[:, :1])  # constant over each 10 ms interval
+
+
+def test_incommensurate_periods_are_rejected(two_link):
+    with pytest.raises(rts.InvalidArgument, match="integer multiples"):
+        rts.simulate(rts.Plant(two_link), lambda t, q, v: np.zeros(2), np.zeros(2), np.zeros(2), 0.1,
+                     control_period=0.0015)  # fmt: skip
+
+
+@pytest.mark.parametrize("period", [None, 1e-3])
+def test_divergence_raises_with_the_partial_result(two_link, period):
+    plant = rts.Plant(two_link)
+
+    def runaway(t, q, v):
+        return np.array([5e4, -5e4]) * (1 + t)
+
+    with pytest.raises(rts.SimulationDiverged) as err:
+        rts.simulate(plant, runaway, np.zeros(2), np.zeros(2), 5.0, control_period=period, max_velocity=50.0)
+    partial = err.value.result
+    assert partial is not None and 0 < len(partial) < 5001
+    assert partial.meta["status"] == "diverged"
+    assert np.all(np.abs(partial.v) < 50.0)
+
+
+def test_bad_simulation_input(two_link):
+    plant = rts.Plant(two_link)
+    with pytest.raises(rts.InvalidArgument, match="`q0`"):
+        rts.simulate(plant, lambda t, q, v: np.zeros(2), np.zeros(3), np.zeros(2), 1.0)
+    with pytest.raises(rts.InvalidArgument, match="`duration`"):
+        rts.simulate(plant, lambda t, q, v: np.zeros(2), np.zeros(2), np.zeros(2), -1.0)
+    with pytest.raises(rts.InvalidArgument, match="`control_period`"):
+        rts.simulate(plant, lambda t, q, v: np.zeros(2), np.zeros(2), np.zeros(2), 1.0, control_period=0.0)
+
+
+def test_continuous_joints_integrate_on_the_circle():
+    robot = rts.RobotModel.from_example_robot_data("double_pendulum_continuous")
+    assert robot.nq == 2 * robot.nv
+    plant = rts.Plant(robot)
+    q0 = pin.neutral(robot.model)
+    res = rts.simulate(plant, lambda t, q, v: np.zeros(robot.nv), q0, np.array([1.0, 0.0]), 1.0)
+    cs = res.q.reshape(len(res), robot.nv, 2)
+    np.testing.assert_allclose(np.linalg.norm(cs, axis=2), 1.0, atol=1e-9)  # stays on the unit circle
+    # Energy is conserved without friction.
+    m, d = robot.model, robot.data
+    energy = [pin.computeKineticEnergy(m, d, q, v) + pin.computePotentialEnergy(m, d, q) for q, v in zip(res.q, res.v)]
+    assert np.ptp(energy) < 1e-5 * (abs(energy[0]) + 1)
+
+
+@pytest.mark.slow
+def test_cli_paper_writes_everything(tmp_path):
+    out = tmp_path / "paper"
+    proc = subprocess.run(
+        [sys.executable, "-m", "robust_ts.cli", "paper", "--out", str(out)], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Lyapunov" in proc.stdout and "RMS error X1" in proc.stdout
+    names = {p.name for p in out.iterdir()}
+    for f in ("result.npz", "result_rho0.npz", "summary.json", "fig2_tracking_X1.png", "fig3_tracking_X2.png",
+              "fig4_error_X1.png", "fig5_error_X2.png", "torques.png", "lyapunov.png", "uncertainty.png",
+              "error_robust_vs_rho0.png"):  # fmt: skip
+        assert f in names, f
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["lyapunov_holds"] is True
+    assert summary["min_rho_minus_delta_A"] > 0
+    assert summary["rms_error_last_5s"]["X1"] * 10 < summary["rho0"]["rms_error_last_5s"]["X1"]
+    assert summary["settling_time"]["1cm"]["X1"] is not None
+
+
+def test_public_names_exist():
+    for name in rts.__all__:
+        assert hasattr(rts, name), name
+    for name in ("paper_two_link",):
+        assert callable(getattr(rts.scenarios, name))
