@@ -74,7 +74,7 @@ def test_jacobian_and_drift_match_finite_differences(name, two_link, rng):
         terms = robot.terms(q, v)
         h = 1e-6
 
-        def twist_at(s: float) -> tuple[np.ndarray, np.ndarray]:
+        def twist_at(s: float, q=q, v=v) -> tuple[np.ndarray, np.ndarray]:
             qs = pin.integrate(model, q, s * v)
             t = robot.terms(qs, v)
             return t.pose.translation, t.J @ v
@@ -108,7 +108,7 @@ def test_unknown_frame_lists_existing_frames(two_link):
 
 def test_missing_urdf_is_named(tmp_path):
     missing = tmp_path / "nope.urdf"
-    with pytest.raises(FileNotFoundError, match="nope.urdf"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.urdf"):
         rts.RobotModel.from_urdf(missing)
 
 

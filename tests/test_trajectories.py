@@ -10,7 +10,7 @@ import robust_ts as rts
 
 def _check_derivatives(ref, times, h=1e-5, tol=1e-6):
     for t in times:
-        x, dx, ddx = ref(t)
+        _, dx, ddx = ref(t)
         xp, dxp, _ = ref(t + h)
         xm, dxm, _ = ref(t - h)
         np.testing.assert_allclose((xp - xm) / (2 * h), dx, atol=tol)
