@@ -102,14 +102,14 @@ def test_cli_paper_writes_everything(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "Lyapunov" in proc.stdout and "RMS error X1" in proc.stdout
     names = {p.name for p in out.iterdir()}
-    for f in ("result.npz", "result_rho0.npz", "summary.json", "fig2_tracking_X1.png", "fig3_tracking_X2.png",
+    for f in ("result.npz", "result_contrast.npz", "summary.json", "fig2_tracking_X1.png", "fig3_tracking_X2.png",
               "fig4_error_X1.png", "fig5_error_X2.png", "torques.png", "lyapunov.png", "uncertainty.png",
-              "error_robust_vs_rho0.png"):  # fmt: skip
+              "error_comparison.png"):  # fmt: skip
         assert f in names, f
     summary = json.loads((out / "summary.json").read_text())
     assert summary["lyapunov_holds"] is True
     assert summary["min_rho_minus_delta_A"] > 0
-    assert summary["rms_error_last_5s"]["X1"] * 10 < summary["rho0"]["rms_error_last_5s"]["X1"]
+    assert summary["rms_error_last_5s"]["X1"] * 10 < summary["contrast"]["rms_error_last_5s"]["X1"]
     assert summary["settling_time"]["1cm"]["X1"] is not None
 
 

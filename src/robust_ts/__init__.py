@@ -9,23 +9,46 @@ Typical use::
 """
 
 from robust_ts import scenarios
-from robust_ts.bounds import FixedBounds, MassIntervalBounds, PolynomialBound
+from robust_ts.bounds import (
+    BoundContext,
+    DerivedRho,
+    FixedBounds,
+    MassIntervalBounds,
+    PolynomialBound,
+    StateDependentBound,
+)
 from robust_ts.control import ControllerDiagnostics, ExponentialDecay, Posture, RobustTaskSpaceController
+from robust_ts.coverage import check_coverage, coverage
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
-from robust_ts.metrics import lyapunov_violations, settling_time, summary
+from robust_ts.metrics import (
+    high_frequency_share,
+    lyapunov_violations,
+    settling_time,
+    summary,
+    torque_total_variation,
+)
 from robust_ts.model import RobotModel, Terms, bundled_urdf
 from robust_ts.result import Result
+from robust_ts.sampling import (
+    ChatteringWarning,
+    predict_chattering,
+    predicted_ultimate_bound,
+    ultimate_error_bound,
+)
 from robust_ts.scenarios import Scenario
 from robust_ts.simulate import simulate
 from robust_ts.tasks import PositionTask, Task, TaskState
 from robust_ts.trajectories import Circle, MinimumJerk
-from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel
+from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel, UncertaintySet
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BoundContext",
+    "ChatteringWarning",
     "Circle",
     "ControllerDiagnostics",
+    "DerivedRho",
     "ExponentialDecay",
     "FixedBounds",
     "Friction",
@@ -45,14 +68,23 @@ __all__ = [
     "Scenario",
     "SimulationDiverged",
     "SplitModel",
+    "StateDependentBound",
     "Task",
     "TaskState",
     "Terms",
+    "UncertaintySet",
     "UnknownFrame",
     "bundled_urdf",
+    "check_coverage",
+    "coverage",
+    "high_frequency_share",
     "lyapunov_violations",
+    "predict_chattering",
+    "predicted_ultimate_bound",
     "scenarios",
     "settling_time",
     "simulate",
     "summary",
+    "torque_total_variation",
+    "ultimate_error_bound",
 ]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 from robust_ts.errors import RobustTSError, SimulationDiverged
 from robust_ts.metrics import summary
 from robust_ts.result import Result
+from robust_ts.sampling import ChatteringWarning, predict_chattering
 
 
 def _run(scenario: Any) -> tuple[Result, bool]:
@@ -56,6 +58,8 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
     lines.append(("RMS error last 5 s [mm]", [_fmt(max(rows[n]["rms_error_last_5s"].values()), 1e3) for n in names]))
     lines.append(("max |tau| [N m]", [_fmt(max(rows[n]["max_torque"])) for n in names]))
     lines.append(("torque TV [N m/s]", [_fmt(rows[n]["torque_total_variation_per_s"]) for n in names]))
+    hf = [_fmt(rows[n]["torque_high_frequency_share_after_1s"], 100, " %") for n in names]
+    lines.append(("torque energy > rate/10, t>1s", hf))
     lines.append(("Lyapunov ineq. held", [_fmt(rows[n].get("lyapunov_holds")) for n in names]))
     lines.append(("min(rho - |dA|)", [_fmt(rows[n].get("min_rho_minus_delta_A")) for n in names]))
     w0 = max(len(label) for label, _ in lines)
@@ -65,8 +69,10 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
         print(label.ljust(w0) + "  " + "  ".join(v.rjust(w) for v in vals))
 
 
-def write_figures(result: Result, baseline: Result | None, out: Path, labels: tuple[str, ...]) -> list[Path]:
-    """The paper-style figures of a run (and its ρ = 0 contrast)."""
+def write_figures(
+    result: Result, baseline: Result | None, out: Path, labels: tuple[str, ...], contrast_label: str = "ρ = 0"
+) -> list[Path]:
+    """The paper-style figures of a run (and of a contrast run)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -84,38 +90,62 @@ def write_figures(result: Result, baseline: Result | None, out: Path, labels: tu
         files.append(plots.save(plots.plot_lyapunov(result), out / "lyapunov.png"))
         files.append(plots.save(plots.plot_uncertainty(result), out / "uncertainty.png"))
     if baseline is not None:
-        comp = plots.plot_error_comparison({"robust": result, "ρ = 0 (computed torque)": baseline})
-        files.append(plots.save(comp, out / "error_robust_vs_rho0.png"))
+        comp = plots.plot_error_comparison({"robust": result, contrast_label: baseline})
+        files.append(plots.save(comp, out / "error_comparison.png"))
+        files.append(plots.save(plots.plot_torques(baseline), out / "torques_contrast.png"))
         if m == 2:
-            files.append(
-                plots.save(plots.plot_path(result, (0, 1), baseline=baseline, labels=labels), out / "path.png")
-            )
+            path = plots.plot_path(result, (0, 1), baseline=baseline, labels=labels, baseline_label=contrast_label)
+            files.append(plots.save(path, out / "path.png"))
     return files
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    """Run the paper's two-link case, with ρ = 0 for contrast, and write figures and numbers."""
+    """Run the paper's two-link case and a contrast run, and write figures and numbers.
+
+    Default: the paper's settings, contrasted with ρ = 0. With ``--tuned``: the
+    1 kHz tuned scenario, contrasted with the paper's settings at the same rate.
+    """
     from robust_ts import scenarios
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    kw: dict[str, Any] = {"control_period": args.control_period}
-    mode = "continuous time" if args.control_period is None else f"sampled data, dt = {args.control_period} s"
-    print(f"robust-ts paper: two-link elbow arm, {mode}, {kw.get('duration', 10.0)} s")
-    robust_sc = scenarios.paper_two_link(**kw)
-    baseline_sc = scenarios.paper_two_link(robust=False, **kw)
-    result, ok = _run(robust_sc)
-    baseline, _ = _run(baseline_sc)
+    if args.tuned:
+        dt = args.control_period or 1e-3
+        main_sc = scenarios.tuned_two_link(control_period=dt)
+        contrast_sc = scenarios.paper_two_link(control_period=dt)
+        names = ("tuned", "paper settings")
+        print(f"robust-ts paper --tuned: two-link elbow arm, sampled data at dt = {dt} s, 10 s")
+    else:
+        main_sc = scenarios.paper_two_link(control_period=args.control_period)
+        contrast_sc = scenarios.paper_two_link(robust=False, control_period=args.control_period)
+        names = ("robust", "rho = 0")
+        mode = "continuous time" if args.control_period is None else f"sampled data, dt = {args.control_period} s"
+        print(f"robust-ts paper: two-link elbow arm, {mode}, 10 s")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ChatteringWarning)  # reported below, from the numbers
+        result, ok = _run(main_sc)
+        contrast, _ = _run(contrast_sc)
     result.save(out / "result.npz")
-    baseline.save(out / "result_rho0.npz")
+    contrast.save(out / "result_contrast.npz")
     labels = ("X1", "X2")
-    files = write_figures(result, baseline, out, labels)
-    s_robust, s_base = summary(result), summary(baseline)
-    report = {"scenario": robust_sc.name, "settings": robust_sc.settings, **s_robust, "rho0": s_base}
+    files = write_figures(result, contrast, out, labels, contrast_label=names[1])
+    s_main, s_contrast = summary(result), summary(contrast)
+    dt = main_sc.control_period
+    if dt is not None:
+        for sc, s in ((main_sc, s_main), (contrast_sc, s_contrast)):
+            pred = predict_chattering(sc.controller, dt, sc.q0, sc.v0, sc.duration) if _is_robust(sc) else None
+            s["chattering_predicted"] = None if pred is None else pred.chatters
+            s["chattering_onset"] = None if pred is None else pred.onset
+    report = {"scenario": main_sc.name, "settings": main_sc.settings, **s_main,
+              "contrast": {"scenario": contrast_sc.name, **s_contrast}}  # fmt: skip
     (out / "summary.json").write_text(json.dumps(report, indent=2, default=str))
-    print_table({"robust": s_robust, "rho = 0": s_base})
-    print(f"wrote {len(files)} figures, result.npz, result_rho0.npz and summary.json to {out}/")
+    print_table({names[0]: s_main, names[1]: s_contrast})
+    print(f"wrote {len(files)} figures, result.npz, result_contrast.npz and summary.json to {out}/")
     return 0 if ok else 1
+
+
+def _is_robust(scenario: Any) -> bool:
+    return bool(getattr(scenario.controller, "robust", False))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -125,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/paper", help="output directory (default: out/paper)")
     p.add_argument("--control-period", type=float, default=None, metavar="DT",
                    help="sampled-data control at period DT [s] (default: continuous time)")  # fmt: skip
+    p.add_argument("--tuned", action="store_true",
+                   help="1 kHz tuned scenario (derived rho, boundary-layer floor) vs the paper's settings")  # fmt: skip
     p.set_defaults(func=cmd_paper)
     return parser
 

@@ -34,6 +34,39 @@ def window(result: Result, t_from: float = 0.0, t_to: float | None = None) -> np
     return (result.t >= t_from - 1e-12) & (result.t <= t_to + 1e-12)
 
 
+def torque_total_variation(result: Result) -> float:
+    r"""Torque total variation per second, ``Σ_k ‖τ_{k+1} − τ_k‖₁ / T`` in [N·m/s].
+
+    Smooth control keeps it near the torque's own bandwidth × amplitude;
+    chattering (τ flipping between extremes each sample) makes it huge.
+    """
+    span = float(result.t[-1] - result.t[0]) if len(result) > 1 else 0.0
+    if span <= 0.0:
+        return 0.0
+    return float(np.sum(np.abs(np.diff(result.tau, axis=0))) / span)
+
+
+def high_frequency_share(result: Result, cutoff: float | None = None, t_from: float = 0.0) -> float:
+    """Share of the torque's (mean-removed) energy above ``cutoff`` [Hz], from ``t_from`` [s] on.
+
+    The default cutoff is a tenth of the control rate (of the sample rate in
+    continuous time). Uses the periodogram of each joint's torque, summed. A
+    start-up transient (a torque step at t = 0) is broadband too: skip it with
+    ``t_from`` to see only sustained chattering.
+    """
+    keep = result.t >= t_from - 1e-12
+    if np.count_nonzero(keep) < 4:
+        return 0.0
+    dt_s = float(result.t[1] - result.t[0])
+    period = result.meta.get("control_period") or dt_s
+    cutoff = 0.1 / period if cutoff is None else cutoff
+    tau = result.tau[keep] - result.tau[keep].mean(axis=0)
+    power = np.abs(np.fft.rfft(tau, axis=0)) ** 2
+    freqs = np.fft.rfftfreq(tau.shape[0], dt_s)
+    total = float(power[1:].sum())
+    return float(power[freqs > cutoff].sum() / total) if total > 0 else 0.0
+
+
 def lyapunov_violations(result: Result, rtol: float = 1e-7, atol: float = 1e-9) -> int:
     r"""Samples where ``V̇ > −α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47) beyond round-off.
 
@@ -76,7 +109,9 @@ def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tai
     out[f"rms_error_last_{tail:g}s"] = {n: float(v) for n, v in zip(names, rms(e[tail_mask]))}
     out["final_error"] = {n: float(v) for n, v in zip(names, e[-1])}
     out["max_torque"] = [float(v) for v in np.max(np.abs(result.tau), axis=0)]
-    out["torque_total_variation_per_s"] = float(np.sum(np.abs(np.diff(result.tau, axis=0))) / max(t[-1] - t[0], 1e-12))
+    out["torque_total_variation_per_s"] = torque_total_variation(result)
+    out["torque_high_frequency_share"] = high_frequency_share(result)
+    out["torque_high_frequency_share_after_1s"] = high_frequency_share(result, t_from=1.0)
     if result.dV is not None and result.dV_bound is not None and np.all(np.isfinite(result.dV_bound)):
         out["lyapunov_violations"] = lyapunov_violations(result)
         out["lyapunov_holds"] = out["lyapunov_violations"] == 0

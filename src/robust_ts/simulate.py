@@ -33,6 +33,7 @@ from scipy.integrate import solve_ivp
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.result import Result
+from robust_ts.sampling import ChatteringMonitor
 from robust_ts.uncertainty import Plant
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
@@ -147,9 +148,7 @@ def simulate(
             )
     except _Diverged as exc:
         k_done, message = exc.k, str(exc)
-    except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
-        if isinstance(exc, InvalidArgument) and k_done == 0 and not diags:
-            raise
+    except (np.linalg.LinAlgError, FloatingPointError) as exc:  # NaN reached a factorisation
         k_done, message = len(diags), f"{type(exc).__name__}: {exc}"
 
     n = min(k_done, len(diags))
@@ -241,6 +240,7 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
         )
     per_control, per_sample = int(round(per_control)), int(round(per_sample))
     acc = plant.acceleration
+    monitor = ChatteringMonitor(dt)
     delta = np.zeros(nv)
     v = v0.copy()
     n_steps = (len(t_grid) - 1) * per_sample
@@ -255,6 +255,7 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
                 raise _Diverged(f"state is NaN or |v| too large at t = {t:.4f} s", k)
             tau = compute(t, q, v)
             diag = _record(controller)
+            monitor.check(diag)
         if step % per_sample == 0:
             if diverged(q, v):
                 raise _Diverged(f"state is NaN or |v| too large at t = {t:.4f} s", k)

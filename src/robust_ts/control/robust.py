@@ -30,7 +30,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.bounds import FixedBounds, MassIntervalBounds, PolynomialBound
+from robust_ts.bounds import BoundContext, FixedBounds, MassIntervalBounds, PolynomialBound, StateDependentBound
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel
 from robust_ts.tasks import Task
@@ -99,6 +99,8 @@ class ControllerDiagnostics:
         phi: φ(t).
         A_upper, A_lower: ``Ā``, ``A̲`` used in Eq. 42.
         V: ``½K‖e‖² + ½‖r‖²`` (Eq. 28).
+        gain: ``κ = Ā²ρ²/(A̲εφ)``, the robust term's gain on r inside its
+            boundary layer (``u_r ≈ κ r`` for ``‖γ‖ ≪ εφ``).
         sigma: ``sqrt(λmin/λmax)`` of ``J M_k⁻¹ Jᵀ`` (1 = isotropic, 0 = singular).
         damping: Relative damping added to ``J M_k⁻¹ Jᵀ`` (0 away from singularities).
         tau: Joint torque returned. ``(nv,)``
@@ -115,6 +117,7 @@ class ControllerDiagnostics:
     A_upper: float
     A_lower: float
     V: float
+    gain: float
     sigma: float
     damping: float
     tau: np.ndarray
@@ -145,6 +148,12 @@ class RobustTaskSpaceController:
             model's neutral configuration.
         singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped.
         max_damping: ``δ_max``: damping at ``σ = 0``, relative to ``λmax``.
+        control_period: If set, the period ``dt`` [s] the law runs at; φ then gets
+            the boundary-layer floor ``φ_min = dt Ā³ρ² / (c A̲ ε)``, which keeps
+            ``dt · Ā · κ ≤ c``: the boundary layer is never thinner than one
+            sample can resolve, so the robust term cannot chatter.
+        sampling_margin: ``c`` above (``≤ 1``: the discrete pole ``1 − dt λ κ``
+            of the fastest direction stays in ``[0, 1)``).
 
     The damped operational-space inertia near rank loss is
 
@@ -172,6 +181,8 @@ class RobustTaskSpaceController:
         posture: Posture | None = None,
         singular_threshold: float = 0.05,
         max_damping: float = 2.5e-3,
+        control_period: float | None = None,
+        sampling_margin: float = 1.0,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
@@ -204,6 +215,9 @@ class RobustTaskSpaceController:
         self.posture = posture if posture is not None else (Posture(model.neutral) if self.redundant else None)
         self.singular_threshold = positive(singular_threshold, "singular_threshold")
         self.max_damping = positive(max_damping, "max_damping", allow_zero=True)
+        self.control_period = None if control_period is None else positive(control_period, "control_period")
+        self.sampling_margin = positive(sampling_margin, "sampling_margin")
+        self._rho_needs_state = isinstance(self.rho, StateDependentBound)
         self.last: ControllerDiagnostics | None = None
         self._singular_warned = False
 
@@ -226,9 +240,10 @@ class RobustTaskSpaceController:
         e, de, J = ts.e, ts.de, ts.J
         r = alpha * e + de
 
-        # Φ = J M_k⁻¹ Jᵀ by one Cholesky factorisation of M_k.
-        chol = np.linalg.cholesky(terms.M)
-        X = _cho_solve(chol, J.T)  # M_k⁻¹ Jᵀ  (n, m)
+        # M_k⁻¹ [Jᵀ | h_k] by one solve (no inverse); Φ = J M_k⁻¹ Jᵀ.
+        m = J.shape[0]
+        S = np.linalg.solve(terms.M, np.column_stack((J.T, terms.h)))
+        X = S[:, :m]  # M_k⁻¹ Jᵀ  (n, m)
         Phi = J @ X  # (m, m)
         lam, U = np.linalg.eigh(Phi)
         lam_min, lam_max = max(lam[0], 0.0), lam[-1]
@@ -240,7 +255,7 @@ class RobustTaskSpaceController:
         # Eq. 18: f = Λ_k (ẍ_d − J̇q̇ + αė + Ke + αr + J M_k⁻¹ h_k) + u_r
         w = ts.drift + alpha * de + K * e + alpha * r
         if self.known_dynamics:
-            w = w + X.T @ terms.h  # J M_k⁻¹ h_k  (M_k symmetric)
+            w = w + J @ S[:, m]  # J M_k⁻¹ h_k
         tau0 = None
         if self.redundant and self.posture is not None:
             tau0 = self.posture.torque(self.model.model, q, v)
@@ -253,12 +268,20 @@ class RobustTaskSpaceController:
 
         # Eq. 42: the robust term.
         Z = np.concatenate((e, de))
-        rho = float(self.rho(Z, t))
+        if self._rho_needs_state:
+            rho = float(self.rho.at(BoundContext(t, q, v, terms, ts, r, K, alpha, lam_min)))  # type: ignore[attr-defined]
+        else:
+            rho = float(self.rho(Z, t))
         phi = float(self.phi(t))
         A_upper, A_lower = self.bounds(lam_min, lam_max)
+        gain = 0.0
         if self.robust and rho > 0.0:
+            if self.control_period is not None:
+                floor = self.control_period * A_upper**3 * rho**2 / (self.sampling_margin * A_lower * self.epsilon)
+                phi = max(phi, floor)
             gamma = (A_upper * rho) * r
             u_r = gamma * (rho * A_upper / (A_lower * (np.linalg.norm(gamma) + self.epsilon * phi)))
+            gain = (A_upper * rho) ** 2 / (A_lower * self.epsilon * phi)
         else:
             u_r = np.zeros_like(r)
         f = Lw + u_r
@@ -278,6 +301,7 @@ class RobustTaskSpaceController:
             A_upper=float(A_upper),
             A_lower=float(A_lower),
             V=0.5 * K * float(e @ e) + 0.5 * float(r @ r),
+            gain=gain,
             sigma=sigma,
             damping=damping,
             tau=tau,
@@ -289,11 +313,3 @@ class RobustTaskSpaceController:
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
             f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
         )
-
-
-def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve ``L Lᵀ X = B`` for lower-triangular ``L``."""
-    from scipy.linalg import solve_triangular
-
-    Y = solve_triangular(L, B, lower=True, check_finite=False)
-    return solve_triangular(L.T, Y, lower=False, check_finite=False)

@@ -51,6 +51,7 @@ def plot_error(
     labels: tuple[str, ...] | None = None,
     baseline: Result | None = None,
     log: bool = False,
+    baseline_label: str = "ρ = 0",
 ) -> Axes:
     """Tracking error ``e_i = X_{d,i} − X_i`` over time (paper Figs 4–5), optionally beside a baseline."""
     ax = _axes(ax)
@@ -59,7 +60,7 @@ def plot_error(
     ax.plot(result.t, y * 1e3, "C0", lw=1.5, label=f"robust e_{name}")
     if baseline is not None:
         yb = np.abs(baseline.e[:, i]) if log else baseline.e[:, i]
-        ax.plot(baseline.t, yb * 1e3, "C3", lw=1.2, label=f"ρ = 0 e_{name}")
+        ax.plot(baseline.t, yb * 1e3, "C3", lw=1.2, label=f"{baseline_label} e_{name}")
     if log:
         ax.set_yscale("log")
     ax.axhline(0.0, color="k", lw=0.6)
@@ -129,14 +130,14 @@ def plot_uncertainty(result: Result, ax: Axes | None = None) -> Axes:
 
 
 def plot_path(result: Result, axes: tuple[int, int] = (0, 1), ax: Axes | None = None, *, baseline: Result | None = None,
-              labels: tuple[str, ...] | None = None) -> Axes:  # fmt: skip
+              labels: tuple[str, ...] | None = None, baseline_label: str = "ρ = 0") -> Axes:  # fmt: skip
     """The path in the task plane: desired vs actual (and a baseline)."""
     ax = _axes(ax, (4.5, 4.5))
     a, b = axes
     ax.plot(result.x_des[:, a], result.x_des[:, b], "k--", lw=1.2, label="desired")
     ax.plot(result.x[:, a], result.x[:, b], "C0", lw=1.5, label="robust")
     if baseline is not None:
-        ax.plot(baseline.x[:, a], baseline.x[:, b], "C3", lw=1.0, label="ρ = 0")
+        ax.plot(baseline.x[:, a], baseline.x[:, b], "C3", lw=1.0, label=baseline_label)
     ax.plot(result.x[0, a], result.x[0, b], "ko", ms=4)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"{_label(a, labels)} [m]")

@@ -1,0 +1,83 @@
+"""Do the bounds hold? ‖ΔA‖ ≤ ρ and ``A̲ ≤ λ(J M⁻¹ Jᵀ) ≤ Ā`` along runs over sampled true plants."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from robust_ts.errors import SimulationDiverged
+from robust_ts.metrics import lyapunov_violations
+from robust_ts.result import Result
+from robust_ts.uncertainty import UncertaintySet
+
+
+def coverage(result: Result) -> dict[str, Any]:
+    """Coverage of one run: the worst ``‖ΔA‖/ρ`` and whether the eigenvalue bounds held at every sample."""
+    if result.delta_A is None or result.rho is None:
+        raise ValueError("result has no ΔA analysis (simulate a RobustTaskSpaceController)")
+    ratio = result.delta_A / np.maximum(result.rho, 1e-300)
+    upper = result.eig_max <= result.A_upper * (1 + 1e-12)
+    lower = result.eig_min >= result.A_lower * (1 - 1e-12)
+    return {
+        "max_delta_A_over_rho": float(np.max(ratio)),
+        "rho_violations": int(np.count_nonzero(ratio > 1.0)),
+        "eigen_violations": int(np.count_nonzero(~(upper & lower))),
+        "lyapunov_violations": lyapunov_violations(result),
+    }
+
+
+def _one_sample(
+    factory: Callable[..., Any], uncertainty: UncertaintySet, seed: int, sample_period: float, k: int
+) -> dict[str, Any]:
+    rng = np.random.default_rng([seed, k])
+    nominal = factory()
+    plant, params = uncertainty.sample(nominal.split.known, rng)
+    scenario = factory(plant=plant)
+    row: dict[str, Any] = {"sample": k, **{f"{n}_{i}": float(x) for n, v in params.items() for i, x in enumerate(v)}}
+    try:
+        result = scenario.run(sample_period=sample_period)
+        row["diverged"] = False
+    except SimulationDiverged as exc:
+        result = exc.result
+        row["diverged"] = True
+    row.update(coverage(result))
+    row["rms_error"] = float(np.sqrt(np.mean(result.error_norm**2)))
+    row["final_error"] = float(result.error_norm[-1])
+    return row
+
+
+def check_coverage(
+    factory: Callable[..., Any],
+    uncertainty: UncertaintySet,
+    n: int,
+    seed: int = 0,
+    *,
+    sample_period: float = 0.01,
+    workers: int = 1,
+) -> list[dict[str, Any]]:
+    """Simulate ``n`` true plants drawn from ``uncertainty`` and report every bound violation.
+
+    Args:
+        factory: Builds the scenario: ``factory()`` nominal, ``factory(plant=p)``
+            with a sampled plant (e.g. ``partial(scenarios.paper_two_link, rho="derived")``).
+        uncertainty: The set the plants are drawn from (relative to the scenario's
+            known model).
+        n: Number of plants.
+        seed: Sample ``k`` uses ``np.random.default_rng([seed, k])``, whatever the
+            number of workers.
+        sample_period: Spacing of the checked samples in [s].
+        workers: Processes to use (1: in this process).
+
+    Returns:
+        One row per plant: its parameters, ``max_delta_A_over_rho``, the
+        numbers of ρ, eigenvalue and Lyapunov violations, RMS and final error.
+    """
+    job = partial(_one_sample, factory, uncertainty, seed, sample_period)
+    if workers <= 1:
+        return [job(k) for k in range(n)]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(job, range(n), chunksize=max(1, n // (4 * workers))))

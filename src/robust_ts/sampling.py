@@ -1,0 +1,141 @@
+r"""Running the robust law at a control period ``dt``: when it chatters, and what a floor on φ costs.
+
+Inside its boundary layer (``‖γ‖ ≪ εφ``) the robust term of Eq. 42 is a linear
+gain on the sliding variable,
+
+.. math::  u_r \approx \kappa\, r, \qquad \kappa = \frac{\bar A^2 \rho^2}{\underline A\, \varepsilon \varphi},
+
+and the closed loop ``ṙ ≈ −A⁻¹ κ r`` has rates up to ``λmax(A⁻¹) κ ≤ Ā κ``.
+Held over ``dt`` (zero-order hold), that direction's discrete pole is
+``1 − dt λ κ``: it leaves the unit circle once ``dt Ā κ > 2`` and the torque then
+flips between its extremes each sample (chattering). As ``φ(t) = e^{−0.2t}``
+decays, κ grows without bound, so every sampled implementation of the paper's
+settings chatters eventually; the *chattering index* ``dt Ā κ`` says when.
+
+A floor ``φ ≥ φ_min = dt Ā³ρ² / (c A̲ ε)`` keeps ``dt Ā κ ≤ c``; the
+controller applies it when built with ``control_period=dt``. The floor breaks
+integrability of φ (Eq. 32), so the Lemma then gives an ultimate bound instead
+of convergence: ``V̇ ≤ −2αV + εφ_min`` (since ``α(K‖e‖² + ‖r‖²) = 2αV``) gives
+``V(∞) ≤ εφ_min / (2α)`` and, with ``V ≥ ½K‖e‖²``,
+
+.. math::  \limsup_{t\to\infty} \|e\| \le \sqrt{\frac{\varepsilon\,\bar\varphi}{\alpha K}}
+
+where ``φ̄`` is the largest φ on the final part of the run.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from robust_ts._validate import positive
+from robust_ts.errors import InvalidArgument
+
+#: dt · Ā · κ above which the zero-order-held boundary layer is unstable.
+CHATTER_LIMIT = 2.0
+
+
+class ChatteringWarning(UserWarning):
+    """The robust term's gain is too high for the control period: the torque will chatter."""
+
+
+@dataclass(frozen=True)
+class ChatteringPrediction:
+    """When the robust term starts to chatter at a control period.
+
+    Attributes:
+        control_period: ``dt`` in [s].
+        times: Times examined in [s]. ``(N,)``
+        index: ``dt Ā κ(t)`` at those times. ``(N,)``
+        onset: First time the index exceeds :data:`CHATTER_LIMIT`, or ``None``.
+    """
+
+    control_period: float
+    times: np.ndarray
+    index: np.ndarray
+    onset: float | None
+
+    @property
+    def chatters(self) -> bool:
+        """Whether chattering is predicted within the examined times."""
+        return self.onset is not None
+
+
+def chattering_index(control_period: float, A_upper: float, gain: float) -> float:
+    """``dt · Ā · κ``: the boundary layer's worst discrete-time loop gain."""
+    return control_period * A_upper * gain
+
+
+def predict_chattering(
+    controller: object,
+    control_period: float,
+    q: npt.ArrayLike,
+    v: npt.ArrayLike,
+    duration: float,
+    n: int = 201,
+) -> ChatteringPrediction:
+    """Predict chattering of a robust controller run at ``control_period`` from a state.
+
+    Evaluates the controller's boundary-layer gain κ (its ``last.gain``) at
+    ``(q, v)`` for times in ``[0, duration]``: ρ, Ā and A̲ depend on the state,
+    φ on time, so this tells when, along a run near that state, ``dt Ā κ``
+    passes :data:`CHATTER_LIMIT`.
+    """
+    dt = positive(control_period, "control_period")
+    times = np.linspace(0.0, positive(duration, "duration"), n)
+    index = np.zeros(n)
+    for i, t in enumerate(times):
+        controller(float(t), q, v)  # type: ignore[operator]
+        last = getattr(controller, "last", None)
+        if last is None or not hasattr(last, "gain"):
+            raise InvalidArgument("predict_chattering needs a RobustTaskSpaceController (with .last.gain)")
+        index[i] = chattering_index(dt, last.A_upper, last.gain)
+    above = np.nonzero(index > CHATTER_LIMIT)[0]
+    return ChatteringPrediction(dt, times, index, float(times[above[0]]) if above.size else None)
+
+
+class ChatteringMonitor:
+    """Warns once per run when the sampled robust term passes the chattering limit."""
+
+    def __init__(self, control_period: float) -> None:
+        self.control_period = control_period
+        self.warned_at: float | None = None
+
+    def check(self, diagnostics: object) -> None:
+        gain = getattr(diagnostics, "gain", 0.0)
+        if self.warned_at is not None or not gain:
+            return
+        index = chattering_index(self.control_period, diagnostics.A_upper, gain)  # type: ignore[attr-defined]
+        if index > CHATTER_LIMIT:
+            self.warned_at = float(diagnostics.t)  # type: ignore[attr-defined]
+            warnings.warn(
+                f"robust term chatters from t = {self.warned_at:.3f} s: dt·Ā·κ = {index:.3g} > {CHATTER_LIMIT} "
+                f"at control period {self.control_period} s; build the controller with "
+                f"control_period={self.control_period} to floor φ, or raise ε",
+                ChatteringWarning,
+                stacklevel=4,
+            )
+
+
+def ultimate_error_bound(epsilon: float, phi_bar: float, alpha: float, K: float) -> float:
+    r"""``sqrt(ε φ̄ / (α K))``: the Lemma's bound on ‖e‖ once ``φ ≤ φ̄`` (module docstring)."""
+    return float(np.sqrt(epsilon * phi_bar / (alpha * K)))
+
+
+def predicted_ultimate_bound(controller: object, states: list[tuple[float, np.ndarray, np.ndarray]]) -> float:
+    """The Lemma's ultimate bound on ‖e‖ for a floored controller, from states it will visit.
+
+    Evaluates the controller (built with ``control_period``) at each
+    ``(t, q, v)`` — e.g. points on the reference path, where ``Z ≈ 0`` — takes
+    the largest effective ``φ`` (its floor) as ``φ̄`` and returns
+    :func:`ultimate_error_bound`.
+    """
+    phis = []
+    for t, q, v in states:
+        controller(t, q, v)  # type: ignore[operator]
+        phis.append(controller.last.phi)  # type: ignore[attr-defined]
+    c = controller
+    return ultimate_error_bound(c.epsilon, max(phis), c.alpha, c.K)  # type: ignore[attr-defined]

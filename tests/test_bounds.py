@@ -1,0 +1,142 @@
+"""Derived uncertainty bounds (paper Eq. 26–27), their coverage, and sampled-data tuning."""
+
+from __future__ import annotations
+
+import warnings
+from functools import partial
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import robust_ts as rts
+from robust_ts.bounds import DerivedRho
+from robust_ts.coverage import check_coverage
+from robust_ts.metrics import high_frequency_share, torque_total_variation
+from robust_ts.sampling import ChatteringWarning, predict_chattering, predicted_ultimate_bound
+
+
+@pytest.fixture(scope="module")
+def derived_paper():
+    return rts.scenarios.paper_two_link(rho="derived")
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_delta_A_is_within_derived_rho_for_any_plant_and_state(derived_paper, seed):
+    """At a random state, for a random plant of the set: ‖ΔA‖ (exact, Eq. 23) ≤ ρ."""
+    rng = np.random.default_rng(seed)
+    ctrl = derived_paper.controller
+    plant, _ = rts.scenarios.paper_uncertainty().sample(ctrl.model, rng)
+    q = derived_paper.q0 + rng.uniform(-0.3, 0.3, 2)
+    v = rng.uniform(-2.0, 2.0, 2)
+    t = float(rng.uniform(0, 10))
+    tau = ctrl(t, q, v)
+    d = ctrl.last
+    qdd = plant.acceleration(t, q, v, tau)
+    terms = plant.robot.terms(q, v)
+    ts = ctrl.task.state(terms, v, ctrl.reference(t))
+    dr = ctrl.alpha * ts.de + ts.drift - ts.J @ qdd
+    A = np.linalg.inv(ts.J @ np.linalg.solve(terms.M, ts.J.T))
+    delta_A = A @ (dr + ctrl.K * ts.e + ctrl.alpha * d.r) + d.u_r
+    assert np.linalg.norm(delta_A) <= d.rho
+
+
+def test_derived_rho_is_below_the_papers_along_the_paper_run(paper_run, derived_paper):
+    ctrl = derived_paper.controller
+    ratios = []
+    for k in range(0, len(paper_run), 50):
+        ctrl(float(paper_run.t[k]), paper_run.q[k], paper_run.v[k])
+        ratios.append(ctrl.last.rho / paper_run.rho[k])
+    assert max(ratios) < 1.0
+    # Every ξ is a real, positive contribution.
+    assert all(ctrl.rho.last[k] > 0 for k in ("inertia", "xi_c", "xi_g", "xi_f_t"))
+
+
+def test_derived_rho_needs_a_square_task(two_link):
+    rho = DerivedRho(two_link, rts.scenarios.paper_uncertainty())
+    ctrl = rts.RobustTaskSpaceController(two_link, rts.PositionTask("x"), lambda t: (np.zeros(1),) * 3, rho=rho)
+    with pytest.raises(rts.InvalidArgument, match="square"):
+        ctrl(0.0, np.array([0.9, -1.3]), np.zeros(2))
+    with pytest.raises(rts.InvalidArgument, match="needs the state"):
+        rho(np.zeros(2), 0.0)
+    with pytest.raises(rts.InvalidArgument, match="margin"):
+        DerivedRho(two_link, rts.scenarios.paper_uncertainty(), margin=0.5)
+
+
+@pytest.mark.slow
+def test_derived_bounds_cover_200_sampled_plants():
+    rows = check_coverage(
+        partial(rts.scenarios.paper_two_link, rho="derived"), rts.scenarios.paper_uncertainty(), 200, seed=7, workers=2
+    )
+    assert len(rows) == 200
+    assert sum(r["diverged"] for r in rows) == 0
+    assert sum(r["rho_violations"] for r in rows) == 0
+    assert sum(r["eigen_violations"] for r in rows) == 0
+    assert sum(r["lyapunov_violations"] for r in rows) == 0
+    worst = max(r["max_delta_A_over_rho"] for r in rows)
+    assert 0.2 < worst <= 1.0  # the bound is used, not vacuous
+    # The samples really differ.
+    assert np.std([r["mass_scale_0"] for r in rows]) > 0.2
+
+
+@pytest.fixture(scope="module")
+def paper_1khz():
+    sc = rts.scenarios.paper_two_link(control_period=1e-3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = sc.run()
+    return sc, res, [w for w in caught if issubclass(w.category, ChatteringWarning)]
+
+
+def test_paper_settings_at_1khz_are_predicted_to_chatter_and_do(paper_1khz, paper_run):
+    sc, res, warned = paper_1khz
+    prediction = predict_chattering(sc.controller, 1e-3, sc.q0, np.zeros(2), 10.0)
+    assert prediction.chatters and prediction.onset < 1.0
+    assert len(warned) == 1  # once, not per step
+    tv, tv_cont = torque_total_variation(res), torque_total_variation(paper_run)
+    assert tv > 1000 * tv_cont
+    assert high_frequency_share(res) > 0.9  # nearly all torque energy above 100 Hz
+    assert high_frequency_share(paper_run, t_from=0.1) < 0.01  # continuous time: none once started
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    sc = rts.scenarios.tuned_two_link()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ChatteringWarning)
+        res = sc.run()
+    return sc, res
+
+
+def test_tuned_1khz_tracks_under_1mm_after_1s(tuned):
+    _, res = tuned
+    assert res.error_norm[0] == pytest.approx(0.1, rel=1e-6)  # starts 10 cm off the path
+    assert np.max(res.error_norm[res.t >= 1.0]) < 1e-3
+    assert rts.lyapunov_violations(res) == 0
+    assert np.all(res.delta_A <= res.rho)
+
+
+def test_tuned_1khz_does_not_chatter(tuned, paper_1khz):
+    sc, res = tuned
+    _, paper_res, _ = paper_1khz
+    assert torque_total_variation(res) * 100 <= torque_total_variation(paper_res)
+    assert high_frequency_share(res, t_from=0.1) < 0.01
+    prediction = predict_chattering(sc.controller, 1e-3, sc.q0, np.zeros(2), 10.0)
+    assert not prediction.chatters and np.max(prediction.index) <= 1.0 + 1e-9
+
+
+def test_tuned_final_error_is_inside_the_predicted_ultimate_bound(tuned):
+    sc, res = tuned
+    robot, ref = sc.split.known, sc.controller.reference
+    states, q = [], sc.q0
+    for t in np.linspace(0, 2 * np.pi, 40):
+        x, dx, _ = ref(t)
+        q = robot.inverse_kinematics((x[0], 0, x[1]), q_seed=q, axes=(0, 2))
+        J = robot.terms(q, np.zeros(2)).J[[0, 2]]
+        states.append((float(t), q, np.linalg.solve(J, dx)))
+    bound = predicted_ultimate_bound(sc.controller, states)
+    final = np.max(res.error_norm[res.t >= res.t[-1] - 1.0])
+    assert final <= bound
+    assert bound < 0.1  # a meaningful bound: below the initial 10 cm error
