@@ -97,6 +97,9 @@ def test_damped_inverse_keeps_torque_finite_at_a_singular_pose(two_link):
     tau = ctrl(0.0, np.array([0.3, 0.0]), np.zeros(2))  # stretched: J has rank 1
     assert np.all(np.isfinite(tau))
     assert ctrl.last.sigma < 1e-6 and ctrl.last.damping == pytest.approx(2.5e-3, rel=1e-3)
+    robust = rts.scenarios.paper_two_link().controller  # with the paper's ρ and Eq. 42
+    tau = robust(0.0, np.array([0.3, 0.0]), np.zeros(2))
+    assert np.all(np.isfinite(tau)) and robust.last.A_lower > 0
     # Away from the singularity the law is undamped.
     ctrl(0.0, np.array([0.9, -1.3]), np.zeros(2))
     assert ctrl.last.damping == 0.0

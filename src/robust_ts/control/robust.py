@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -162,7 +163,9 @@ class RobustTaskSpaceController:
 
     with ``σ² = λmin/λmax`` of ``J M_k⁻¹ Jᵀ``: it keeps ``Λ_k`` bounded (so
     does the torque) where ``J`` loses rank, and is exactly the paper's law
-    elsewhere.
+    elsewhere. There the robust term's ``A̲`` uses the damped ``λmin + δ λmax``
+    too (``λmin → 0`` would make ``u_r`` unbounded); the paper's proof assumes a
+    full-rank J, so its eigenvalue bound is not claimed while ``damping > 0``.
     """
 
     def __init__(
@@ -273,7 +276,9 @@ class RobustTaskSpaceController:
         else:
             rho = float(self.rho(Z, t))
         phi = float(self.phi(t))
-        A_upper, A_lower = self.bounds(lam_min, lam_max)
+        # Near rank loss the damped λmin stands in for λmin (A̲ would be 0): torques stay
+        # bounded, but the eigenvalue bound of the proof is not claimed there (damping > 0).
+        A_upper, A_lower = self.bounds(lam_min + damping * lam_max, lam_max)
         gain = 0.0
         if self.robust and rho > 0.0:
             if self.control_period is not None:
@@ -307,6 +312,16 @@ class RobustTaskSpaceController:
             tau=tau,
         )
         return tau
+
+    def compiled(self) -> Any:
+        """The same law on the compiled hot path (:class:`~robust_ts.control.compiled.CompiledController`).
+
+        It returns the same τ to round-off (``tests/test_compiled.py``); the first
+        call compiles the kernel (cached on disk afterwards).
+        """
+        from robust_ts.control.compiled import CompiledController
+
+        return CompiledController(self)
 
     def __repr__(self) -> str:
         return (

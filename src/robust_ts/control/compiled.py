@@ -1,0 +1,390 @@
+r"""The robust law's per-step algebra as one compiled (numba) call.
+
+:class:`~robust_ts.control.robust.RobustTaskSpaceController` is the readable
+reference; this module is its hot path. After the single Pinocchio pass
+(``computeAllTerms`` + the frame's placement, Jacobian and classical
+acceleration), everything else — the Cholesky factorisation of ``M_k``,
+``Φ = J M_k⁻¹ Jᵀ`` and its eigen-decomposition, the damped ``Λ_k``, Eq. 18, the
+robust term Eq. 42 and the null-space projection — runs in :func:`robust_kernel`,
+compiled once by numba (cached on disk) and fed preallocated buffers, so a step
+makes no Python-level loop and almost no allocation. ``tests/test_compiled.py``
+checks that it returns the same τ as the reference to round-off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # numba is a dependency; keep import errors readable
+    from numba import njit
+except ImportError as exc:  # pragma: no cover
+    raise ImportError("robust_ts.control.compiled needs numba: pip install numba") from exc
+
+#: Layout of the parameter vector of the kernels.
+PARAMS = (
+    "K", "alpha", "epsilon", "phi", "c0", "c1", "c2", "lo", "hi", "known", "sigma0", "max_damping",
+    "control_period", "sampling_margin", "null", "fixed_upper", "fixed_lower", "kp", "kd",
+)  # fmt: skip
+
+#: Layout of the scalar diagnostics buffer written by :func:`robust_kernel`.
+DIAG_SCALARS = ("rho", "phi", "A_upper", "A_lower", "V", "gain", "sigma", "damping")
+
+
+@njit(cache=True)
+def _cholesky(M: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Lower-triangular ``L`` with ``L Lᵀ = M`` (plain loops: no LAPACK call overhead at n ≤ 10)."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        acc = M[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if acc <= 0.0:
+            raise ValueError("M is not positive definite")
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, n):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def _jacobi_eigh(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Eigenvalues (ascending) and eigenvectors of a small symmetric matrix, cyclic Jacobi."""
+    m = A.shape[0]
+    a = A.copy()
+    V = np.eye(m)
+    for _sweep in range(50):
+        off = 0.0
+        diag = 0.0
+        for i in range(m):
+            diag += a[i, i] * a[i, i]
+            for j in range(i + 1, m):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-30 * diag:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(m):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+                for k in range(m):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    lam = np.empty(m)
+    for i in range(m):
+        lam[i] = a[i, i]
+    order = np.argsort(lam)
+    return lam[order], V[:, order]
+
+
+@njit(cache=True, fastmath=False)
+def robust_kernel(
+    M: np.ndarray,
+    h: np.ndarray,
+    J: np.ndarray,
+    drift: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    tau0: np.ndarray,
+    params: np.ndarray,
+    tau: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """One step of Eq. 18 + 42 (+ null space) after the Pinocchio pass.
+
+    Args:
+        M, h: Known-model inertia and non-linear effects. ``(n, n)``, ``(n,)``
+        J, drift, e, de: Task Jacobian, ``ẍ_d − J̇q̇``, error and its derivative. ``(m, n)``, ``(m,)``
+        tau0: Null-space torque (zeros when unused). ``(n,)``
+        params: ``[K, α, ε, φ(t), c0, c1, c2, lo, hi, known, σ0, δmax, dt, c, null, upper, lower, ...]``
+            (``upper > 0`` selects fixed bounds ``(upper, lower)``; ``dt = 0``: no φ floor;
+            see :data:`PARAMS`).
+        tau: Output torque. ``(n,)``
+        vec: Output ``[r, u_r, f]``. ``(3m,)``
+        scal: Output scalars, :data:`DIAG_SCALARS`.
+    """
+    n = M.shape[0]
+    m = J.shape[0]
+    K, alpha, eps, phi = params[0], params[1], params[2], params[3]
+    c0, c1, c2, lo, hi = params[4], params[5], params[6], params[7], params[8]
+    known, sig0, dmax, dt, cmargin, use_null = params[9], params[10], params[11], params[12], params[13], params[14]
+    fixed_up, fixed_lo = params[15], params[16]
+
+    # Cholesky M = L Lᵀ, then S = M⁻¹ [Jᵀ | h | τ₀] by two triangular sweeps.
+    L = _cholesky(M)
+    S = np.empty((n, m + 2))
+    for i in range(n):
+        for j in range(m):
+            S[i, j] = J[j, i]
+        S[i, m] = h[i]
+        S[i, m + 1] = tau0[i]
+    for c in range(m + 2):
+        for i in range(n):
+            acc = S[i, c]
+            for k in range(i):
+                acc -= L[i, k] * S[k, c]
+            S[i, c] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):
+            acc = S[i, c]
+            for k in range(i + 1, n):
+                acc -= L[k, i] * S[k, c]
+            S[i, c] = acc / L[i, i]
+
+    # Φ = J M⁻¹ Jᵀ and its eigen-decomposition.
+    Phi = np.empty((m, m))
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += J[a, k] * S[k, b]
+            Phi[a, b] = acc
+    lam, U = _jacobi_eigh(Phi)
+    lam_min = max(lam[0], 0.0)
+    lam_max = lam[m - 1]
+    sigma = np.sqrt(lam_min / lam_max)
+    damping = 0.0
+    if sigma < sig0:
+        damping = dmax * (1.0 - (sigma / sig0) ** 2)
+
+    # w = drift + αė + Ke + αr (+ J M⁻¹ h), and the null-space part J M⁻¹ τ₀.
+    r = alpha * e + de
+    w = drift + alpha * de + K * e + alpha * r
+    wn = np.zeros(m)
+    for a in range(m):
+        acc_h = 0.0
+        acc_n = 0.0
+        for k in range(n):
+            acc_h += J[a, k] * S[k, m]
+            acc_n += J[a, k] * S[k, m + 1]
+        if known > 0.5:
+            w[a] += acc_h
+        wn[a] = acc_n
+    # Λ_k w through the eigenbasis, damped near rank loss; Λ_k J M⁻¹ τ₀ likewise.
+    inv_lam = 1.0 / (lam + damping * lam_max)
+    Lw = U @ ((U.T @ w) * inv_lam) if known > 0.5 else w
+    Ln = U @ ((U.T @ wn) * inv_lam) if use_null > 0.5 else np.zeros(m)
+
+    # Eq. 42.
+    z2 = 0.0
+    for a in range(m):
+        z2 += e[a] * e[a] + de[a] * de[a]
+    z = np.sqrt(z2)
+    rho = c0 + z * (c1 + c2 * z)
+    if fixed_up > 0.0:
+        A_up, A_lo = fixed_up, fixed_lo
+    else:
+        A_up, A_lo = lam_max / lo, (lam_min + damping * lam_max) / hi
+    u_r = np.zeros(m)
+    gain = 0.0
+    if rho > 0.0:
+        if dt > 0.0:
+            floor = dt * A_up**3 * rho**2 / (cmargin * A_lo * eps)
+            if floor > phi:
+                phi = floor
+        gnorm = A_up * rho * np.sqrt(r @ r)
+        scale = A_up * rho * rho * A_up / (A_lo * (gnorm + eps * phi))
+        u_r = scale * r
+        gain = (A_up * rho) ** 2 / (A_lo * eps * phi)
+    f = Lw + u_r
+    fn = f - Ln
+    for i in range(n):
+        acc = 0.0
+        for a in range(m):
+            acc += J[a, i] * fn[a]
+        tau[i] = acc + (tau0[i] if use_null > 0.5 else 0.0)
+    for a in range(m):
+        vec[a] = r[a]
+        vec[m + a] = u_r[a]
+        vec[2 * m + a] = f[a]
+    scal[0] = rho
+    scal[1] = phi
+    scal[2] = A_up
+    scal[3] = A_lo
+    scal[4] = 0.5 * K * (e @ e) + 0.5 * (r @ r)
+    scal[5] = gain
+    scal[6] = sigma
+    scal[7] = damping
+
+
+@njit(cache=True)
+def position_kernel(
+    M: np.ndarray,
+    h: np.ndarray,
+    J6: np.ndarray,
+    a6: np.ndarray,
+    p: np.ndarray,
+    rows: np.ndarray,
+    x_d: np.ndarray,
+    dx_d: np.ndarray,
+    ddx_d: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_rest: np.ndarray,
+    params: np.ndarray,
+    tau: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """A :class:`~robust_ts.tasks.PositionTask` step: the task rows, then :func:`robust_kernel`.
+
+    ``vec`` receives ``[e, ė, r, u_r, f]`` (5m); the posture torque
+    ``τ₀ = k_p (q_rest − q) − k_d q̇`` is formed here when ``null`` is set
+    (Euclidean configurations only).
+    """
+    m = rows.shape[0]
+    n = v.shape[0]
+    J = np.empty((m, n))
+    e = np.empty(m)
+    de = np.empty(m)
+    drift = np.empty(m)
+    for a in range(m):
+        row = rows[a]
+        acc = 0.0
+        for k in range(n):
+            J[a, k] = J6[row, k]
+            acc += J6[row, k] * v[k]
+        e[a] = x_d[a] - p[row]
+        de[a] = dx_d[a] - acc
+        drift[a] = ddx_d[a] - a6[row]
+    tau0 = np.zeros(n)
+    if params[14] > 0.5:
+        for k in range(n):
+            tau0[k] = params[17] * (q_rest[k] - q[k]) - params[18] * v[k]
+    out = np.empty(3 * m)
+    robust_kernel(M, h, J, drift, e, de, tau0, params, tau, out, scal)
+    vec[:m] = e
+    vec[m : 2 * m] = de
+    vec[2 * m :] = out
+
+
+class CompiledController:
+    """The hot path of a :class:`~robust_ts.control.robust.RobustTaskSpaceController`.
+
+    Same call ``ctrl(t, q, v) -> tau``, same ``.model``, ``.task``,
+    ``.reference``, gains and ``.last`` diagnostics; one Pinocchio pass and one
+    compiled call per step into preallocated buffers. Built by
+    :meth:`RobustTaskSpaceController.compiled`. Supports ρ given as a
+    :class:`~robust_ts.bounds.PolynomialBound` (or 0) and, for the posture
+    term, Euclidean configurations (nq = nv); anything else stays on the
+    reference path.
+
+    The returned ``tau`` is a buffer reused by the next call: copy it to keep it.
+    """
+
+    def __init__(self, reference_controller: object) -> None:
+        import pinocchio as pin
+
+        from robust_ts._validate import vector
+        from robust_ts.bounds import FixedBounds, PolynomialBound
+        from robust_ts.errors import InvalidArgument
+        from robust_ts.tasks import PositionTask
+
+        c = reference_controller
+        self._pin, self._vector = pin, vector
+        self.source = c
+        for name in ("model", "task", "reference", "frame", "K", "alpha", "epsilon", "phi", "rho", "bounds",
+                     "known_dynamics", "posture", "robust", "control_period", "sampling_margin"):  # fmt: skip
+            setattr(self, name, getattr(c, name))
+        if not isinstance(self.rho, PolynomialBound):
+            raise InvalidArgument(f"the compiled path needs rho as a PolynomialBound or a number, got {self.rho!r}")
+        robot = self.model
+        if c.posture is not None and robot.nq != robot.nv:
+            raise InvalidArgument("the compiled path's posture term needs nq == nv")
+        self._model, self._data = robot.model, robot.model.createData()
+        self._fid = c._fid
+        self._position = isinstance(self.task, PositionTask)
+        self._rows = np.asarray(self.task.rows, dtype=np.int64) if self._position else np.zeros(0, np.int64)
+        n, m = robot.nv, self.task.m
+        fixed = isinstance(self.bounds, FixedBounds)
+        params = dict.fromkeys(PARAMS, 0.0)
+        params.update(
+            K=c.K, alpha=c.alpha, epsilon=c.epsilon, c0=self.rho.c0, c1=self.rho.c1, c2=self.rho.c2,
+            lo=0.0 if fixed else self.bounds.lo, hi=0.0 if fixed else self.bounds.hi,
+            known=float(c.known_dynamics), sigma0=c.singular_threshold, max_damping=c.max_damping,
+            control_period=c.control_period or 0.0, sampling_margin=c.sampling_margin,
+            null=float(c.redundant and c.posture is not None),
+            fixed_upper=self.bounds.upper if fixed else 0.0, fixed_lower=self.bounds.lower if fixed else 0.0,
+            kp=c.posture.stiffness if c.posture is not None else 0.0,
+            kd=c.posture.damping if c.posture is not None else 0.0,
+        )  # fmt: skip
+        self._params = np.array([params[k] for k in PARAMS])
+        self._q_rest = np.asarray(c.posture.q_rest, float) if c.posture is not None else np.zeros(robot.nq)
+        self._tau = np.zeros(n)
+        self._vec = np.zeros(5 * m)
+        self._scal = np.zeros(len(DIAG_SCALARS))
+        self._tau0 = np.zeros(n)
+        self._t = 0.0
+        self._called = False
+
+    @property
+    def m(self) -> int:
+        """Task dimension."""
+        return int(self.task.m)
+
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        q = self._vector(q, self.model.nq, "q")
+        v = self._vector(v, self.model.nv, "v")
+        return self.compute(float(t), q, v)
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """One step, no input checks (hot path)."""
+        pin, model, data, fid = self._pin, self._model, self._data, self._fid
+        pin.computeAllTerms(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        a6 = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+        x_d, dx_d, ddx_d = self.reference(t)
+        self._params[3] = self.phi(t)
+        if self._position:
+            position_kernel(data.M, data.nle, J6, a6, data.oMf[fid].translation, self._rows, x_d, dx_d, ddx_d,
+                            q, v, self._q_rest, self._params, self._tau, self._vec, self._scal)  # fmt: skip
+        else:
+            from robust_ts.model import Terms
+
+            terms = Terms(M=data.M, h=data.nle, J=J6, dJv=a6, pose=data.oMf[fid])
+            ts = self.task.state(terms, v, (x_d, dx_d, ddx_d))
+            tau0 = self._tau0
+            if self._params[14] > 0.5:
+                tau0 = self.posture.torque(model, q, v)  # type: ignore[union-attr]
+            m = self.task.m
+            out = np.empty(3 * m)
+            robust_kernel(data.M, data.nle, ts.J, ts.drift, ts.e, ts.de, tau0, self._params, self._tau, out,
+                          self._scal)  # fmt: skip
+            self._vec[:m], self._vec[m : 2 * m], self._vec[2 * m :] = ts.e, ts.de, out
+        self._t, self._called = t, True
+        return self._tau
+
+    @property
+    def last(self) -> object:
+        """Diagnostics of the last call (a fresh :class:`ControllerDiagnostics`)."""
+        if not self._called:
+            return None
+        from robust_ts.control.robust import ControllerDiagnostics
+
+        m, vec, s = self.task.m, self._vec, self._scal
+        return ControllerDiagnostics(
+            t=self._t, e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
+            u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), rho=float(s[0]), phi=float(s[1]),
+            A_upper=float(s[2]), A_lower=float(s[3]), V=float(s[4]), gain=float(s[5]), sigma=float(s[6]),
+            damping=float(s[7]), tau=self._tau.copy(),
+        )  # fmt: skip
+
+    def __repr__(self) -> str:
+        return f"CompiledController({self.source!r})"
