@@ -52,3 +52,11 @@ def test_bad_reference_arguments():
         rts.MinimumJerk((0, 0), (1, 1), 0.0)
     with pytest.raises(rts.InvalidArgument, match="goal"):
         rts.MinimumJerk((0, 0), (1, 1, 1), 1.0)
+
+
+def test_circle_fill_matches_call():
+    ref = rts.Circle((0.4, 0.0, 0.5), 0.05, 2.0, u=(0, 1, 0), w=(0, 0, 1), phase=0.3)
+    out = np.zeros((3, 3))
+    for t in (0.0, 0.7, 3.1):
+        ref.fill(t, out)
+        np.testing.assert_allclose(out, np.array(ref(t)), rtol=1e-14, atol=1e-15)

@@ -148,6 +148,28 @@ def _is_robust(scenario: Any) -> bool:
     return bool(getattr(scenario.controller, "robust", False))
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Time the control step, plant step, tick and a 10 s run, as µs and as ratios to the floor."""
+    from robust_ts import bench
+
+    arms = tuple(args.arms.split(","))
+    print(f"robust-ts bench: median per call over {arms}; ratio to the same arm's floor, measured in this process")
+    rows = bench.report(arms, with_runs=not args.quick)
+    width = max(len(r["case"]) for r in rows)
+    current = None
+    for r in rows:
+        if r["arm"] != current:
+            current = r["arm"]
+            print(f"\n{current}")
+        if r["case"].startswith("10 s run"):
+            print(f"  {r['case'].ljust(width)}  {r['us'] / 1e6:9.3f} s   {r['ratio']:7.1f}x real time")
+        else:
+            print(f"  {r['case'].ljust(width)}  {r['us']:9.2f} us  {r['ratio']:7.2f}x floor")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robust-ts", description="Robust task-space tracking control on Pinocchio.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -158,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tuned", action="store_true",
                    help="1 kHz tuned scenario (derived rho, boundary-layer floor) vs the paper's settings")  # fmt: skip
     p.set_defaults(func=cmd_paper)
+    b = sub.add_parser("bench", help="time the control loop against the Pinocchio floor")
+    b.add_argument("--arms", default="two_link,ur5,panda", help="comma-separated arms (default: two_link,ur5,panda)")
+    b.add_argument("--quick", action="store_true", help="skip the 10 s runs")
+    b.add_argument("--json", default=None, metavar="FILE", help="also write the rows as JSON")
+    b.set_defaults(func=cmd_bench)
     return parser
 
 

@@ -30,6 +30,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
+from robust_ts._kernels import axpy, rk4_combine
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.result import Result
@@ -228,6 +229,84 @@ def _store_continuous(compute, controller, config, nv, Q, V, TAU, diags, diverge
         diags.append(_record(controller))
 
 
+class SampledLoop:
+    """The sampled-data closed loop, one control period at a time.
+
+    ``tick()`` computes τ at the current state, holds it, and integrates the
+    plant over one control period with ``n_sub`` RK4 substeps. Buffers are
+    preallocated and the stage arithmetic is compiled, so a tick costs one
+    controller call and four ``aba`` calls per substep.
+
+    Args:
+        plant: The true robot.
+        controller: ``controller(t, q, v) -> tau`` (its ``compute`` is used if present).
+        q0, v0: Initial state.
+        control_period: ``dt`` in [s].
+        n_sub: RK4 substeps per control period.
+    """
+
+    def __init__(self, plant: Plant, controller: Controller, q0: np.ndarray, v0: np.ndarray,
+                 control_period: float, n_sub: int = 1) -> None:  # fmt: skip
+        self.plant = plant
+        self.compute = getattr(controller, "compute", None) or controller
+        model = plant.robot.model
+        self._model = model
+        self.euclidean = plant.nq == plant.nv
+        self.q0 = np.array(q0, dtype=float)
+        self.n_sub = int(n_sub)
+        self.h = control_period / self.n_sub
+        self.dt = control_period
+        nv = plant.nv
+        self.t = 0.0
+        self.delta = np.zeros(nv)  # q = q0 ⊕ δ
+        self.v = np.array(v0, dtype=float)
+        self.tau = np.zeros(nv)
+        self._q = np.zeros(plant.nq)  # buffer of q = q₀ + δ (Euclidean case)
+        self._d = [np.zeros(nv) for _ in range(3)]
+        self._w = [np.zeros(nv) for _ in range(3)]
+
+    @property
+    def q(self) -> np.ndarray:
+        """The configuration ``q₀ ⊕ δ``."""
+        return self.config(self.delta)
+
+    def config(self, delta: np.ndarray) -> np.ndarray:
+        if self.euclidean:
+            return np.add(self.q0, delta, out=self._q)
+        return pin.integrate(self._model, self.q0, delta)
+
+    def control(self) -> np.ndarray:
+        """τ at the current state, held until the next call."""
+        self.tau[:] = self.compute(self.t, self.q, self.v)
+        return self.tau
+
+    def plant_step(self) -> None:
+        """One RK4 substep of ``(δ̇, v̇) = (v, q̈)`` with τ held."""
+        h, t, tau, acc = self.h, self.t, self.tau, self.plant.acceleration
+        delta, v = self.delta, self.v
+        d2, d3, d4 = self._d
+        v2, v3, v4 = self._w
+        a1 = acc(t, self.config(delta), v, tau)
+        axpy(delta, 0.5 * h, v, d2)
+        axpy(v, 0.5 * h, a1, v2)
+        a2 = acc(t + 0.5 * h, self.config(d2), v2, tau)
+        axpy(delta, 0.5 * h, v2, d3)
+        axpy(v, 0.5 * h, a2, v3)
+        a3 = acc(t + 0.5 * h, self.config(d3), v3, tau)
+        axpy(delta, h, v3, d4)
+        axpy(v, h, a3, v4)
+        a4 = acc(t + h, self.config(d4), v4, tau)
+        rk4_combine(delta, v, v2, v3, v4, h, delta)
+        rk4_combine(v, a1, a2, a3, a4, h, v)
+        self.t = t + h
+
+    def tick(self) -> None:
+        """One control period: a controller call, then ``n_sub`` plant substeps."""
+        self.control()
+        for _ in range(self.n_sub):
+            self.plant_step()
+
+
 def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_period, substep,
                  Q, V, TAU, diags, diverged) -> int:  # fmt: skip
     h = min(dt, sample_period, substep)
@@ -239,39 +318,26 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
             f"(substep {h}); e.g. make one a multiple of the other"
         )
     per_control, per_sample = int(round(per_control)), int(round(per_sample))
-    acc = plant.acceleration
+    loop = SampledLoop(plant, controller, config(np.zeros(nv)), v0, dt, per_control)
     monitor = ChatteringMonitor(dt)
-    delta = np.zeros(nv)
-    v = v0.copy()
     n_steps = (len(t_grid) - 1) * per_sample
-    tau = np.zeros(nv)
     diag = None
     k = 0
     for step in range(n_steps + 1):
-        t = step * h
-        q = config(delta)
-        if step % per_control == 0:
+        if step % per_control == 0 or step % per_sample == 0:
+            q, v = loop.q.copy(), loop.v.copy()
             if diverged(q, v):
-                raise _Diverged(f"state is NaN or |v| too large at t = {t:.4f} s", k)
-            tau = compute(t, q, v)
-            diag = _record(controller)
-            monitor.check(diag)
-        if step % per_sample == 0:
-            if diverged(q, v):
-                raise _Diverged(f"state is NaN or |v| too large at t = {t:.4f} s", k)
-            Q[k], V[k], TAU[k] = q, v, tau
-            diags.append(diag)
-            k += 1
+                raise _Diverged(f"state is NaN or |v| too large at t = {loop.t:.4f} s", k)
+            if step % per_control == 0:
+                loop.t = step * h  # no drift of the clock over long runs
+                loop.control()
+                diag = _record(controller)
+                monitor.check(diag)
+            if step % per_sample == 0:
+                Q[k], V[k], TAU[k] = q, v, loop.tau
+                diags.append(diag)
+                k += 1
         if step == n_steps:
             break
-        # RK4 on (δ, v) with τ held.
-        a1 = acc(t, q, v, tau)
-        d2, v2 = delta + 0.5 * h * v, v + 0.5 * h * a1
-        a2 = acc(t + 0.5 * h, config(d2), v2, tau)
-        d3, v3 = delta + 0.5 * h * v2, v + 0.5 * h * a2
-        a3 = acc(t + 0.5 * h, config(d3), v3, tau)
-        d4, v4 = delta + h * v3, v + h * a3
-        a4 = acc(t + h, config(d4), v4, tau)
-        delta = delta + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        loop.plant_step()
     return k

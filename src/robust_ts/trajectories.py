@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument
@@ -71,8 +72,25 @@ class Circle:
         ddx = -(self.omega**2) * radial
         return x, dx, ddx
 
+    def fill(self, t: float, out: np.ndarray) -> None:
+        """Write ``[x_d; ẋ_d; ẍ_d]`` into ``out`` (3, m) with no allocation (hot path)."""
+        _circle_fill(float(t), self.center, self.u, self.w, self.radius, self.omega, self.phase, out)
+
     def __repr__(self) -> str:
         return f"Circle(center={self.center.tolist()}, radius={self.radius}, omega={self.omega})"
+
+
+@njit(cache=True)
+def _circle_fill(
+    t: float, c: np.ndarray, u: np.ndarray, w: np.ndarray, radius: float, omega: float, phase: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    th = omega * t + phase
+    cs, sn = np.cos(th), np.sin(th)
+    for i in range(c.shape[0]):
+        radial = radius * (cs * u[i] + sn * w[i])
+        out[0, i] = c[i] + radial
+        out[1, i] = radius * omega * (-sn * u[i] + cs * w[i])
+        out[2, i] = -(omega**2) * radial
 
 
 def minimum_jerk(s: float) -> tuple[float, float, float]:

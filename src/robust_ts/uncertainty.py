@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from robust_ts._kernels import friction_input
 from robust_ts._validate import per_joint, positive, vector
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel
@@ -176,6 +177,7 @@ class Plant:
         self._viscous = np.zeros(nv) if friction is None else per_joint(friction.viscous, nv, "viscous")
         self._coulomb = np.zeros(nv) if friction is None else per_joint(friction.coulomb, nv, "coulomb")
         self._width = 1.0 if friction is None else friction.width
+        self._net = np.zeros(nv)  # buffer of the net joint torque
 
     @property
     def nq(self) -> int:
@@ -202,7 +204,9 @@ class Plant:
     def acceleration(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``q̈`` of the plant under torque ``tau`` (no input checks: hot path)."""
         rob = self.robot
-        return pin.aba(rob.model, rob.data, q, v, tau - self.external_torque(t, v))
+        td = self._disturbance_const if self._disturbance_fn is None else self.disturbance(t)
+        net = friction_input(tau, v, self._viscous, self._coulomb, self._width, td, self._net)
+        return pin.aba(rob.model, rob.data, q, v, net)
 
     def __repr__(self) -> str:
         disturbance = self._disturbance_fn or self._disturbance_const

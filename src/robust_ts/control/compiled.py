@@ -231,9 +231,7 @@ def position_kernel(
     a6: np.ndarray,
     p: np.ndarray,
     rows: np.ndarray,
-    x_d: np.ndarray,
-    dx_d: np.ndarray,
-    ddx_d: np.ndarray,
+    ref: np.ndarray,
     q: np.ndarray,
     v: np.ndarray,
     q_rest: np.ndarray,
@@ -244,7 +242,7 @@ def position_kernel(
 ) -> None:  # pragma: no cover - compiled
     """A :class:`~robust_ts.tasks.PositionTask` step: the task rows, then :func:`robust_kernel`.
 
-    ``vec`` receives ``[e, ė, r, u_r, f]`` (5m); the posture torque
+    ``ref`` holds ``[x_d; ẋ_d; ẍ_d]`` (3, m); ``vec`` receives ``[e, ė, r, u_r, f]`` (5m); the posture torque
     ``τ₀ = k_p (q_rest − q) − k_d q̇`` is formed here when ``null`` is set
     (Euclidean configurations only).
     """
@@ -260,9 +258,9 @@ def position_kernel(
         for k in range(n):
             J[a, k] = J6[row, k]
             acc += J6[row, k] * v[k]
-        e[a] = x_d[a] - p[row]
-        de[a] = dx_d[a] - acc
-        drift[a] = ddx_d[a] - a6[row]
+        e[a] = ref[0, a] - p[row]
+        de[a] = ref[1, a] - acc
+        drift[a] = ref[2, a] - a6[row]
     tau0 = np.zeros(n)
     if params[14] > 0.5:
         for k in range(n):
@@ -330,6 +328,8 @@ class CompiledController:
         self._vec = np.zeros(5 * m)
         self._scal = np.zeros(len(DIAG_SCALARS))
         self._tau0 = np.zeros(n)
+        self._ref = np.zeros((3, m))
+        self._fill = getattr(self.reference, "fill", None)
         self._t = 0.0
         self._called = False
 
@@ -350,12 +350,17 @@ class CompiledController:
         pin.updateFramePlacement(model, data, fid)
         J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
         a6 = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
-        x_d, dx_d, ddx_d = self.reference(t)
         self._params[3] = self.phi(t)
         if self._position:
-            position_kernel(data.M, data.nle, J6, a6, data.oMf[fid].translation, self._rows, x_d, dx_d, ddx_d,
+            ref = self._ref
+            if self._fill is not None:
+                self._fill(t, ref)
+            else:
+                ref[0], ref[1], ref[2] = self.reference(t)
+            position_kernel(data.M, data.nle, J6, a6, data.oMf[fid].translation, self._rows, ref,
                             q, v, self._q_rest, self._params, self._tau, self._vec, self._scal)  # fmt: skip
         else:
+            x_d, dx_d, ddx_d = self.reference(t)
             from robust_ts.model import Terms
 
             terms = Terms(M=data.M, h=data.nle, J=J6, dJv=a6, pose=data.oMf[fid])

@@ -1,0 +1,154 @@
+"""Timing cases shared by ``benchmarks/`` (pytest-benchmark) and ``robust-ts bench``.
+
+Every case is measured against *the floor*: the minimal Pinocchio calls a
+task-space step needs (``computeAllTerms``, the frame placement, Jacobian and
+classical acceleration), timed in the same process, so that ratios survive a
+noisy, shared machine.
+"""
+
+from __future__ import annotations
+
+import statistics
+import timeit
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from robust_ts.bounds import MassIntervalBounds, PolynomialBound
+from robust_ts.control.robust import Posture, RobustTaskSpaceController
+from robust_ts.model import RobotModel
+from robust_ts.simulate import SampledLoop, simulate
+from robust_ts.tasks import PositionTask
+from robust_ts.trajectories import Circle
+from robust_ts.uncertainty import Friction, Plant
+
+
+@dataclass
+class Arm:
+    """An arm set up for timing: model, a state, a controller and a plant."""
+
+    name: str
+    robot: RobotModel
+    q: np.ndarray
+    v: np.ndarray
+    controller: RobustTaskSpaceController
+    plant: Plant
+
+
+def make_arm(name: str) -> Arm:
+    """The two-link (paper settings), UR5 or Panda with a robust controller on a small circle."""
+    from robust_ts import scenarios
+
+    if name == "two_link":
+        sc = scenarios.paper_two_link()
+        return Arm(name, sc.controller.model, sc.q0.copy(), np.array([0.1, -0.2]), sc.controller, sc.plant)
+    robot = RobotModel.from_example_robot_data(name)
+    q = _home(name, robot)
+    task = _task_for(robot)
+    p0 = robot.frame_pose(q).translation
+    ref = Circle(p0, 0.05, 1.0, u=(0.0, 1.0, 0.0), w=(0.0, 0.0, 1.0))
+    ref_task = _reference_for(task, ref, robot, q)
+    ctrl = RobustTaskSpaceController(
+        robot, task, ref_task, K=100.0, alpha=20.0, epsilon=1.0, rho=PolynomialBound(20.0, 5.0, 5.0),
+        bounds=MassIntervalBounds(0.8, 1.2), posture=Posture(q) if task.m < robot.nv else None,
+        control_period=1e-3,
+    )  # fmt: skip
+    v = np.random.default_rng(0).normal(0.0, 0.1, robot.nv)
+    plant = Plant(robot.copy(), Friction(viscous=0.5, coulomb=0.2), disturbance=0.5)
+    return Arm(name, robot, q, v, ctrl, plant)
+
+
+def _home(name: str, robot: RobotModel) -> np.ndarray:
+    q = robot.neutral
+    if name.startswith("panda"):
+        q[3], q[5] = -1.5, 1.5
+    elif name.startswith("ur"):
+        q[:6] = [0.0, -1.2, 1.5, -1.9, -1.57, 0.0]
+    return q
+
+
+def _task_for(robot: RobotModel) -> Any:
+    """The 6-D pose task where available (PoseTask), else 3-D position."""
+    import robust_ts.tasks as tasks
+
+    if hasattr(tasks, "PoseTask") and robot.nv >= 6:
+        return tasks.PoseTask()
+    return PositionTask("xyz")
+
+
+def _reference_for(task: Any, circle: Circle, robot: RobotModel, q: np.ndarray) -> Callable[[float], tuple]:
+    if isinstance(task, PositionTask):
+        return circle
+    import robust_ts.trajectories as traj
+
+    return traj.pose_circle(robot.frame_pose(q), radius=0.05, omega=1.0)  # type: ignore[attr-defined]
+
+
+def floor_call(arm: Arm) -> Callable[[], Any]:
+    """The floor: the Pinocchio calls of one task-space step, nothing else."""
+    robot, q, v = arm.robot, arm.q, arm.v
+    model, data, fid = robot.model, robot.model.createData(), robot.ee_frame_id
+    frame = pin.LOCAL_WORLD_ALIGNED
+
+    def floor() -> Any:
+        pin.computeAllTerms(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        pin.getFrameJacobian(model, data, fid, frame)
+        return pin.getFrameClassicalAcceleration(model, data, fid, frame)
+
+    return floor
+
+
+def cases(arm: Arm) -> dict[str, Callable[[], Any]]:
+    """Callables to time for one arm: floor, steps (compiled and reference, ρ and ρ = 0), tick, RK4 step."""
+    q, v = arm.q, arm.v
+    ctrl = arm.controller
+    fast = ctrl.compiled()
+    rho0 = RobustTaskSpaceController(ctrl.model, ctrl.task, ctrl.reference, K=ctrl.K, alpha=ctrl.alpha, rho=0.0,
+                                     posture=ctrl.posture).compiled()  # fmt: skip
+    fast(0.3, q, v), rho0(0.3, q, v)  # compile before timing
+    loop = SampledLoop(arm.plant, fast, q, v, control_period=1e-3)
+    loop.control()
+    return {
+        "floor": floor_call(arm),
+        "robust step": lambda: fast.compute(0.3, q, v),
+        "robust step, rho = 0": lambda: rho0.compute(0.3, q, v),
+        "robust step, reference path": lambda: ctrl.compute(0.3, q, v),
+        "plant RK4 step (1 ms)": loop.plant_step,
+        "1 kHz tick (control + RK4)": loop.tick,
+    }
+
+
+def run_10s(arm: Arm) -> float:
+    """Wall time of a 10 s sampled-data run at 1 kHz (compiled controller, no analysis)."""
+    import time
+
+    fast = arm.controller.compiled()
+    fast(0.0, arm.q, arm.v)
+    start = time.perf_counter()
+    simulate(arm.plant, fast, arm.q, np.zeros(arm.robot.nv), 10.0, control_period=1e-3, analyse=False)
+    return time.perf_counter() - start
+
+
+def median_time(fn: Callable[[], Any], number: int = 200, repeat: int = 15) -> float:
+    """Median over ``repeat`` runs of the per-call time of ``fn`` in [µs]."""
+    return statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def report(arms: tuple[str, ...] = ("two_link", "ur5", "panda"), *, with_runs: bool = True) -> list[dict[str, Any]]:
+    """Measure every case of every arm; returns rows of name, µs and ratio to the same arm's floor."""
+    rows = []
+    for name in arms:
+        arm = make_arm(name)
+        timed = {case: median_time(fn) for case, fn in cases(arm).items()}
+        floor = timed["floor"]
+        for case, us in timed.items():
+            rows.append({"arm": name, "case": case, "us": us, "ratio": us / floor})
+        if with_runs:
+            wall = run_10s(arm)
+            rows.append({"arm": name, "case": "10 s run at 1 kHz [x real time]", "us": wall * 1e6,
+                         "ratio": 10.0 / wall})  # fmt: skip
+    return rows
