@@ -39,3 +39,15 @@ def friction_input(
     for i in range(v.shape[0]):
         out[i] = tau[i] - (viscous[i] * v[i] + coulomb[i] * np.tanh(v[i] / width) + td[i])
     return out
+
+
+@njit(cache=True)
+def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pragma: no cover
+    """True if ``q`` or ``v`` holds NaN/inf or ``|v_i| ≥ max_velocity``."""
+    for i in range(q.shape[0]):
+        if not np.isfinite(q[i]):
+            return True
+    for i in range(v.shape[0]):
+        if not np.isfinite(v[i]) or abs(v[i]) >= max_velocity:
+            return True
+    return False

@@ -88,13 +88,21 @@ def _reference_for(task: Any, circle: Circle, robot: RobotModel, q: np.ndarray) 
 
 
 def floor_call(arm: Arm) -> Callable[[], Any]:
-    """The floor: the Pinocchio calls of one task-space step, nothing else."""
+    """The floor: the Pinocchio calls a task-space step needs, called from Python, nothing else.
+
+    ``crba + nonLinearEffects + forwardKinematics(q, v) + updateFramePlacement +
+    getFrameJacobian + getFrameClassicalAcceleration``, the reference sequence
+    of the benchmark issue (its classical acceleration would need the
+    zero-acceleration kinematics to be exact; for timing it is the same work).
+    """
     robot, q, v = arm.robot, arm.q, arm.v
     model, data, fid = robot.model, robot.model.createData(), robot.ee_frame_id
     frame = pin.LOCAL_WORLD_ALIGNED
 
     def floor() -> Any:
-        pin.computeAllTerms(model, data, q, v)
+        pin.crba(model, data, q)
+        pin.nonLinearEffects(model, data, q, v)
+        pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)
         pin.getFrameJacobian(model, data, fid, frame)
         return pin.getFrameClassicalAcceleration(model, data, fid, frame)
@@ -112,13 +120,23 @@ def cases(arm: Arm) -> dict[str, Callable[[], Any]]:
     fast(0.3, q, v), rho0(0.3, q, v)  # compile before timing
     loop = SampledLoop(arm.plant, fast, q, v, control_period=1e-3)
     loop.control()
+    x0, v0 = loop.delta.copy(), loop.v.copy()
+
+    def plant_step() -> None:
+        loop.delta[:], loop.v[:], loop.t = x0, v0, 0.0
+        loop.plant_step()
+
+    def tick() -> None:  # from the same state every time (the reset costs < 0.5 µs)
+        loop.delta[:], loop.v[:], loop.t = x0, v0, 0.0
+        loop.tick()
+
     return {
         "floor": floor_call(arm),
         "robust step": lambda: fast.compute(0.3, q, v),
         "robust step, rho = 0": lambda: rho0.compute(0.3, q, v),
         "robust step, reference path": lambda: ctrl.compute(0.3, q, v),
-        "plant RK4 step (1 ms)": loop.plant_step,
-        "1 kHz tick (control + RK4)": loop.tick,
+        "plant RK4 step (1 ms)": plant_step,
+        "1 kHz tick (control + RK4)": tick,
     }
 
 

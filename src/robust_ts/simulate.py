@@ -30,7 +30,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from robust_ts._kernels import axpy, rk4_combine
+from robust_ts._kernels import axpy, bad_state, rk4_combine
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.result import Result
@@ -106,7 +106,7 @@ def simulate(
     k_done = 0
 
     def diverged(q: np.ndarray, v: np.ndarray) -> bool:
-        return not (np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.max(np.abs(v)) < max_velocity)
+        return bool(bad_state(q, v, max_velocity))
 
     try:
         if control_period is None:
@@ -258,22 +258,21 @@ class SampledLoop:
         self.dt = control_period
         nv = plant.nv
         self.t = 0.0
-        self.delta = np.zeros(nv)  # q = q0 ⊕ δ
+        # Position state: q itself when nq = nv (q̇ = v exactly), else δ with q = q₀ ⊕ δ.
+        self.delta = self.q0.copy() if self.euclidean else np.zeros(nv)
         self.v = np.array(v0, dtype=float)
         self.tau = np.zeros(nv)
-        self._q = np.zeros(plant.nq)  # buffer of q = q₀ + δ (Euclidean case)
         self._d = [np.zeros(nv) for _ in range(3)]
         self._w = [np.zeros(nv) for _ in range(3)]
 
     @property
     def q(self) -> np.ndarray:
-        """The configuration ``q₀ ⊕ δ``."""
+        """The configuration ``q₀ ⊕ δ`` (a view of the state when nq = nv: copy to keep it)."""
         return self.config(self.delta)
 
     def config(self, delta: np.ndarray) -> np.ndarray:
-        if self.euclidean:
-            return np.add(self.q0, delta, out=self._q)
-        return pin.integrate(self._model, self.q0, delta)
+        """Configuration of a position state (identity when nq = nv)."""
+        return delta if self.euclidean else pin.integrate(self._model, self.q0, delta)
 
     def control(self) -> np.ndarray:
         """τ at the current state, held until the next call."""
@@ -308,7 +307,7 @@ class SampledLoop:
 
 
 def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_period, substep,
-                 Q, V, TAU, diags, diverged) -> int:  # fmt: skip
+                 Q, V, TAU, diags, diverged, record=True) -> int:  # fmt: skip
     h = min(dt, sample_period, substep)
     per_control = dt / h
     per_sample = sample_period / h
@@ -325,14 +324,15 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
     k = 0
     for step in range(n_steps + 1):
         if step % per_control == 0 or step % per_sample == 0:
-            q, v = loop.q.copy(), loop.v.copy()
+            q, v = loop.q, loop.v
             if diverged(q, v):
                 raise _Diverged(f"state is NaN or |v| too large at t = {loop.t:.4f} s", k)
             if step % per_control == 0:
                 loop.t = step * h  # no drift of the clock over long runs
                 loop.control()
-                diag = _record(controller)
-                monitor.check(diag)
+                if record:
+                    diag = _record(controller)
+                    monitor.check(diag)
             if step % per_sample == 0:
                 Q[k], V[k], TAU[k] = q, v, loop.tau
                 diags.append(diag)

@@ -93,6 +93,33 @@ def _jacobi_eigh(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no 
     return lam[order], V[:, order]
 
 
+@njit(cache=True)
+def _eig_apply(U: np.ndarray, inv_lam: np.ndarray, w: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """``U diag(inv_lam) Uᵀ w`` with plain loops (no BLAS call for tiny sizes)."""
+    m = w.shape[0]
+    c = np.empty(m)
+    for j in range(m):
+        acc = 0.0
+        for i in range(m):
+            acc += U[i, j] * w[i]
+        c[j] = acc * inv_lam[j]
+    out = np.zeros(m)
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += U[i, j] * c[j]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def _dot(a: np.ndarray, b: np.ndarray) -> float:  # pragma: no cover
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
 @njit(cache=True, fastmath=False)
 def robust_kernel(
     M: np.ndarray,
@@ -178,8 +205,8 @@ def robust_kernel(
         wn[a] = acc_n
     # Λ_k w through the eigenbasis, damped near rank loss; Λ_k J M⁻¹ τ₀ likewise.
     inv_lam = 1.0 / (lam + damping * lam_max)
-    Lw = U @ ((U.T @ w) * inv_lam) if known > 0.5 else w
-    Ln = U @ ((U.T @ wn) * inv_lam) if use_null > 0.5 else np.zeros(m)
+    Lw = _eig_apply(U, inv_lam, w) if known > 0.5 else w
+    Ln = _eig_apply(U, inv_lam, wn) if use_null > 0.5 else np.zeros(m)
 
     # Eq. 42.
     z2 = 0.0
@@ -198,7 +225,7 @@ def robust_kernel(
             floor = dt * A_up**3 * rho**2 / (cmargin * A_lo * eps)
             if floor > phi:
                 phi = floor
-        gnorm = A_up * rho * np.sqrt(r @ r)
+        gnorm = A_up * rho * np.sqrt(_dot(r, r))
         scale = A_up * rho * rho * A_up / (A_lo * (gnorm + eps * phi))
         u_r = scale * r
         gain = (A_up * rho) ** 2 / (A_lo * eps * phi)
@@ -217,7 +244,7 @@ def robust_kernel(
     scal[1] = phi
     scal[2] = A_up
     scal[3] = A_lo
-    scal[4] = 0.5 * K * (e @ e) + 0.5 * (r @ r)
+    scal[4] = 0.5 * K * _dot(e, e) + 0.5 * _dot(r, r)
     scal[5] = gain
     scal[6] = sigma
     scal[7] = damping
@@ -329,6 +356,10 @@ class CompiledController:
         self._scal = np.zeros(len(DIAG_SCALARS))
         self._tau0 = np.zeros(n)
         self._ref = np.zeros((3, m))
+        self._zero = np.zeros(n)
+        self._world, self._lwa = pin.Convention.WORLD, pin.LOCAL_WORLD_ALIGNED
+        # Views into Data that Pinocchio updates in place.
+        self._M, self._h, self._p = self._data.M, self._data.nle, self._data.oMf[self._fid].translation
         self._fill = getattr(self.reference, "fill", None)
         self._t = 0.0
         self._called = False
@@ -345,35 +376,40 @@ class CompiledController:
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """One step, no input checks (hot path)."""
+        if not (q.flags.c_contiguous and v.flags.c_contiguous):  # e.g. a column of an ODE solution
+            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
         pin, model, data, fid = self._pin, self._model, self._data, self._fid
-        pin.computeAllTerms(model, data, q, v)
+        # One pass: kinematics with q̈ = 0 (placements, velocities, bias accelerations),
+        # CRBA (M and the world joint Jacobians), RNEA at q̈ = 0 (h).
+        pin.forwardKinematics(model, data, q, v, self._zero)
+        pin.crba(model, data, q, self._world)
+        pin.nonLinearEffects(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)
-        J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        a6 = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
-        self._params[3] = self.phi(t)
+        J6 = pin.getFrameJacobian(model, data, fid, self._lwa)
+        a6 = pin.getFrameClassicalAcceleration(model, data, fid, self._lwa).vector
+        params = self._params
+        params[3] = self.phi(t)
+        self._t, self._called = t, True
         if self._position:
             ref = self._ref
             if self._fill is not None:
                 self._fill(t, ref)
             else:
                 ref[0], ref[1], ref[2] = self.reference(t)
-            position_kernel(data.M, data.nle, J6, a6, data.oMf[fid].translation, self._rows, ref,
-                            q, v, self._q_rest, self._params, self._tau, self._vec, self._scal)  # fmt: skip
-        else:
-            x_d, dx_d, ddx_d = self.reference(t)
-            from robust_ts.model import Terms
+            position_kernel(self._M, self._h, J6, a6, self._p, self._rows, ref, q, v, self._q_rest, params,
+                            self._tau, self._vec, self._scal)  # fmt: skip
+            return self._tau
+        from robust_ts.model import Terms
 
-            terms = Terms(M=data.M, h=data.nle, J=J6, dJv=a6, pose=data.oMf[fid])
-            ts = self.task.state(terms, v, (x_d, dx_d, ddx_d))
-            tau0 = self._tau0
-            if self._params[14] > 0.5:
-                tau0 = self.posture.torque(model, q, v)  # type: ignore[union-attr]
-            m = self.task.m
-            out = np.empty(3 * m)
-            robust_kernel(data.M, data.nle, ts.J, ts.drift, ts.e, ts.de, tau0, self._params, self._tau, out,
-                          self._scal)  # fmt: skip
-            self._vec[:m], self._vec[m : 2 * m], self._vec[2 * m :] = ts.e, ts.de, out
-        self._t, self._called = t, True
+        terms = Terms(M=self._M, h=self._h, J=J6, dJv=a6, pose=data.oMf[fid])
+        ts = self.task.state(terms, v, self.reference(t))
+        tau0 = self._tau0
+        if params[14] > 0.5:
+            tau0 = self.posture.torque(model, q, v)  # type: ignore[union-attr]
+        m = self.task.m
+        out = np.empty(3 * m)
+        robust_kernel(self._M, self._h, ts.J, ts.drift, ts.e, ts.de, tau0, params, self._tau, out, self._scal)
+        self._vec[:m], self._vec[m : 2 * m], self._vec[2 * m :] = ts.e, ts.de, out
         return self._tau
 
     @property
