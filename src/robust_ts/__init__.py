@@ -8,7 +8,7 @@ Typical use::
     print(rts.summary(res))
 """
 
-from robust_ts import scenarios
+from robust_ts import scenarios, trajectories
 from robust_ts.bounds import FixedBounds, MassIntervalBounds, PolynomialBound
 from robust_ts.control import ControllerDiagnostics, ExponentialDecay, Posture, RobustTaskSpaceController
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
@@ -17,8 +17,8 @@ from robust_ts.model import RobotModel, Terms, bundled_urdf
 from robust_ts.result import Result
 from robust_ts.scenarios import Scenario
 from robust_ts.simulate import simulate
-from robust_ts.tasks import PositionTask, Task, TaskState
-from robust_ts.trajectories import Circle, MinimumJerk
+from robust_ts.tasks import PoseTask, PositionTask, Task, TaskState
+from robust_ts.trajectories import Circle, MinimumJerk, PoseFigureEight, PoseWaypoints
 from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel
 
 __version__ = "0.1.0"
@@ -36,6 +36,9 @@ __all__ = [
     "Perturbation",
     "Plant",
     "PolynomialBound",
+    "PoseFigureEight",
+    "PoseTask",
+    "PoseWaypoints",
     "PositionTask",
     "Posture",
     "Result",
@@ -55,4 +58,5 @@ __all__ = [
     "settling_time",
     "simulate",
     "summary",
+    "trajectories",
 ]

@@ -157,7 +157,8 @@ class Result:
             ref = reference(float(t[i]))
             terms = robot._terms(q[i], v[i], fid)
             ts = task.state(terms, v[i], ref)
-            x[i], x_des[i], e[i], de[i] = ts.x, ts.x + ts.e, ts.e, ts.de
+            x[i], e[i], de[i] = ts.x, ts.e, ts.de
+            x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
             d = diagnostics[i] if i < len(diagnostics) else None
             if not full:
                 continue

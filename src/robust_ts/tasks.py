@@ -12,14 +12,24 @@ so every controller can write its law with the same four quantities.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
+from robust_ts._validate import positive
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import Terms
 
 _AXES = {"x": 0, "y": 1, "z": 2}
+_POSE_ROWS = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
+#: Named row selections of :class:`PoseTask`.
+POSE_AXES_PRESETS: dict[str, tuple[str, ...]] = {
+    "position": ("x", "y", "z"),
+    "position+yaw": ("x", "y", "z", "rz"),
+    "full": ("x", "y", "z", "rx", "ry", "rz"),
+}
 
 
 @dataclass(frozen=True)
@@ -33,6 +43,8 @@ class TaskState:
         J: Task Jacobian ``J_x`` with ``ė = ẋ_d − J_x q̇``. ``(m, nv)``
         drift: The part of ``ë`` that does not depend on ``q̈``:
             ``ë = drift − J_x q̈``. ``(m,)``
+        x_des: Task coordinates of the reference, when they are not simply
+            ``x + e`` (orientation errors); ``None`` means ``x + e``. ``(m,)``
     """
 
     x: np.ndarray
@@ -40,6 +52,7 @@ class TaskState:
     de: np.ndarray
     J: np.ndarray
     drift: np.ndarray
+    x_des: np.ndarray | None = None
 
 
 class Task(ABC):
@@ -52,6 +65,24 @@ class Task(ABC):
     @abstractmethod
     def m(self) -> int:
         """Dimension of the task."""
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """One name per task row (e.g. ``("x", "z")``)."""
+        return tuple(f"X{i + 1}" for i in range(self.m))
+
+    @property
+    def position_rows(self) -> np.ndarray:
+        """Rows of ``e`` that are positions in [m]."""
+        return np.arange(self.m)
+
+    @property
+    def rotation_rows(self) -> np.ndarray:
+        """Rows of ``e`` that are (scaled) rotation-vector components."""
+        return np.zeros(0, dtype=int)
+
+    #: Length [m] the rotation rows are multiplied by (``e_rows = L · e_R``).
+    rotation_scale: float = 1.0
 
     @abstractmethod
     def coordinates(self, terms: Terms) -> np.ndarray:
@@ -82,6 +113,10 @@ class PositionTask(Task):
     def m(self) -> int:
         return len(self.rows)
 
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(self.axes)
+
     def coordinates(self, terms: Terms) -> np.ndarray:
         return terms.pose.translation[self.rows]
 
@@ -94,3 +129,136 @@ class PositionTask(Task):
 
     def __repr__(self) -> str:
         return f"PositionTask(axes={self.axes!r}, frame={self.frame!r})"
+
+
+class PoseTask(Task):
+    r"""Position and orientation (SE(3)) of a frame, on chosen rows.
+
+    The reference is ``(X_d, ν_d, a_d)``: an ``SE3`` pose, its twist
+    ``ν_d = [ṗ_d; ω_d]`` and ``a_d = [p̈_d; ω̇_d]``, all world-aligned
+    (``ω_d`` is the angular velocity in the world frame).
+
+    **Error.** Position ``e_p = p_d − p``; orientation, with the world-frame
+    rotation error ``R_e = R_d Rᵀ``,
+
+    .. math::  e_R = L\,\log_3(R_d R^\top)
+
+    (``L`` = ``rotation_scale`` in [m], so that all rows have length units and
+    ``J M⁻¹ Jᵀ`` is well conditioned; ``L = 1`` gives radians).
+
+    **Exact first derivative.** ``Ṙ = [ω]R``, ``Ṙ_d = [ω_d]R_d`` give
+    ``Ṙ_e = R_e [w_e]`` with the *body* angular velocity of ``R_e``
+
+    .. math::  w_e = R_e^\top \omega_d - \omega ,
+
+    and Pinocchio's ``Jlog3`` is the derivative of ``log3`` along a body
+    velocity, so
+
+    .. math::  \dot e_R = L\,J_{\log}(R_e)\,(R_e^\top\omega_d - J_\omega \dot q),
+               \qquad J_x^{R} = L\,J_{\log}(R_e)\,J_\omega .
+
+    **Exact second derivative.** With ``ω̇ = J_ω q̈ + (J̇q̇)_ω`` and
+    ``d/dt R_eᵀ = −[w_e] R_eᵀ``:
+
+    .. math::  \dot w_e = R_e^\top\dot\omega_d - w_e\times(R_e^\top\omega_d) - (\dot J\dot q)_\omega - J_\omega\ddot q
+
+    .. math::  \ddot e_R = L\,\big[H_{\log}(R_e, w_e)\,w_e + J_{\log}(R_e)\,(\dot w_e + J_\omega \ddot q)\big]
+               - J_x^{R}\ddot q
+
+    where ``H_log(R_e, w_e) = d/dt J_log(R_e(t))`` is Pinocchio's ``Hlog3``.
+    The first bracket is the ``drift``; ``ë = drift − J_x q̈`` exactly.
+
+    Args:
+        axes: Rows to track: a preset (``"position"``, ``"position+yaw"``,
+            ``"full"``) or a sequence of ``"x", "y", "z", "rx", "ry", "rz"``
+            (``"rz"`` is the world-z component of ``log3(R_d Rᵀ)``: the yaw
+            error when roll and pitch are on target).
+        frame: Frame name; ``None`` means the model's end effector.
+        rotation_scale: ``L`` in [m] (> 0).
+    """
+
+    def __init__(
+        self, axes: str | Sequence[str] = "full", frame: str | None = None, *, rotation_scale: float = 1.0
+    ) -> None:
+        if isinstance(axes, str):
+            if axes not in POSE_AXES_PRESETS:
+                raise InvalidArgument(
+                    f"`axes` must be one of {sorted(POSE_AXES_PRESETS)} or a sequence of "
+                    f"{list(_POSE_ROWS)}, got {axes!r}"
+                )
+            names = POSE_AXES_PRESETS[axes]
+        else:
+            names = tuple(axes)
+        if not names or any(a not in _POSE_ROWS for a in names) or len(set(names)) != len(names):
+            raise InvalidArgument(f"`axes` must be distinct names of {list(_POSE_ROWS)}, got {axes!r}")
+        self.axes = tuple(names)
+        self.frame = frame
+        self.rotation_scale = positive(rotation_scale, "rotation_scale")
+        self.rows = np.array([_POSE_ROWS[a] for a in self.axes])
+        self._has_rotation = bool(np.any(self.rows >= 3))
+
+    @property
+    def m(self) -> int:
+        return len(self.rows)
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return self.axes
+
+    @property
+    def position_rows(self) -> np.ndarray:
+        return np.nonzero(self.rows < 3)[0]
+
+    @property
+    def rotation_rows(self) -> np.ndarray:
+        return np.nonzero(self.rows >= 3)[0]
+
+    def coordinates(self, terms: Terms) -> np.ndarray:
+        """``[p; L·log3(R)]`` on the chosen rows (the rotation vector is for plots only)."""
+        pose = terms.pose
+        x6 = np.concatenate((pose.translation, self.rotation_scale * pin.log3(pose.rotation)))
+        return x6[self.rows]
+
+    def state(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
+        X_d, nu_d, a_d = reference
+        if not isinstance(X_d, pin.SE3):
+            raise InvalidArgument(
+                f"PoseTask needs a reference returning a pinocchio.SE3 pose, got {type(X_d).__name__}"
+            )
+        L = self.rotation_scale
+        pose = terms.pose
+        Jf, dJv = terms.J, terms.dJv
+        e6 = np.empty(6)
+        de6 = np.empty(6)
+        drift6 = np.empty(6)
+        J6 = np.empty((6, Jf.shape[1]))
+        p = pose.translation
+        e6[:3] = X_d.translation - p
+        J6[:3] = Jf[:3]
+        de6[:3] = nu_d[:3] - Jf[:3] @ v
+        drift6[:3] = a_d[:3] - dJv[:3]
+        x6 = np.empty(6)
+        xd6 = np.empty(6)
+        x6[:3], xd6[:3] = p, X_d.translation
+        if self._has_rotation:
+            R, R_d = pose.rotation, X_d.rotation
+            R_e = R_d @ R.T
+            Jlog = pin.Jlog3(R_e)
+            Jw = Jf[3:]
+            Rt_wd = R_e.T @ nu_d[3:]
+            w_e = Rt_wd - Jw @ v
+            dw_e_free = R_e.T @ a_d[3:] - np.cross(w_e, Rt_wd) - dJv[3:]
+            e6[3:] = L * pin.log3(R_e)
+            de6[3:] = L * (Jlog @ w_e)
+            J6[3:] = L * (Jlog @ Jw)
+            drift6[3:] = L * (pin.Hlog3(R_e, w_e) @ w_e + Jlog @ dw_e_free)
+            x6[3:] = L * pin.log3(R)
+            xd6[3:] = L * pin.log3(R_d)
+        else:
+            x6[3:] = xd6[3:] = e6[3:] = de6[3:] = drift6[3:] = 0.0
+            J6[3:] = 0.0
+        rows = self.rows
+        return TaskState(x=x6[rows], e=e6[rows], de=de6[rows], J=J6[rows], drift=drift6[rows], x_des=xd6[rows])
+
+    def __repr__(self) -> str:
+        return f"PoseTask(axes={self.axes!r}, frame={self.frame!r}, rotation_scale={self.rotation_scale})"
