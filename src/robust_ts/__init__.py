@@ -9,8 +9,14 @@ Typical use::
 """
 
 from robust_ts import scenarios, trajectories
-from robust_ts.bounds import FixedBounds, MassIntervalBounds, PolynomialBound
-from robust_ts.control import ControllerDiagnostics, ExponentialDecay, Posture, RobustTaskSpaceController
+from robust_ts.bounds import FixedBounds, MassIntervalBounds, PayloadBounds, PolynomialBound
+from robust_ts.control import (
+    ControllerDiagnostics,
+    ExponentialDecay,
+    Posture,
+    RobustTaskSpaceController,
+    SingularityWarning,
+)
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
 from robust_ts.metrics import lyapunov_violations, settling_time, summary
 from robust_ts.model import RobotModel, Terms, bundled_urdf
@@ -33,6 +39,7 @@ __all__ = [
     "MassIntervalBounds",
     "MinimumJerk",
     "Payload",
+    "PayloadBounds",
     "Perturbation",
     "Plant",
     "PolynomialBound",
@@ -47,6 +54,7 @@ __all__ = [
     "RobustTaskSpaceController",
     "Scenario",
     "SimulationDiverged",
+    "SingularityWarning",
     "SplitModel",
     "Task",
     "TaskState",

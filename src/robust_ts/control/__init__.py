@@ -5,6 +5,7 @@ from robust_ts.control.robust import (
     ExponentialDecay,
     Posture,
     RobustTaskSpaceController,
+    SingularityWarning,
 )
 
-__all__ = ["ControllerDiagnostics", "ExponentialDecay", "Posture", "RobustTaskSpaceController"]
+__all__ = ["ControllerDiagnostics", "ExponentialDecay", "Posture", "RobustTaskSpaceController", "SingularityWarning"]

@@ -22,6 +22,7 @@ loop satisfies ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` whenever ‖�
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -30,7 +31,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.bounds import FixedBounds, MassIntervalBounds, PolynomialBound
+from robust_ts.bounds import FixedBounds, MassIntervalBounds, PayloadBounds, PolynomialBound
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel
 from robust_ts.tasks import Task
@@ -38,6 +39,10 @@ from robust_ts.tasks import Task
 Reference = Callable[[float], tuple]
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
+
+
+class SingularityWarning(RuntimeWarning):
+    """The task Jacobian came close to losing rank (σ below the controller's threshold)."""
 
 
 @dataclass(frozen=True)
@@ -137,13 +142,15 @@ class RobustTaskSpaceController:
             the computed-torque baseline).
         bounds: ``(Ā, A̲)`` of the true ``J M⁻¹ Jᵀ``: a
             :class:`~robust_ts.bounds.MassIntervalBounds` (default ``[0.5, 1.5]``)
-            or :class:`~robust_ts.bounds.FixedBounds`.
+            :class:`~robust_ts.bounds.PayloadBounds` (mass interval plus an
+            unknown payload; state dependent) or :class:`~robust_ts.bounds.FixedBounds`.
         known_dynamics: ``False`` is the paper's "no model" case
             ``Λ_k = I, μ_k = 0`` (the model is then used for kinematics and
             the bounds only).
         posture: Null-space posture task for m < n; default a PD towards the
             model's neutral configuration.
-        singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped.
+        singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped and a
+            :class:`SingularityWarning` is issued (once per controller).
         max_damping: ``δ_max``: damping at ``σ = 0``, relative to ``λmax``.
 
     The damped operational-space inertia near rank loss is
@@ -167,7 +174,7 @@ class RobustTaskSpaceController:
         epsilon: float = 30.0,
         phi: PhiFunction | None = None,
         rho: RhoFunction | float = 0.0,
-        bounds: MassIntervalBounds | FixedBounds | None = None,
+        bounds: MassIntervalBounds | PayloadBounds | FixedBounds | None = None,
         known_dynamics: bool = True,
         posture: Posture | None = None,
         singular_threshold: float = 0.05,
@@ -206,6 +213,9 @@ class RobustTaskSpaceController:
         self.max_damping = positive(max_damping, "max_damping", allow_zero=True)
         self.last: ControllerDiagnostics | None = None
         self._singular_warned = False
+        self._state_bounds = bool(getattr(self.bounds, "state_dependent", False))
+        #: Smallest ``σ`` seen so far (``inf`` before the first call).
+        self.min_sigma = np.inf
 
     @property
     def m(self) -> int:
@@ -234,8 +244,18 @@ class RobustTaskSpaceController:
         lam_min, lam_max = max(lam[0], 0.0), lam[-1]
         sigma = float(np.sqrt(lam_min / lam_max))
         damping = 0.0
+        if sigma < self.min_sigma:
+            self.min_sigma = sigma
         if sigma < self.singular_threshold:
             damping = self.max_damping * (1.0 - (sigma / self.singular_threshold) ** 2)
+            if not self._singular_warned:
+                self._singular_warned = True
+                warnings.warn(
+                    f"task Jacobian near singular at t = {t:.4g} s: sigma = {sigma:.3g} < "
+                    f"singular_threshold = {self.singular_threshold:g}; damping the operational-space inertia",
+                    SingularityWarning,
+                    stacklevel=2,
+                )
 
         # Eq. 18: f = Λ_k (ẍ_d − J̇q̇ + αė + Ke + αr + J M_k⁻¹ h_k) + u_r
         w = ts.drift + alpha * de + K * e + alpha * r
@@ -255,7 +275,10 @@ class RobustTaskSpaceController:
         Z = np.concatenate((e, de))
         rho = float(self.rho(Z, t))
         phi = float(self.phi(t))
-        A_upper, A_lower = self.bounds(lam_min, lam_max)
+        if self._state_bounds:
+            A_upper, A_lower = self.bounds.at_state(q, J, lam_min, lam_max)
+        else:
+            A_upper, A_lower = self.bounds(lam_min, lam_max)
         if self.robust and rho > 0.0:
             gamma = (A_upper * rho) * r
             u_r = gamma * (rho * A_upper / (A_lower * (np.linalg.norm(gamma) + self.epsilon * phi)))
@@ -289,6 +312,34 @@ class RobustTaskSpaceController:
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
             f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
         )
+
+
+def operational_space(
+    M: np.ndarray, h: np.ndarray, J: np.ndarray, dJv: np.ndarray, *, damping: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Operational-space inertia and bias force of a task (the general m ≤ n form).
+
+    .. math::  \Lambda = (J M^{-1} J^\top + \delta\,\lambda_{max} I)^{-1},\qquad
+               \mu = \Lambda\,(J M^{-1} h - \dot J \dot q)
+
+    For m = n and δ = 0 these are the paper's ``A_k = J⁻ᵀ M J⁻¹`` and
+    ``N_k = J⁻ᵀ h − A_k J̇ q̇`` (Eq. 14–15).
+
+    Args:
+        M: Joint-space inertia. ``(n, n)``
+        h: Non-linear effects in [N·m]. ``(n,)``
+        J: Task Jacobian. ``(m, n)``
+        dJv: ``J̇ q̇`` of the task. ``(m,)``
+        damping: ``δ`` relative to ``λmax(J M⁻¹ Jᵀ)`` (0: exact inverse).
+
+    Returns:
+        ``(Λ, μ)``: ``(m, m)`` and ``(m,)``.
+    """
+    chol = np.linalg.cholesky(M)
+    X = _cho_solve(chol, J.T)  # M⁻¹ Jᵀ
+    lam, U = np.linalg.eigh(J @ X)
+    Lam = (U / (lam + damping * lam[-1])) @ U.T
+    return Lam, Lam @ (X.T @ h - dJv)
 
 
 def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
