@@ -122,3 +122,34 @@ def test_smooth_start_starts_at_rest():
     assert (s, ds, dds) == (0.0, 0.0, 0.0)
     s, ds, dds = rts.trajectories.smooth_start(1.0 - 1e-9, 1.0)
     assert abs(s - 0.5) < 1e-6 and abs(ds - 1.0) < 1e-6
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-7, 1e-4, 2e-3])
+def test_pose_derivatives_near_zero_orientation_error(ur5, angle):
+    """On and near the target (R_e ≈ I, where Hlog3 is singular) ë is finite and still exact."""
+    path = _joint_path(ur5, seed=5)
+    axis = np.array([0.6, -0.8, 0.0])
+
+    def ref(t):
+        q, v, a = path(t)
+        terms = ur5.terms(q, v)
+        # a reference that moves exactly with the tool, rotated by a constant small world rotation
+        Rc = pin.exp3(angle * axis)
+        pose = pin.SE3(Rc @ terms.pose.rotation, terms.pose.translation)
+        w = terms.J[3:] @ v
+        dw = terms.J[3:] @ a + terms.dJv[3:]
+        return (
+            pose,
+            np.concatenate((terms.J[:3] @ v, Rc @ w)),
+            np.concatenate((terms.J[:3] @ a + terms.dJv[:3], Rc @ dw)),
+        )
+
+    task = rts.PoseTask("full")
+    h = 1e-5
+    ts, a = _state(ur5, task, path, ref, 0.5)
+    tp, _ = _state(ur5, task, path, ref, 0.5 + h)
+    tm, _ = _state(ur5, task, path, ref, 0.5 - h)
+    assert np.all(np.isfinite(ts.drift))
+    np.testing.assert_allclose(ts.e[3:], angle * axis, atol=1e-12)
+    np.testing.assert_allclose(ts.de, (tp.e - tm.e) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(ts.drift - ts.J @ a, (tp.de - tm.de) / (2 * h), atol=1e-5)

@@ -11,14 +11,19 @@ Typical use::
 from robust_ts import scenarios, trajectories
 from robust_ts.bounds import FixedBounds, MassIntervalBounds, PayloadBounds, PolynomialBound
 from robust_ts.control import (
+    BaselineDiagnostics,
     ControllerDiagnostics,
     ExponentialDecay,
+    IKJointTrajectory,
+    JointPDGravity,
+    OperationalSpaceController,
     Posture,
     RobustTaskSpaceController,
     SingularityWarning,
+    computed_torque,
 )
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
-from robust_ts.metrics import lyapunov_violations, settling_time, summary
+from robust_ts.metrics import limit_report, lyapunov_violations, settling_time, summary, task_errors
 from robust_ts.model import RobotModel, Terms, bundled_urdf
 from robust_ts.result import Result
 from robust_ts.scenarios import Scenario
@@ -30,14 +35,18 @@ from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitM
 __version__ = "0.1.0"
 
 __all__ = [
+    "BaselineDiagnostics",
     "Circle",
     "ControllerDiagnostics",
     "ExponentialDecay",
     "FixedBounds",
     "Friction",
+    "IKJointTrajectory",
     "InvalidArgument",
+    "JointPDGravity",
     "MassIntervalBounds",
     "MinimumJerk",
+    "OperationalSpaceController",
     "Payload",
     "PayloadBounds",
     "Perturbation",
@@ -61,10 +70,13 @@ __all__ = [
     "Terms",
     "UnknownFrame",
     "bundled_urdf",
+    "computed_torque",
+    "limit_report",
     "lyapunov_violations",
     "scenarios",
     "settling_time",
     "simulate",
     "summary",
+    "task_errors",
     "trajectories",
 ]

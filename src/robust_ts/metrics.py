@@ -46,6 +46,64 @@ def lyapunov_violations(result: Result, rtol: float = 1e-7, atol: float = 1e-9) 
     return int(np.count_nonzero(bad))
 
 
+def task_errors(result: Result, t_from: float = 0.0) -> dict[str, float | None]:
+    r"""RMS and max of the position and orientation error norms from ``t_from`` on.
+
+    Position rows give ``‖e_p‖`` in [m]; rotation rows (of a
+    :class:`~robust_ts.tasks.PoseTask`) give ``‖e_R‖ / L`` in [rad] (``L`` its
+    ``rotation_scale``). Rows are read from ``result.meta`` (written by
+    :func:`~robust_ts.simulate.simulate`); without it every row is a position.
+
+    Returns:
+        ``rms_position``, ``max_position`` [m], ``rms_orientation``,
+        ``max_orientation`` [rad] (``None`` when the task has no such rows).
+    """
+    mask = window(result, t_from)
+    e = result.e[mask]
+    m = e.shape[1]
+    pos = result.meta.get("position_rows", list(range(m)))
+    rot = result.meta.get("rotation_rows", [])
+    scale = float(result.meta.get("rotation_scale", 1.0))
+    out: dict[str, float | None] = {"t_from": float(t_from)}
+    for name, rows, unit_scale in (("position", pos, 1.0), ("orientation", rot, 1.0 / scale)):
+        if len(rows) == 0 or e.shape[0] == 0:
+            out[f"rms_{name}"] = out[f"max_{name}"] = None
+            continue
+        norm = np.linalg.norm(e[:, rows], axis=1) * unit_scale
+        out[f"rms_{name}"] = float(np.sqrt(np.mean(norm**2)))
+        out[f"max_{name}"] = float(np.max(norm))
+    return out
+
+
+def limit_report(result: Result) -> dict[str, Any]:
+    """Saturation share and joint position / velocity limit excursions of a run.
+
+    Returns:
+        ``saturation_share`` (per joint, share of samples clipped; ``None``
+        without saturation), ``velocity_limit_share`` (per joint, share of
+        samples with ``|q̇| > limit``), ``max_velocity_ratio`` (max ``|q̇|/limit``),
+        ``position_limit_share`` (per joint, share outside ``[lower, upper]``;
+        only when nq = nv).
+    """
+    out: dict[str, Any] = {}
+    n = max(len(result), 1)
+    out["saturation_share"] = (
+        None if result.saturated is None else [float(x) for x in np.count_nonzero(result.saturated, axis=0) / n]
+    )
+    vlim = np.asarray(result.meta.get("velocity_limit", []), float)
+    if vlim.size == result.v.shape[1] and len(result):
+        ok = np.isfinite(vlim) & (vlim > 0)
+        ratio = np.where(ok, np.abs(result.v) / np.where(ok, vlim, 1.0), 0.0)
+        out["velocity_limit_share"] = [float(x) for x in np.count_nonzero(ratio > 1.0, axis=0) / n]
+        out["max_velocity_ratio"] = float(np.max(ratio))
+    lo = np.asarray(result.meta.get("position_lower", []), float)
+    hi = np.asarray(result.meta.get("position_upper", []), float)
+    if lo.size == result.q.shape[1] and len(result):
+        outside = (result.q < lo - 1e-9) | (result.q > hi + 1e-9)
+        out["position_limit_share"] = [float(x) for x in np.count_nonzero(outside, axis=0) / n]
+    return out
+
+
 def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tail: float = 5.0) -> dict[str, Any]:
     """A JSON-ready summary: settling times, RMS / max errors, torque and the paper's inequalities.
 
@@ -93,5 +151,10 @@ def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tai
             np.all(result.eig_max <= result.A_upper * (1 + 1e-12))
             and np.all(result.eig_min >= result.A_lower * (1 - 1e-12))
         )
+    if result.sigma is not None and np.any(np.isfinite(result.sigma)):
+        out["min_sigma"] = float(np.nanmin(result.sigma))
+    out["task_labels"] = result.meta.get("task_labels")
+    out["errors_after_1s"] = task_errors(result, min(1.0, float(t[-1]) if len(t) else 0.0))
+    out["limits"] = limit_report(result)
     out["wall_time"] = result.meta.get("wall_time")
     return out

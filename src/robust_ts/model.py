@@ -41,13 +41,19 @@ DEFAULT_EE_FRAMES: dict[str, str] = {
     "z1": "gripperStator",
     "xarm7": "link_eef",
     "kinova": "j2s6s200_end_effector",
-    "so100": "Fixed_Jaw",
-    "so101": "gripper_link",
+    "so100": "gripper",
+    "so101": "gripper_frame_link",
+    "talos_arm": "gripper_left_base_link",
+    "bravo7_no_ee": "end_effector_ball",
+    "bravo7_gripper": "grasping_poing",
     "double_pendulum": "link2",
     "double_pendulum_simple": "link2",
     "double_pendulum_continuous": "link2",
-    "asr_twodof": "link2",
+    "asr_twodof": "Tip",
 }
+
+#: Arms that ``example_robot_data`` loads with a free-flyer root although they are fixed-base arms.
+_FIXED_BASE = frozenset({"so100", "so101"})
 
 
 def bundled_urdf(name: str = "two_link_elbow") -> Path:
@@ -148,9 +154,18 @@ class RobotModel:
 
     @classmethod
     def from_example_robot_data(
-        cls, name: str, ee_frame: str | None = None, gravity: npt.ArrayLike | None = None
+        cls,
+        name: str,
+        ee_frame: str | None = None,
+        gravity: npt.ArrayLike | None = None,
+        *,
+        locked_joints: Sequence[str] = (),
+        q_locked: npt.ArrayLike | None = None,
     ) -> RobotModel:
         """Load one of the arms that ``example_robot_data`` ships (``"panda"``, ``"ur5"``, ...).
+
+        Arms that ``example_robot_data`` mounts on a free flyer (``so100``,
+        ``so101``) are loaded with a fixed base.
 
         Args:
             name: The robot's name in ``example_robot_data``.
@@ -158,22 +173,33 @@ class RobotModel:
                 (:data:`DEFAULT_EE_FRAMES`) or, for an arm not listed, the
                 last frame of the model.
             gravity: Gravity vector; ``None`` keeps the model's.
+            locked_joints: Joints to remove (e.g. the Panda's fingers), fixed at
+                their value in ``q_locked``.
+            q_locked: Configuration of the full model the locked joints keep;
+                default the robot's reference ``q0``.
         """
         import example_robot_data as erd
 
         try:
-            robot = erd.load(name)
+            if name in _FIXED_BASE:
+                from example_robot_data.robots_loader import ROBOTS
+
+                loader = type("FixedBase", (ROBOTS[name],), {"free_flyer": False})
+                robot = loader().robot
+            else:
+                robot = erd.load(name)
         except Exception as exc:  # erd raises ImportError/ValueError/KeyError
             raise InvalidArgument(f"example_robot_data cannot load {name!r}: {exc}") from exc
-        frame = ee_frame or DEFAULT_EE_FRAMES.get(name) or robot.model.frames[len(robot.model.frames) - 1].name
-        return cls(
-            robot.model,
-            frame,
-            visual_model=robot.visual_model,
-            collision_model=robot.collision_model,
-            gravity=gravity,
-            name=name,
-        )
+        model, visual, collision = robot.model, robot.visual_model, robot.collision_model
+        if locked_joints:
+            unknown = [j for j in locked_joints if not model.existJointName(j)]
+            if unknown:
+                raise InvalidArgument(f"`locked_joints`: unknown {unknown}; joints: {', '.join(model.names[1:])}")
+            q_ref = robot.q0 if q_locked is None else vector(q_locked, model.nq, "q_locked")
+            ids = [model.getJointId(j) for j in locked_joints]
+            model, (visual, collision) = pin.buildReducedModel(model, [visual, collision], ids, q_ref)
+        frame = ee_frame or DEFAULT_EE_FRAMES.get(name) or model.frames[len(model.frames) - 1].name
+        return cls(model, frame, visual_model=visual, collision_model=collision, gravity=gravity, name=name)
 
     def copy(self) -> RobotModel:
         """An independent copy (new ``pin.Model`` and ``pin.Data``)."""

@@ -25,7 +25,7 @@ import numpy as np
 
 _OPTIONAL = (
     "V", "dV", "dV_bound", "u_r", "rho", "phi", "delta_A", "A_upper", "A_lower",
-    "eig_min", "eig_max", "sigma",
+    "eig_min", "eig_max",
 )  # fmt: skip
 
 
@@ -48,7 +48,10 @@ class Result:
         delta_A: True ‖ΔA‖ (Eq. 23). ``(N,)``
         A_upper, A_lower: ``Ā``, ``A̲`` used by the controller. ``(N,)``
         eig_min, eig_max: Extreme eigenvalues of the true ``J M⁻¹ Jᵀ``. ``(N,)``
-        sigma: The controller's conditioning monitor ``sqrt(λmin/λmax)``. ``(N,)``
+        sigma: The controller's conditioning monitor ``sqrt(λmin/λmax)``
+            (from its diagnostics, when it reports one). ``(N,)``
+        saturated: Samples where the applied torque was clipped to the
+            effort limit (``simulate(saturate=True)``). ``(N, nv)`` bool
         meta: Mode, periods, wall time, status and the controller's settings.
     """
 
@@ -72,6 +75,7 @@ class Result:
     eig_min: np.ndarray | None = None
     eig_max: np.ndarray | None = None
     sigma: np.ndarray | None = None
+    saturated: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------ properties
@@ -132,16 +136,24 @@ class Result:
         controller: Any,
         analyse: bool = True,
         meta: dict[str, Any] | None = None,
+        saturated: np.ndarray | None = None,
     ) -> Result:
         """Build a result from raw samples, analysing each with the true plant."""
         meta = dict(meta or {})
         task = getattr(controller, "task", None)
         reference = getattr(controller, "reference", None)
         n = len(t)
+        sig = [getattr(d, "sigma", None) for d in diagnostics[:n]]
+        sigma = np.array([np.nan if s is None else s for s in sig], float) if any(s is not None for s in sig) else None
         if task is None or reference is None:
             empty = np.zeros((n, 0))
-            return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta)
+            return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta,
+                       sigma=sigma, saturated=saturated)  # fmt: skip
         meta.update(_controller_settings(controller))
+        meta["task_labels"] = list(task.labels)
+        meta["position_rows"] = [int(i) for i in task.position_rows]
+        meta["rotation_rows"] = [int(i) for i in task.rotation_rows]
+        meta["rotation_scale"] = float(task.rotation_scale)
         robot = plant.robot
         frame = getattr(controller, "frame", None) or task.frame or robot.ee_frame
         fid = robot.frame_id(frame)
@@ -177,10 +189,11 @@ class Result:
             opt["eig_min"][i], opt["eig_max"][i] = lam[0], lam[-1]
             if d is not None:
                 opt["rho"][i], opt["phi"][i] = d.rho, d.phi
-                opt["A_upper"][i], opt["A_lower"][i], opt["sigma"][i] = d.A_upper, d.A_lower, d.sigma
+                opt["A_upper"][i], opt["A_lower"][i] = d.A_upper, d.A_lower
                 if epsilon is not None:
                     opt["dV_bound"][i] = -alpha * (K * (ts.e @ ts.e) + r @ r) + epsilon * d.phi
-        result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta)
+        result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta, sigma=sigma,
+                     saturated=saturated)  # fmt: skip
         if full:
             result.u_r = u_r
             for name, arr in opt.items():

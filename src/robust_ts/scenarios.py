@@ -6,14 +6,16 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-from robust_ts.bounds import MassIntervalBounds, PolynomialBound
-from robust_ts.control.robust import ExponentialDecay, RobustTaskSpaceController
+from robust_ts.bounds import MassIntervalBounds, PayloadBounds, PolynomialBound
+from robust_ts.control.robust import ExponentialDecay, Posture, RobustTaskSpaceController
+from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel, bundled_urdf
 from robust_ts.simulate import Controller, simulate
-from robust_ts.tasks import PositionTask
-from robust_ts.trajectories import Circle
-from robust_ts.uncertainty import Friction, Perturbation, Plant, SplitModel
+from robust_ts.tasks import PoseTask, PositionTask, Task
+from robust_ts.trajectories import Circle, PoseFigureEight
+from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel
 
 
 @dataclass
@@ -124,3 +126,276 @@ _PAPER_KEYS = (
     "known_mass_factor", "viscous", "coulomb", "disturbance", "mass_interval", "K", "alpha", "epsilon",
     "robust", "center", "radius", "omega", "duration", "control_period", "known_dynamics",
 )  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------------- real arms
+#: Joints ``pose_scenario`` locks on arms with a gripper (fingers are not part of the tracking problem).
+LOCKED_JOINTS: dict[str, tuple[str, ...]] = {"panda": ("panda_finger_joint1", "panda_finger_joint2")}
+
+#: Start configurations of the 6-D scenarios (well inside the limits, away from singularities).
+HOME: dict[str, tuple[float, ...]] = {
+    "panda": (0.0, -0.5, 0.0, -2.2, 0.0, 1.8, 0.785),
+    "ur5": (0.0, -1.7, 1.7, -1.6, -1.57, 0.4),
+}
+
+#: Arms that :func:`any_arm` knows to load with a fixed base (``example_robot_data`` names).
+ARMS: tuple[str, ...] = (
+    "panda", "ur3", "ur3_limited", "ur5", "ur5_limited", "ur10", "ur10_limited", "z1", "xarm7",
+    "kinova", "so100", "so101", "talos_arm", "bravo7_no_ee", "bravo7_gripper",
+)  # fmt: skip
+
+
+def _uncertainty(
+    robot: RobotModel, rng: np.random.Generator, mass_error: float, payload: float, friction: float, disturbance: float
+) -> SplitModel:
+    """Known = nominal URDF; true = link inertias scaled by U(1 ± mass_error), a payload, friction, T_d(t)."""
+    nb = robot.model.njoints - 1
+    effort = robot.effort_limit
+    effort = np.where(np.isfinite(effort) & (effort > 0), effort, 10.0)
+    factors = rng.uniform(1.0 - mass_error, 1.0 + mass_error, nb)
+    phase = rng.uniform(0.0, 2.0 * np.pi, robot.nv)
+    td0 = disturbance * effort
+
+    def T_d(t: float) -> np.ndarray:
+        return td0 * (1.0 + 0.5 * np.sin(3.0 * t + phase))
+
+    true = Perturbation(mass_scale=factors, payload=Payload(payload, (0.0, 0.0, 0.02)) if payload > 0 else None)
+    return SplitModel(
+        robot,
+        known=Perturbation(),
+        true=true,
+        friction=Friction(viscous=friction * effort, coulomb=friction * effort, width=0.05),
+        disturbance=T_d if disturbance > 0 else None,
+    )
+
+
+def robust_gains_for(
+    controller_model: RobotModel,
+    task: Task,
+    q: np.ndarray,
+    bounds: Any,
+    *,
+    rho: float,
+    control_period: float,
+    rate_dt: float = 0.3,
+) -> float:
+    r"""``ε`` that keeps the robust term's loop gain per control period at ``rate_dt`` at ``q``.
+
+    In the boundary layer ``u_r ≈ Ā²ρ² r / (A̲ εφ)``, so ``r`` is pulled in at a
+    rate up to ``λmax(J M⁻¹Jᵀ) Ā²ρ²/(A̲ εφ) ≤ Ā³ρ²/(A̲ εφ)``. A zero-order hold
+    of period ``dt`` stays smooth (no chattering) while that rate × dt ≲ 1; this
+    returns ``ε = Ā³ρ²·dt / (A̲ · rate_dt)`` for φ = 1.
+    """
+    terms = controller_model.terms(q, np.zeros(controller_model.nv))
+    x_d = terms.pose if isinstance(task, PoseTask) else task.coordinates(terms)
+    zero = np.zeros(6) if isinstance(task, PoseTask) else np.zeros(task.m)
+    J = task.state(terms, np.zeros(controller_model.nv), (x_d, zero, zero)).J
+    lam = np.linalg.eigvalsh(J @ np.linalg.solve(terms.M, J.T))
+    if getattr(bounds, "state_dependent", False):
+        A_up, A_lo = bounds.at_state(q, J, lam[0], lam[-1])
+    else:
+        A_up, A_lo = bounds(lam[0], lam[-1])
+    return float(A_up**3 * rho**2 * control_period / (A_lo * rate_dt))
+
+
+def pose_scenario(
+    name: str,
+    *,
+    seed: int = 0,
+    duration: float = 4.0,
+    control_period: float | None = 1e-3,
+    amplitude: float = 0.12,
+    period: float = 4.0,
+    rotation_amplitude: float = 0.35,
+    rotation_scale: float = 0.2,
+    mass_error: float = 0.2,
+    payload: float = 1.0,
+    payload_bound: float = 1.5,
+    friction: float = 0.01,
+    disturbance: float = 0.02,
+    K: float = 100.0,
+    alpha: float = 20.0,
+    rho: float = 20.0,
+    rate_dt: float = 0.3,
+    controller: str = "robust",
+) -> Scenario:
+    r"""A 6-D pose-tracking case on a real arm at 1 kHz (the basis of :func:`panda_pose`, :func:`ur5_pose`).
+
+    - **Reference**: a figure-eight of ``amplitude`` [m] in the horizontal plane
+      with period ``period`` [s], while the orientation rocks by
+      ``±rotation_amplitude`` [rad] about a tilted world axis; it starts at rest
+      (0.5 s smooth start) at the arm's home pose.
+    - **Uncertainty**: link inertias off by ``U(1 ± mass_error)`` (seeded
+      ``np.random.default_rng(seed)``), an unknown ``payload`` [kg] at the tool,
+      viscous + Coulomb friction ``friction × effort limit`` and a disturbance
+      ``disturbance × effort limit × (1 + ½ sin(3t + ψ_i))``; the controller
+      knows the nominal URDF only.
+    - **Controller**: ``"robust"`` (Eq. 18 + 42, ``ρ`` constant, ε from
+      :func:`robust_gains_for`, φ = max(e^{−0.2t}, 0.5)), ``"computed_torque"``
+      (ρ = 0) or ``"osc"`` (Khatib, ``K_p = K + α²``, ``K_d = 2√K_p``), all with
+      the same gains; bounds :class:`~robust_ts.bounds.PayloadBounds` with
+      ``[1 − mass_error, 1 + mass_error]`` and a payload up to ``payload_bound``.
+    """
+    from robust_ts.control.baselines import OperationalSpaceController
+
+    robot = RobotModel.from_example_robot_data(name, locked_joints=LOCKED_JOINTS.get(name, ()))
+    rng = np.random.default_rng(seed)
+    split = _uncertainty(robot, rng, mass_error, payload, friction, disturbance)
+    q0 = np.asarray(HOME[name], float) if name in HOME else home_configuration(robot)
+    X0 = robot.frame_pose(q0)
+    reference = PoseFigureEight(
+        X0,
+        amplitude,
+        2.0 * np.pi / period,
+        axis=(0.5, 0.5, 1.0),
+        rotation_amplitude=rotation_amplitude,
+        ramp=0.5,
+    )
+    task = PoseTask("full", rotation_scale=rotation_scale)
+    bounds = PayloadBounds(split.known, 1.0 - mass_error, 1.0 + mass_error, Payload(payload_bound, (0.0, 0.0, 0.02)))
+    posture = Posture(q0, stiffness=20.0, damping=5.0) if task.m < robot.nv else None
+    dt = control_period if control_period is not None else 1e-3
+    eps = robust_gains_for(split.known, task, q0, bounds, rho=rho, control_period=dt, rate_dt=rate_dt)
+    common = {"posture": posture}
+    ctrl: Controller
+    if controller == "robust":
+        ctrl = RobustTaskSpaceController(
+            split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
+            phi=ExponentialDecay(1.0, 0.2, floor=0.5), bounds=bounds, **common,
+        )  # fmt: skip
+    elif controller == "computed_torque":
+        ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
+                                         **common)  # fmt: skip
+    elif controller == "osc":
+        Kp = K + alpha**2
+        ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), **common)
+    else:
+        raise InvalidArgument(f"`controller` must be 'robust', 'computed_torque' or 'osc', got {controller!r}")
+    settings = {k: v for k, v in locals().items() if k in _POSE_KEYS}
+    settings["epsilon"] = eps
+    return Scenario(
+        name=f"{name}_pose" + ("" if controller == "robust" else f"_{controller}"),
+        plant=split.true,
+        controller=ctrl,
+        q0=q0,
+        v0=np.zeros(robot.nv),
+        duration=duration,
+        control_period=control_period,
+        split=split,
+        settings=settings,
+    )
+
+
+_POSE_KEYS = (
+    "name", "seed", "duration", "control_period", "amplitude", "period", "rotation_amplitude", "rotation_scale",
+    "mass_error", "payload", "payload_bound", "friction", "disturbance", "K", "alpha", "rho", "rate_dt", "controller",
+)  # fmt: skip
+
+
+def panda_pose(**kwargs: Any) -> Scenario:
+    """Franka Panda (fingers locked, 7 DoF, m = 6 < n): see :func:`pose_scenario` for the case and keywords."""
+    return pose_scenario("panda", **kwargs)
+
+
+def ur5_pose(**kwargs: Any) -> Scenario:
+    """UR5 (6 DoF, m = n = 6): see :func:`pose_scenario` for the case and keywords."""
+    return pose_scenario("ur5", **kwargs)
+
+
+def home_configuration(robot: RobotModel, *, samples: int = 300, seed: int = 0) -> np.ndarray:
+    """A well-conditioned start configuration: the best of random samples inside the middle of the limits.
+
+    Samples joints in the middle half of their range (ranges wider than ±π are
+    clipped to ±π/2 around the middle) and keeps the one with the largest
+    smallest singular value of the 3 × nv position Jacobian.
+    """
+    model = robot.model
+    rng = np.random.default_rng(seed)
+    lo = np.array(model.lowerPositionLimit, float)
+    hi = np.array(model.upperPositionLimit, float)
+    best, best_score = robot.neutral, -1.0
+    for _ in range(samples):
+        if robot.nq == robot.nv:
+            mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.0)
+            half = np.minimum(np.where(np.isfinite(hi - lo), 0.25 * (hi - lo), np.pi / 2), np.pi / 2)
+            q = rng.uniform(mid - half, mid + half)
+        else:
+            q = pin.integrate(model, robot.neutral, rng.uniform(-np.pi / 2, np.pi / 2, robot.nv))
+        J = pin.computeFrameJacobian(model, robot.data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        score = float(np.linalg.svd(J, compute_uv=False)[-1]) if robot.nv >= 3 else 0.0
+        if score > best_score:
+            best, best_score = q, score
+    return np.asarray(best)
+
+
+def any_arm(
+    name: str,
+    *,
+    ee_frame: str | None = None,
+    urdf: str | None = None,
+    radius: float = 0.03,
+    omega: float = 2.0,
+    duration: float = 2.0,
+    control_period: float | None = 1e-3,
+    seed: int = 0,
+    mass_error: float = 0.1,
+    K: float = 100.0,
+    alpha: float = 20.0,
+    rho: float = 5.0,
+    rate_dt: float = 0.3,
+    controller: str = "robust",
+) -> Scenario:
+    r"""A small 3-D position circle for any arm ``example_robot_data`` ships (or a URDF file).
+
+    The circle (``radius`` [m], ``omega`` [rad/s]) lies in a plane tilted 45°
+    about x through the end effector's start position; the arm starts at rest
+    at :func:`home_configuration`. The true link inertias are off by
+    ``U(1 ± mass_error)`` with small friction and disturbance; the controller
+    knows the nominal model and uses :class:`~robust_ts.bounds.MassIntervalBounds`.
+    """
+    from robust_ts.control.baselines import OperationalSpaceController
+
+    if urdf is not None:
+        robot = RobotModel.from_urdf(urdf, ee_frame=ee_frame or "tool", load_geometry=False)
+    else:
+        robot = RobotModel.from_example_robot_data(name, ee_frame=ee_frame, locked_joints=LOCKED_JOINTS.get(name, ()))
+    if robot.nv < 3:
+        raise InvalidArgument(f"any_arm needs an arm with at least 3 joints for a 3-D circle; {name!r} has {robot.nv}")
+    rng = np.random.default_rng(seed)
+    split = _uncertainty(robot, rng, mass_error, 0.0, 0.002, 0.005)
+    q0 = home_configuration(robot)
+    p0 = robot.frame_pose(q0).translation
+    u = np.array([1.0, 0.0, 0.0])
+    w = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5)])
+    reference = Circle(p0 - radius * u, radius, omega, u=u, w=w)
+    task = PositionTask("xyz")
+    bounds = MassIntervalBounds(1.0 - mass_error, 1.0 + mass_error)
+    posture = Posture(q0, stiffness=10.0, damping=3.0) if task.m < robot.nv else None
+    dt = control_period if control_period is not None else 1e-3
+    eps = robust_gains_for(split.known, task, q0, bounds, rho=rho, control_period=dt, rate_dt=rate_dt)
+    ctrl: Controller
+    if controller == "robust":
+        ctrl = RobustTaskSpaceController(
+            split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
+            phi=ExponentialDecay(1.0, 0.2, floor=0.5), bounds=bounds, posture=posture,
+        )  # fmt: skip
+    elif controller == "computed_torque":
+        ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
+                                         posture=posture)  # fmt: skip
+    elif controller == "osc":
+        Kp = K + alpha**2
+        ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
+    else:
+        raise InvalidArgument(f"`controller` must be 'robust', 'computed_torque' or 'osc', got {controller!r}")
+    return Scenario(
+        name=f"{robot.name}_circle" + ("" if controller == "robust" else f"_{controller}"),
+        plant=split.true,
+        controller=ctrl,
+        q0=q0,
+        v0=np.zeros(robot.nv),
+        duration=duration,
+        control_period=control_period,
+        split=split,
+        settings={"name": name, "radius": radius, "omega": omega, "K": K, "alpha": alpha, "rho": rho,
+                  "epsilon": eps, "mass_error": mass_error, "seed": seed, "controller": controller},
+    )  # fmt: skip

@@ -54,6 +54,7 @@ def simulate(
     substep: float = 1e-3,
     max_velocity: float = 1e3,
     analyse: bool = True,
+    saturate: bool = False,
 ) -> Result:
     """Simulate ``controller`` on ``plant`` from ``(q0, v0)`` for ``duration`` seconds.
 
@@ -72,6 +73,9 @@ def simulate(
         max_velocity: A joint speed above this (or NaN) counts as divergence.
         analyse: Compute the Lyapunov and ΔA analysis (needs the controller's
             ``task``, ``reference``, ``K`` and ``alpha``).
+        saturate: Clip the applied torque to the plant's URDF ``effortLimit``
+            (joints with a zero or infinite limit are not clipped); the result
+            records which samples were clipped (``Result.saturated``).
 
     Returns:
         The :class:`~robust_ts.result.Result`.
@@ -87,8 +91,18 @@ def simulate(
     model = plant.robot.model
     if any(j.nv != 1 for j in model.joints[1:]):
         raise InvalidArgument("simulate supports arms with 1-DoF joints only (no spherical/free-flyer joints)")
-    compute = getattr(controller, "compute", None) or controller
+    raw_compute = getattr(controller, "compute", None) or controller
     euclidean = nq == nv
+    limit = plant.robot.effort_limit
+    limited = np.isfinite(limit) & (limit > 0)
+    lim = np.where(limited, limit, np.inf)
+    if saturate:
+
+        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.clip(raw_compute(t, q, v), -lim, lim)
+
+    else:
+        compute = raw_compute
 
     def config(delta: np.ndarray) -> np.ndarray:
         return q0 + delta if euclidean else pin.integrate(model, q0, delta)
@@ -153,6 +167,7 @@ def simulate(
         k_done, message = len(diags), f"{type(exc).__name__}: {exc}"
 
     n = min(k_done, len(diags))
+    model_limits = _limits(plant.robot)
     result = Result.from_samples(
         t=t_grid[:n],
         q=Q[:n],
@@ -171,11 +186,27 @@ def simulate(
             "wall_time": time.perf_counter() - wall,
             "status": "diverged" if message else "ok",
             "message": message,
+            "saturate": bool(saturate),
+            **model_limits,
         },
+        saturated=(np.abs(TAU[:n]) >= lim * (1 - 1e-12)) if saturate else None,
     )
     if message:
         raise SimulationDiverged(f"simulation diverged at t = {result.t[-1] if n else 0.0:.4f} s: {message}", result)
     return result
+
+
+def _limits(robot: object) -> dict[str, list[float]]:
+    """The plant's URDF limits, for the result's ``meta`` (position limits only when nq = nv)."""
+    model = robot.model  # type: ignore[attr-defined]
+    out = {
+        "effort_limit": [float(x) for x in model.effortLimit],
+        "velocity_limit": [float(x) for x in model.velocityLimit],
+    }
+    if model.nq == model.nv:
+        out["position_lower"] = [float(x) for x in model.lowerPositionLimit]
+        out["position_upper"] = [float(x) for x in model.upperPositionLimit]
+    return out
 
 
 class _Diverged(Exception):

@@ -131,6 +131,26 @@ class PositionTask(Task):
         return f"PositionTask(axes={self.axes!r}, frame={self.frame!r})"
 
 
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+_SMALL_ANGLE = 1e-3
+
+
+def _hlog3(R: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    r"""``d/dt J_log(R(t))`` for body velocity ``w`` (``θ = log3 R``, ``θ̇ = J_log w``).
+
+    Pinocchio's ``Hlog3`` divides by ``‖θ‖``; below 1e-3 rad the series
+    ``J_log(θ) = I + ½[θ] + (1/12)[θ]² + O(‖θ‖⁴)`` is used instead, whose
+    derivative is ``½[θ̇] + (1/12)([θ̇][θ] + [θ][θ̇])`` (error ``O(‖θ‖²‖θ̇‖)``).
+    """
+    if float(theta @ theta) > _SMALL_ANGLE**2:
+        return pin.Hlog3(R, w)
+    St, Sd = _skew(theta), _skew(dtheta)
+    return 0.5 * Sd + (Sd @ St + St @ Sd) / 12.0
+
+
 class PoseTask(Task):
     r"""Position and orientation (SE(3)) of a frame, on chosen rows.
 
@@ -165,7 +185,8 @@ class PoseTask(Task):
     .. math::  \ddot e_R = L\,\big[H_{\log}(R_e, w_e)\,w_e + J_{\log}(R_e)\,(\dot w_e + J_\omega \ddot q)\big]
                - J_x^{R}\ddot q
 
-    where ``H_log(R_e, w_e) = d/dt J_log(R_e(t))`` is Pinocchio's ``Hlog3``.
+    where ``H_log(R_e, w_e) = d/dt J_log(R_e(t))`` is Pinocchio's ``Hlog3``
+    (a series expansion near ``R_e = I``, where ``Hlog3`` is singular).
     The first bracket is the ``drift``; ``ë = drift − J_x q̈`` exactly.
 
     Args:
@@ -248,10 +269,12 @@ class PoseTask(Task):
             Rt_wd = R_e.T @ nu_d[3:]
             w_e = Rt_wd - Jw @ v
             dw_e_free = R_e.T @ a_d[3:] - np.cross(w_e, Rt_wd) - dJv[3:]
-            e6[3:] = L * pin.log3(R_e)
-            de6[3:] = L * (Jlog @ w_e)
+            theta = pin.log3(R_e)
+            dtheta = Jlog @ w_e
+            e6[3:] = L * theta
+            de6[3:] = L * dtheta
             J6[3:] = L * (Jlog @ Jw)
-            drift6[3:] = L * (pin.Hlog3(R_e, w_e) @ w_e + Jlog @ dw_e_free)
+            drift6[3:] = L * (_hlog3(R_e, theta, dtheta, w_e) @ w_e + Jlog @ dw_e_free)
             x6[3:] = L * pin.log3(R)
             xd6[3:] = L * pin.log3(R_d)
         else:

@@ -1,5 +1,12 @@
 """Controllers: callables ``controller(t, q, v) -> tau``."""
 
+from robust_ts.control.baselines import (
+    BaselineDiagnostics,
+    IKJointTrajectory,
+    JointPDGravity,
+    OperationalSpaceController,
+    computed_torque,
+)
 from robust_ts.control.robust import (
     ControllerDiagnostics,
     ExponentialDecay,
@@ -8,4 +15,15 @@ from robust_ts.control.robust import (
     SingularityWarning,
 )
 
-__all__ = ["ControllerDiagnostics", "ExponentialDecay", "Posture", "RobustTaskSpaceController", "SingularityWarning"]
+__all__ = [
+    "BaselineDiagnostics",
+    "ControllerDiagnostics",
+    "ExponentialDecay",
+    "IKJointTrajectory",
+    "JointPDGravity",
+    "OperationalSpaceController",
+    "Posture",
+    "RobustTaskSpaceController",
+    "SingularityWarning",
+    "computed_torque",
+]

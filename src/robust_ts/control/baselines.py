@@ -1,0 +1,263 @@
+r"""Baseline controllers to compare the robust law with.
+
+Each is a callable ``ctrl(t, q, v) -> tau`` exposing ``.model`` (the known
+:class:`~robust_ts.model.RobotModel`), ``.task``, ``.reference`` and ``.last``
+(diagnostics of the last call), like
+:class:`~robust_ts.control.robust.RobustTaskSpaceController`:
+
+- :class:`JointPDGravity`: joint PD around an IK joint trajectory plus the known
+  gravity, ``τ = K_p (q_d ⊖ q) + K_d (q̇_d − q̇) + g_k(q)``;
+- :func:`computed_torque`: the task-space computed-torque law, i.e. the robust
+  controller with ``ρ = 0`` (``u_r = 0``);
+- :class:`OperationalSpaceController`: Khatib's operational-space controller
+  ``f = Λ_k (ẍ_d − J̇q̇ + K_d ė + K_p e) + Λ_k J M_k⁻¹ h_k``, i.e.
+  ``Λ_k(ẍ_d + K_d ė + K_p e) + μ_k``, with the same null-space posture term.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from robust_ts._validate import positive, vector
+from robust_ts.control.robust import Posture, Reference, RobustTaskSpaceController, _cho_solve
+from robust_ts.errors import InvalidArgument
+from robust_ts.model import RobotModel
+from robust_ts.tasks import PoseTask, Task
+
+JointReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class BaselineDiagnostics:
+    """What one call of a baseline computed.
+
+    Attributes:
+        t: Time in [s].
+        e, de: Task error and its derivative (``None`` if not computed). ``(m,)``
+        tau: Joint torque returned. ``(nv,)``
+        sigma: ``sqrt(λmin/λmax)`` of ``J M_k⁻¹ Jᵀ`` (task-space controllers).
+    """
+
+    t: float
+    e: np.ndarray | None
+    de: np.ndarray | None
+    tau: np.ndarray
+    sigma: float = float("nan")
+
+
+def computed_torque(model: RobotModel, task: Task, reference: Reference, **kwargs: Any) -> RobustTaskSpaceController:
+    r"""Task-space computed torque: :class:`RobustTaskSpaceController` with ``ρ = 0``.
+
+    .. math::  f = \Lambda_k(\ddot x_d + \alpha\dot e + K e + \alpha r) + \mu_k
+
+    Keywords go to the controller (``K``, ``alpha``, ``posture``, ...); ``rho``
+    is not allowed.
+    """
+    if "rho" in kwargs:
+        raise InvalidArgument("computed_torque has rho = 0 by definition; do not pass `rho`")
+    return RobustTaskSpaceController(model, task, reference, rho=0.0, **kwargs)
+
+
+class OperationalSpaceController:
+    r"""Khatib's operational-space controller on the known model.
+
+    .. math::
+        f &= \Lambda_k(\ddot x_d - \dot J\dot q + K_d\,\dot e + K_p\,e) + \Lambda_k J M_k^{-1} h_k \\
+        \tau &= J^\top f + (I - J^\top \bar J_k^\top)\,\tau_0,\qquad \bar J_k = M_k^{-1} J^\top \Lambda_k
+
+    (``ẍ_d − J̇q̇`` is the task's ``drift``). With an exact model the task error
+    obeys ``ë + K_d ė + K_p e = 0``. Near rank loss ``J M_k⁻¹ Jᵀ`` is damped as in
+    :class:`~robust_ts.control.robust.RobustTaskSpaceController`.
+
+    Args:
+        model: The known model.
+        task: The task; its frame defaults to ``model.ee_frame``.
+        reference: ``reference(t) -> (x_d, ẋ_d, ẍ_d)``.
+        Kp: Stiffness ``K_p`` > 0 in [1/s²].
+        Kd: Damping ``K_d`` > 0 in [1/s]; default ``2 sqrt(K_p)`` (critical).
+        posture: Null-space posture for m < n (default: PD to the neutral configuration).
+        singular_threshold, max_damping: As for the robust controller.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        task: Task,
+        reference: Reference,
+        *,
+        Kp: float = 500.0,
+        Kd: float | None = None,
+        posture: Posture | None = None,
+        singular_threshold: float = 0.05,
+        max_damping: float = 2.5e-3,
+    ) -> None:
+        if not isinstance(model, RobotModel):
+            raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
+        if not isinstance(task, Task):
+            raise InvalidArgument(f"`task` must be a Task, got {type(task).__name__}")
+        if not callable(reference):
+            raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
+        self.model, self.task, self.reference = model, task, reference
+        self.frame = task.frame or model.ee_frame
+        self._fid = model.frame_id(self.frame)
+        if task.m > model.nv:
+            raise InvalidArgument(f"task dimension m={task.m} exceeds the arm's nv={model.nv}")
+        self.Kp = positive(Kp, "Kp")
+        self.Kd = 2.0 * np.sqrt(self.Kp) if Kd is None else positive(Kd, "Kd")
+        self.redundant = task.m < model.nv
+        self.posture = posture if posture is not None else (Posture(model.neutral) if self.redundant else None)
+        self.singular_threshold = positive(singular_threshold, "singular_threshold")
+        self.max_damping = positive(max_damping, "max_damping", allow_zero=True)
+        self.last: BaselineDiagnostics | None = None
+
+    def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
+        """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)``"""
+        return self.compute(float(t), vector(q, self.model.nq, "q"), vector(v, self.model.nv, "v"))
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` without input checks."""
+        terms = self.model._terms(q, v, self._fid)
+        ts = self.task.state(terms, v, self.reference(t))
+        J = ts.J
+        X = _cho_solve(np.linalg.cholesky(terms.M), J.T)  # M_k⁻¹ Jᵀ
+        lam, U = np.linalg.eigh(J @ X)
+        lam_min, lam_max = max(lam[0], 0.0), lam[-1]
+        sigma = float(np.sqrt(lam_min / lam_max))
+        damping = 0.0
+        if sigma < self.singular_threshold:
+            damping = self.max_damping * (1.0 - (sigma / self.singular_threshold) ** 2)
+        inv_lam = 1.0 / (lam + damping * lam_max)
+        w = ts.drift + self.Kd * ts.de + self.Kp * ts.e + X.T @ terms.h
+        tau = J.T @ (U @ (inv_lam * (U.T @ w)))
+        if self.redundant and self.posture is not None:
+            tau0 = self.posture.torque(self.model.model, q, v)
+            tau += tau0 - J.T @ (U @ (inv_lam * (U.T @ (X.T @ tau0))))
+        self.last = BaselineDiagnostics(t=t, e=ts.e, de=ts.de, tau=tau, sigma=sigma)
+        return tau
+
+    def __repr__(self) -> str:
+        return f"OperationalSpaceController(model={self.model.name!r}, task={self.task!r}, Kp={self.Kp}, Kd={self.Kd})"
+
+
+class IKJointTrajectory:
+    r"""A joint trajectory ``(q_d, q̇_d, q̈_d)(t)`` from inverse kinematics of a task reference.
+
+    IK is solved at ``n`` knots on ``[0, duration]`` (each seeded by the previous
+    solution, the first by ``q_seed``), the knots are expressed as tangent
+    vectors ``δ_k = q_k ⊖ q_seed`` and joined by a cubic spline, so
+    ``q_d(t) = q_seed ⊕ δ(t)``, ``q̇_d = δ̇(t)``, ``q̈_d = δ̈(t)`` (exact for
+    1-DoF joints, continuous ones included).
+
+    Args:
+        model: The model to solve IK on.
+        reference: The task reference (vector positions or ``SE3`` poses).
+        duration: Time span in [s].
+        q_seed: Initial guess and origin of the tangent vectors. ``(nq,)``
+        task: The task the reference belongs to (selects position rows and
+            whether orientation is enforced).
+        knots_per_second: IK knots per second.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        reference: Reference,
+        duration: float,
+        q_seed: npt.ArrayLike,
+        task: Task,
+        *,
+        knots_per_second: float = 100.0,
+    ) -> None:
+        from scipy.interpolate import CubicSpline
+
+        duration = positive(duration, "duration")
+        q = vector(q_seed, model.nq, "q_seed")
+        self.model, self.q_seed = model, q.copy()
+        n = max(4, int(np.ceil(duration * positive(knots_per_second, "knots_per_second"))) + 1)
+        times = np.linspace(0.0, duration, n)
+        deltas = np.empty((n, model.nv))
+        pose = isinstance(task, PoseTask)
+        axes: Sequence[int] | None = None
+        if not pose:
+            axes = [int(i) for i in getattr(task, "rows", range(3))]
+        rotate = pose and len(task.rotation_rows) == 3
+        for k, t in enumerate(times):
+            x_d = reference(float(t))[0]
+            if pose:
+                position = x_d.translation
+                rotation = x_d.rotation if rotate else None
+            else:
+                position = np.zeros(3)
+                position[axes] = x_d
+                rotation = None
+            q = model.inverse_kinematics(position, q, rotation=rotation, axes=axes, tol=1e-9)
+            deltas[k] = pin.difference(model.model, self.q_seed, q)
+        self._spline = CubicSpline(times, deltas, axis=0, bc_type="clamped")
+        self._d1, self._d2 = self._spline.derivative(1), self._spline.derivative(2)
+        self.duration = duration
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = min(max(t, 0.0), self.duration)
+        q = pin.integrate(self.model.model, self.q_seed, self._spline(t))
+        return q, self._d1(t), self._d2(t)
+
+
+class JointPDGravity:
+    r"""Joint-space PD plus gravity compensation around a joint trajectory.
+
+    .. math::  \tau = K_p\,(q_d \ominus q) + K_d\,(\dot q_d - \dot q) + g_k(q)
+
+    Args:
+        model: The known model (for ``g_k``).
+        task: The task (only to report its error, like the other controllers).
+        reference: The task reference (reported; the law tracks ``joint_reference``).
+        joint_reference: ``(q_d, q̇_d, q̈_d)(t)``, e.g. an :class:`IKJointTrajectory`.
+        Kp: Joint stiffness in [N·m/rad], scalar or per joint.
+        Kd: Joint damping in [N·m·s/rad], scalar or per joint.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        task: Task,
+        reference: Reference,
+        joint_reference: JointReference,
+        *,
+        Kp: float | npt.ArrayLike = 400.0,
+        Kd: float | npt.ArrayLike = 40.0,
+    ) -> None:
+        from robust_ts._validate import per_joint
+
+        if not isinstance(model, RobotModel):
+            raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
+        if not callable(joint_reference):
+            raise InvalidArgument("`joint_reference` must be callable as joint_reference(t) -> (q_d, v_d, a_d)")
+        self.model, self.task, self.reference = model, task, reference
+        self.joint_reference = joint_reference
+        self.frame = task.frame or model.ee_frame
+        self.Kp = per_joint(Kp, model.nv, "Kp")
+        self.Kd = per_joint(Kd, model.nv, "Kd")
+        if np.any(self.Kp <= 0) or np.any(self.Kd <= 0):
+            raise InvalidArgument("`Kp` and `Kd` must be positive")
+        self.last: BaselineDiagnostics | None = None
+
+    def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
+        """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)``"""
+        return self.compute(float(t), vector(q, self.model.nq, "q"), vector(v, self.model.nv, "v"))
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` without input checks."""
+        q_d, v_d, _ = self.joint_reference(t)
+        g = pin.computeGeneralizedGravity(self.model.model, self.model.data, q)
+        tau = self.Kp * pin.difference(self.model.model, q, q_d) + self.Kd * (v_d - v) + g
+        self.last = BaselineDiagnostics(t=t, e=None, de=None, tau=tau)
+        return tau
+
+    def __repr__(self) -> str:
+        return f"JointPDGravity(model={self.model.name!r}, Kp={self.Kp.tolist()}, Kd={self.Kd.tolist()})"
