@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
+# Small matrices only: BLAS threads just compete with the simulation loop (and other jobs) on a shared machine.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import warnings
 
 import pytest

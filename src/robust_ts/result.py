@@ -10,6 +10,9 @@ true ``q̈``):
     \dot V = K e^\top \dot e + r^\top \dot r \ \text{(Eq. 29)}
 
 and the bound ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` it is checked against (Eq. 30, 47).
+For a controller with a ``task_metric`` ``S`` these are computed in its
+coordinates ``x' = S x`` (``e' = S e``, ...), where its proof applies; ``e``,
+``x`` and ``x_des`` stay in the task's own coordinates.
 """
 
 from __future__ import annotations
@@ -164,6 +167,7 @@ class Result:
         epsilon = getattr(controller, "epsilon", None)
         full = analyse and K is not None and alpha is not None
         opt = {name: np.full(n, np.nan) for name in _OPTIONAL if name != "u_r"}
+        S = getattr(controller, "task_metric", None)
         u_r = np.zeros((n, m))
         for i in range(n):
             ref = reference(float(t[i]))
@@ -175,23 +179,25 @@ class Result:
             if not full:
                 continue
             qdd = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
-            dde = ts.drift - ts.J @ qdd
-            r = alpha * ts.e + ts.de
-            dr = alpha * ts.de + dde
-            Phi = ts.J @ np.linalg.solve(terms.M, ts.J.T)  # true J M⁻¹ Jᵀ = A⁻¹
+            ei, dei, Ji, dde = ts.e, ts.de, ts.J, ts.drift - ts.J @ qdd
+            if S is not None:  # the controller's coordinates x' = S x
+                ei, dei, Ji, dde = S @ ei, S @ dei, S @ Ji, S @ dde
+            r = alpha * ei + dei
+            dr = alpha * dei + dde
+            Phi = Ji @ np.linalg.solve(terms.M, Ji.T)  # true J M⁻¹ Jᵀ = A⁻¹
             lam = np.linalg.eigvalsh(Phi)
             ur = getattr(d, "u_r", None)
             if ur is not None:
                 u_r[i] = ur
-            opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ts.e + alpha * r) + u_r[i])
-            opt["V"][i] = 0.5 * K * (ts.e @ ts.e) + 0.5 * (r @ r)
-            opt["dV"][i] = K * (ts.e @ ts.de) + r @ dr
+            opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ei + alpha * r) + u_r[i])
+            opt["V"][i] = 0.5 * K * (ei @ ei) + 0.5 * (r @ r)
+            opt["dV"][i] = K * (ei @ dei) + r @ dr
             opt["eig_min"][i], opt["eig_max"][i] = lam[0], lam[-1]
             if d is not None:
                 opt["rho"][i], opt["phi"][i] = d.rho, d.phi
                 opt["A_upper"][i], opt["A_lower"][i] = d.A_upper, d.A_lower
                 if epsilon is not None:
-                    opt["dV_bound"][i] = -alpha * (K * (ts.e @ ts.e) + r @ r) + epsilon * d.phi
+                    opt["dV_bound"][i] = -alpha * (K * (ei @ ei) + r @ r) + epsilon * d.phi
         result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta, sigma=sigma,
                      saturated=saturated)  # fmt: skip
         if full:

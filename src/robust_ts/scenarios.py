@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ts.bounds import MassIntervalBounds, PayloadBounds, PolynomialBound
-from robust_ts.control.robust import ExponentialDecay, Posture, RobustTaskSpaceController
+from robust_ts.control.robust import ExponentialDecay, Posture, RobustTaskSpaceController, inertia_metric
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel, bundled_urdf
 from robust_ts.simulate import Controller, simulate
@@ -172,30 +172,50 @@ def _uncertainty(
 def robust_gains_for(
     controller_model: RobotModel,
     task: Task,
-    q: np.ndarray,
+    configurations: Any,
     bounds: Any,
     *,
     rho: float,
     control_period: float,
     rate_dt: float = 0.3,
+    metric: np.ndarray | None = None,
+    phi_min: float = 1.0,
 ) -> float:
-    r"""``ε`` that keeps the robust term's loop gain per control period at ``rate_dt`` at ``q``.
+    r"""``ε`` that keeps the robust term's loop gain per control period at most ``rate_dt``.
 
     In the boundary layer ``u_r ≈ Ā²ρ² r / (A̲ εφ)``, so ``r`` is pulled in at a
     rate up to ``λmax(J M⁻¹Jᵀ) Ā²ρ²/(A̲ εφ) ≤ Ā³ρ²/(A̲ εφ)``. A zero-order hold
-    of period ``dt`` stays smooth (no chattering) while that rate × dt ≲ 1; this
-    returns ``ε = Ā³ρ²·dt / (A̲ · rate_dt)`` for φ = 1.
+    of period ``dt`` stays smooth (no chattering) while that rate × dt ≪ 1; this
+    returns ``ε = max_q Ā³ρ²·dt / (A̲ · rate_dt · φ_min)`` over ``configurations``
+    (one ``q`` or a sequence of them, e.g. IK along the path), ``φ_min`` the
+    smallest ``φ(t)`` (the floor of :class:`~robust_ts.control.robust.ExponentialDecay`).
     """
-    terms = controller_model.terms(q, np.zeros(controller_model.nv))
-    x_d = terms.pose if isinstance(task, PoseTask) else task.coordinates(terms)
-    zero = np.zeros(6) if isinstance(task, PoseTask) else np.zeros(task.m)
-    J = task.state(terms, np.zeros(controller_model.nv), (x_d, zero, zero)).J
-    lam = np.linalg.eigvalsh(J @ np.linalg.solve(terms.M, J.T))
-    if getattr(bounds, "state_dependent", False):
-        A_up, A_lo = bounds.at_state(q, J, lam[0], lam[-1])
-    else:
-        A_up, A_lo = bounds(lam[0], lam[-1])
-    return float(A_up**3 * rho**2 * control_period / (A_lo * rate_dt))
+    qs = np.atleast_2d(np.asarray(configurations, float))
+    worst = 0.0
+    zero_v = np.zeros(controller_model.nv)
+    for q in qs:
+        terms = controller_model.terms(q, zero_v)
+        x_d = terms.pose if isinstance(task, PoseTask) else task.coordinates(terms)
+        zero = np.zeros(6) if isinstance(task, PoseTask) else np.zeros(task.m)
+        J = task.state(terms, zero_v, (x_d, zero, zero)).J
+        if metric is not None:
+            J = metric @ J
+        lam = np.linalg.eigvalsh(J @ np.linalg.solve(terms.M, J.T))
+        if getattr(bounds, "state_dependent", False):
+            A_up, A_lo = bounds.at_state(q, J, lam[0], lam[-1])
+        else:
+            A_up, A_lo = bounds(lam[0], lam[-1])
+        worst = max(worst, A_up**3 / A_lo)
+    return float(worst * rho**2 * control_period / (rate_dt * phi_min))
+
+
+def path_configurations(robot: RobotModel, reference: Any, task: Task, q0: np.ndarray, times: Any) -> np.ndarray:
+    """IK solutions of the known model along a reference (seeded one from the next), ``(len(times), nq)``."""
+    from robust_ts.control.baselines import IKJointTrajectory
+
+    times = np.asarray(times, float)
+    traj = IKJointTrajectory(robot, reference, float(times[-1]), q0, task, knots_per_second=len(times) / times[-1])
+    return np.array([traj(float(t))[0] for t in times])
 
 
 def pose_scenario(
@@ -207,6 +227,7 @@ def pose_scenario(
     amplitude: float = 0.12,
     period: float = 4.0,
     rotation_amplitude: float = 0.35,
+    rotation_axis: tuple[float, float, float] = (0.0, 0.0, 1.0),
     rotation_scale: float = 0.2,
     mass_error: float = 0.2,
     payload: float = 1.0,
@@ -214,9 +235,12 @@ def pose_scenario(
     friction: float = 0.01,
     disturbance: float = 0.02,
     K: float = 100.0,
-    alpha: float = 20.0,
+    alpha: float = 30.0,
     rho: float = 20.0,
-    rate_dt: float = 0.3,
+    rate_dt: float = 0.6,
+    phi_floor: float = 0.5,
+    phi_rate: float = 2.0,
+    normalise: bool = True,
     controller: str = "robust",
 ) -> Scenario:
     r"""A 6-D pose-tracking case on a real arm at 1 kHz (the basis of :func:`panda_pose`, :func:`ur5_pose`).
@@ -247,7 +271,7 @@ def pose_scenario(
         X0,
         amplitude,
         2.0 * np.pi / period,
-        axis=(0.5, 0.5, 1.0),
+        axis=rotation_axis,
         rotation_amplitude=rotation_amplitude,
         ramp=0.5,
     )
@@ -255,13 +279,16 @@ def pose_scenario(
     bounds = PayloadBounds(split.known, 1.0 - mass_error, 1.0 + mass_error, Payload(payload_bound, (0.0, 0.0, 0.02)))
     posture = Posture(q0, stiffness=20.0, damping=5.0) if task.m < robot.nv else None
     dt = control_period if control_period is not None else 1e-3
-    eps = robust_gains_for(split.known, task, q0, bounds, rho=rho, control_period=dt, rate_dt=rate_dt)
+    S = inertia_metric(split.known, task, q0, reference) if normalise else None
+    path = path_configurations(split.known, reference, task, q0, np.linspace(0.0, min(duration, period), 21))
+    eps = robust_gains_for(split.known, task, path, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
+                           phi_min=phi_floor)  # fmt: skip
     common = {"posture": posture}
     ctrl: Controller
     if controller == "robust":
         ctrl = RobustTaskSpaceController(
             split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
-            phi=ExponentialDecay(1.0, 0.2, floor=0.5), bounds=bounds, **common,
+            phi=ExponentialDecay(1.0, phi_rate, floor=phi_floor), bounds=bounds, task_metric=S, **common,
         )  # fmt: skip
     elif controller == "computed_torque":
         ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
@@ -287,8 +314,11 @@ def pose_scenario(
 
 
 _POSE_KEYS = (
-    "name", "seed", "duration", "control_period", "amplitude", "period", "rotation_amplitude", "rotation_scale",
-    "mass_error", "payload", "payload_bound", "friction", "disturbance", "K", "alpha", "rho", "rate_dt", "controller",
+    "name", "seed", "duration", "control_period", "amplitude", "period", "rotation_amplitude", "rotation_axis",
+    "rotation_scale",
+    "mass_error", "payload", "payload_bound", "friction", "disturbance", "K", "alpha", "rho", "rate_dt", "phi_floor",
+    "phi_rate", "normalise",
+    "controller",
 )  # fmt: skip
 
 

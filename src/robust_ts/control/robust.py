@@ -152,6 +152,14 @@ class RobustTaskSpaceController:
         singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped and a
             :class:`SingularityWarning` is issued (once per controller).
         max_damping: ``δ_max``: damping at ``σ = 0``, relative to ``λmax``.
+        task_metric: A constant invertible ``S`` (m × m): the law is applied in
+            the task coordinates ``x' = S x`` (``e' = S e``, ``J' = S J``, ...)
+            and mapped back by ``τ = J'ᵀ f'``. The computed-torque part does not
+            change (it is coordinate free); the robust term, the eigenvalue
+            bounds, ``V`` and the singularity monitor are those of the new
+            coordinates. ``S = Φ_k(q₀)^{-1/2}`` (:func:`inertia_metric`) makes
+            ``J' M_k⁻¹ J'ᵀ ≈ I`` near ``q₀``, so that one robust gain suits every
+            task direction. ``None``: ``S = I``.
 
     The damped operational-space inertia near rank loss is
 
@@ -179,6 +187,7 @@ class RobustTaskSpaceController:
         posture: Posture | None = None,
         singular_threshold: float = 0.05,
         max_damping: float = 2.5e-3,
+        task_metric: npt.ArrayLike | None = None,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
@@ -186,6 +195,7 @@ class RobustTaskSpaceController:
             raise InvalidArgument(f"`task` must be a Task, got {type(task).__name__}")
         if not callable(reference):
             raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
+        self.task_metric = None if task_metric is None else _metric(task_metric, task.m)
         self.model = model
         self.task = task
         self.reference = reference
@@ -233,7 +243,10 @@ class RobustTaskSpaceController:
         terms = self.model._terms(q, v, self._fid)
         ts = self.task.state(terms, v, self.reference(t))
         K, alpha = self.K, self.alpha
-        e, de, J = ts.e, ts.de, ts.J
+        e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
+        S = self.task_metric
+        if S is not None:
+            e, de, J, drift = S @ e, S @ de, S @ J, S @ drift
         r = alpha * e + de
 
         # Φ = J M_k⁻¹ Jᵀ by one Cholesky factorisation of M_k.
@@ -258,7 +271,7 @@ class RobustTaskSpaceController:
                 )
 
         # Eq. 18: f = Λ_k (ẍ_d − J̇q̇ + αė + Ke + αr + J M_k⁻¹ h_k) + u_r
-        w = ts.drift + alpha * de + K * e + alpha * r
+        w = drift + alpha * de + K * e + alpha * r
         if self.known_dynamics:
             w = w + X.T @ terms.h  # J M_k⁻¹ h_k  (M_k symmetric)
         tau0 = None
@@ -312,6 +325,32 @@ class RobustTaskSpaceController:
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
             f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
         )
+
+
+def _metric(value: npt.ArrayLike, m: int) -> np.ndarray:
+    S = np.asarray(value, dtype=float)
+    if S.shape != (m, m) or not np.all(np.isfinite(S)):
+        raise InvalidArgument(f"`task_metric` must be a finite ({m}, {m}) matrix, got shape {S.shape}")
+    if np.linalg.cond(S) > 1e12:
+        raise InvalidArgument("`task_metric` must be invertible")
+    return S
+
+
+def inertia_metric(model: RobotModel, task: Task, q: npt.ArrayLike, reference: Reference, t: float = 0.0) -> np.ndarray:
+    r"""The task metric ``S = Φ_k(q)^{-1/2}``, ``Φ_k = J M_k⁻¹ Jᵀ``, at configuration ``q``.
+
+    In the coordinates ``x' = S x`` the known operational-space inertia is the
+    identity at ``q`` (``S Φ_k Sᵀ = I``): every task direction then answers the
+    same way to the robust term.
+    """
+    q = vector(q, model.nq, "q")
+    v = np.zeros(model.nv)
+    terms = model.terms(q, v)
+    J = task.state(terms, v, reference(t)).J
+    lam, U = np.linalg.eigh(J @ np.linalg.solve(terms.M, J.T))
+    if lam[0] <= 0:
+        raise InvalidArgument("J M_k⁻¹ Jᵀ is singular at `q`; choose another configuration")
+    return (U / np.sqrt(lam)) @ U.T
 
 
 def operational_space(
