@@ -248,7 +248,11 @@ class RobotModel:
             raise UnknownFrame(
                 f"frame {name!r} not in model {self.model.name!r}; frames: {', '.join(self.frame_names)}"
             )
-        return int(self.model.getFrameId(name))
+        matches = [i for i, f in enumerate(self.model.frames) if f.name == name]
+        if len(matches) > 1:  # e.g. a joint and its body share a name: prefer the body
+            bodies = [i for i in matches if self.model.frames[i].type == pin.FrameType.BODY]
+            return int((bodies or matches)[0])
+        return int(matches[0])
 
     # ------------------------------------------------------------------- math
     def check_state(self, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:

@@ -130,7 +130,11 @@ _PAPER_KEYS = (
 
 # ---------------------------------------------------------------------------------------------- real arms
 #: Joints ``pose_scenario`` locks on arms with a gripper (fingers are not part of the tracking problem).
-LOCKED_JOINTS: dict[str, tuple[str, ...]] = {"panda": ("panda_finger_joint1", "panda_finger_joint2")}
+LOCKED_JOINTS: dict[str, tuple[str, ...]] = {
+    "panda": ("panda_finger_joint1", "panda_finger_joint2"),
+    "so101": ("gripper",),
+    "bravo7_gripper": ("bravo_finger1_joint", "bravo_finger2_joint"),
+}
 
 #: Start configurations of the 6-D scenarios (well inside the limits, away from singularities).
 HOME: dict[str, tuple[float, ...]] = {
@@ -146,15 +150,32 @@ ARMS: tuple[str, ...] = (
 
 
 def _uncertainty(
-    robot: RobotModel, rng: np.random.Generator, mass_error: float, payload: float, friction: float, disturbance: float
+    robot: RobotModel,
+    rng: np.random.Generator,
+    mass_error: float,
+    payload: float,
+    friction: float,
+    disturbance: float,
+    q0: np.ndarray | None = None,
 ) -> SplitModel:
-    """Known = nominal URDF; true = link inertias scaled by U(1 ± mass_error), a payload, friction, T_d(t)."""
+    """Known = nominal URDF; true = link inertias scaled by U(1 ± mass_error), a payload, friction, T_d(t).
+
+    Friction and disturbance are fractions of each joint's effort limit; the
+    friction is capped so that no joint's friction acts faster than 200 /s
+    (``F_d ≤ 0.2 M_ii/ms`` at ``q0``, likewise the Coulomb slope), which keeps
+    the plant a non-stiff ODE for light hobby arms.
+    """
     nb = robot.model.njoints - 1
     effort = robot.effort_limit
     effort = np.where(np.isfinite(effort) & (effort > 0), effort, 10.0)
     factors = rng.uniform(1.0 - mass_error, 1.0 + mass_error, nb)
     phase = rng.uniform(0.0, 2.0 * np.pi, robot.nv)
     td0 = disturbance * effort
+    width = 0.05
+    q_ref = robot.neutral if q0 is None else q0
+    cap = 200.0 * np.diag(robot.terms(q_ref, np.zeros(robot.nv)).M)
+    viscous = np.minimum(friction * effort, cap)
+    coulomb = np.minimum(friction * effort, cap * width)
 
     def T_d(t: float) -> np.ndarray:
         return td0 * (1.0 + 0.5 * np.sin(3.0 * t + phase))
@@ -164,7 +185,7 @@ def _uncertainty(
         robot,
         known=Perturbation(),
         true=true,
-        friction=Friction(viscous=friction * effort, coulomb=friction * effort, width=0.05),
+        friction=Friction(viscous=viscous, coulomb=coulomb, width=width),
         disturbance=T_d if disturbance > 0 else None,
     )
 
@@ -264,8 +285,8 @@ def pose_scenario(
 
     robot = RobotModel.from_example_robot_data(name, locked_joints=LOCKED_JOINTS.get(name, ()))
     rng = np.random.default_rng(seed)
-    split = _uncertainty(robot, rng, mass_error, payload, friction, disturbance)
     q0 = np.asarray(HOME[name], float) if name in HOME else home_configuration(robot)
+    split = _uncertainty(robot, rng, mass_error, payload, friction, disturbance, q0)
     X0 = robot.frame_pose(q0)
     reference = PoseFigureEight(
         X0,
@@ -288,7 +309,8 @@ def pose_scenario(
     if controller == "robust":
         ctrl = RobustTaskSpaceController(
             split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
-            phi=ExponentialDecay(1.0, phi_rate, floor=phi_floor), bounds=bounds, task_metric=S, **common,
+            phi=ExponentialDecay(1.0, phi_rate, floor=phi_floor), bounds=bounds, task_metric=S,
+            control_period=control_period, max_loop_gain=rate_dt, **common,
         )  # fmt: skip
     elif controller == "computed_torque":
         ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
@@ -372,7 +394,7 @@ def any_arm(
     K: float = 100.0,
     alpha: float = 20.0,
     rho: float = 5.0,
-    rate_dt: float = 0.3,
+    rate_dt: float = 0.6,
     controller: str = "robust",
 ) -> Scenario:
     r"""A small 3-D position circle for any arm ``example_robot_data`` ships (or a URDF file).
@@ -380,8 +402,11 @@ def any_arm(
     The circle (``radius`` [m], ``omega`` [rad/s]) lies in a plane tilted 45°
     about x through the end effector's start position; the arm starts at rest
     at :func:`home_configuration`. The true link inertias are off by
-    ``U(1 ± mass_error)`` with small friction and disturbance; the controller
-    knows the nominal model and uses :class:`~robust_ts.bounds.MassIntervalBounds`.
+    ``U(1 ± mass_error)`` with small friction (0.2 % of the effort limit) and
+    disturbance (0.5 %); the controller knows the nominal model and uses
+    :class:`~robust_ts.bounds.MassIntervalBounds`, the task metric
+    :func:`~robust_ts.control.robust.inertia_metric` at the start and ε from
+    :func:`robust_gains_for` along the IK path.
     """
     from robust_ts.control.baselines import OperationalSpaceController
 
@@ -392,22 +417,26 @@ def any_arm(
     if robot.nv < 3:
         raise InvalidArgument(f"any_arm needs an arm with at least 3 joints for a 3-D circle; {name!r} has {robot.nv}")
     rng = np.random.default_rng(seed)
-    split = _uncertainty(robot, rng, mass_error, 0.0, 0.002, 0.005)
-    q0 = home_configuration(robot)
+    q0 = np.asarray(HOME[name], float) if name in HOME and urdf is None else home_configuration(robot)
+    split = _uncertainty(robot, rng, mass_error, 0.0, 0.002, 0.005, q0)
     p0 = robot.frame_pose(q0).translation
     u = np.array([1.0, 0.0, 0.0])
     w = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5)])
     reference = Circle(p0 - radius * u, radius, omega, u=u, w=w)
     task = PositionTask("xyz")
     bounds = MassIntervalBounds(1.0 - mass_error, 1.0 + mass_error)
-    posture = Posture(q0, stiffness=10.0, damping=3.0) if task.m < robot.nv else None
+    posture = Posture(q0, stiffness=25.0, damping=10.0, inertia_weighted=True) if task.m < robot.nv else None
     dt = control_period if control_period is not None else 1e-3
-    eps = robust_gains_for(split.known, task, q0, bounds, rho=rho, control_period=dt, rate_dt=rate_dt)
+    S = inertia_metric(split.known, task, q0, reference)
+    path = path_configurations(split.known, reference, task, q0, np.linspace(0.0, duration, 11))
+    eps = robust_gains_for(split.known, task, path, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
+                           phi_min=0.5)  # fmt: skip
     ctrl: Controller
     if controller == "robust":
         ctrl = RobustTaskSpaceController(
             split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
-            phi=ExponentialDecay(1.0, 0.2, floor=0.5), bounds=bounds, posture=posture,
+            phi=ExponentialDecay(1.0, 2.0, floor=0.5), bounds=bounds, posture=posture, task_metric=S,
+            control_period=control_period, max_loop_gain=rate_dt,
         )  # fmt: skip
     elif controller == "computed_torque":
         ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,

@@ -136,7 +136,7 @@ class OperationalSpaceController:
         w = ts.drift + self.Kd * ts.de + self.Kp * ts.e + X.T @ terms.h
         tau = J.T @ (U @ (inv_lam * (U.T @ w)))
         if self.redundant and self.posture is not None:
-            tau0 = self.posture.torque(self.model.model, q, v)
+            tau0 = self.posture.torque(self.model.model, q, v, terms.M)
             tau += tau0 - J.T @ (U @ (inv_lam * (U.T @ (X.T @ tau0))))
         self.last = BaselineDiagnostics(t=t, e=ts.e, de=ts.de, tau=tau, sigma=sigma)
         return tau

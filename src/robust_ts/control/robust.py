@@ -75,20 +75,36 @@ class ExponentialDecay:
 
 @dataclass(frozen=True)
 class Posture:
-    r"""Null-space posture torque ``τ₀ = K_p (q_rest ⊖ q) − K_d q̇`` (used when m < n).
+    r"""Null-space posture torque (used when m < n).
+
+    .. math::  \tau_0 = K_p (q_{rest} \ominus q) - K_d \dot q
+               \quad\text{or, inertia weighted,}\quad
+               \tau_0 = M_k \big(K_p (q_{rest} \ominus q) - K_d \dot q\big)
+
+    The inertia-weighted form is a PD on joint *accelerations*: every joint
+    answers at the same rate (``√K_p``), so a light wrist joint does not make
+    the sampled loop unstable (``K_d·dt ≪ 1`` suffices).
 
     Attributes:
         q_rest: Rest configuration. ``(nq,)``
-        stiffness: ``K_p`` in [N·m/rad].
-        damping: ``K_d`` in [N·m·s/rad].
+        stiffness: ``K_p`` in [N·m/rad] (or [1/s²] when inertia weighted).
+        damping: ``K_d`` in [N·m·s/rad] (or [1/s] when inertia weighted).
+        inertia_weighted: Multiply by the known ``M_k``.
     """
 
     q_rest: npt.ArrayLike
     stiffness: float = 10.0
     damping: float = 2.0
+    inertia_weighted: bool = False
 
-    def torque(self, model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return self.stiffness * pin.difference(model, q, np.asarray(self.q_rest, float)) - self.damping * v
+    def torque(self, model: pin.Model, q: np.ndarray, v: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
+        """``τ₀`` at ``(q, v)``; ``M`` (the known inertia) is needed when inertia weighted."""
+        acc = self.stiffness * pin.difference(model, q, np.asarray(self.q_rest, float)) - self.damping * v
+        if self.inertia_weighted:
+            if M is None:
+                raise InvalidArgument("an inertia-weighted Posture needs `M`")
+            return M @ acc
+        return acc
 
 
 @dataclass(frozen=True)
@@ -101,7 +117,7 @@ class ControllerDiagnostics:
         u_r: Robust term (Eq. 42). ``(m,)``
         f: Task-space force ``f`` (Eq. 18). ``(m,)``
         rho: ρ(Z, t).
-        phi: φ(t).
+        phi: φ(t) used (``φ_eff`` when the sampled-data guard widened it).
         A_upper, A_lower: ``Ā``, ``A̲`` used in Eq. 42.
         V: ``½K‖e‖² + ½‖r‖²`` (Eq. 28).
         sigma: ``sqrt(λmin/λmax)`` of ``J M_k⁻¹ Jᵀ`` (1 = isotropic, 0 = singular).
@@ -188,6 +204,8 @@ class RobustTaskSpaceController:
         singular_threshold: float = 0.05,
         max_damping: float = 2.5e-3,
         task_metric: npt.ArrayLike | None = None,
+        control_period: float | None = None,
+        max_loop_gain: float = 0.6,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
@@ -196,6 +214,8 @@ class RobustTaskSpaceController:
         if not callable(reference):
             raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
         self.task_metric = None if task_metric is None else _metric(task_metric, task.m)
+        self.control_period = None if control_period is None else positive(control_period, "control_period")
+        self.max_loop_gain = positive(max_loop_gain, "max_loop_gain")
         self.model = model
         self.task = task
         self.reference = reference
@@ -276,7 +296,7 @@ class RobustTaskSpaceController:
             w = w + X.T @ terms.h  # J M_k⁻¹ h_k  (M_k symmetric)
         tau0 = None
         if self.redundant and self.posture is not None:
-            tau0 = self.posture.torque(self.model.model, q, v)
+            tau0 = self.posture.torque(self.model.model, q, v, terms.M)
             w_null = X.T @ tau0  # J M_k⁻¹ τ₀, removed so that τ₀ acts in the null space only
         if self.known_dynamics:
             lam_damped = lam + damping * lam_max
@@ -292,6 +312,9 @@ class RobustTaskSpaceController:
             A_upper, A_lower = self.bounds.at_state(q, J, lam_min, lam_max)
         else:
             A_upper, A_lower = self.bounds(lam_min, lam_max)
+        if self.robust and rho > 0.0 and self.control_period is not None:
+            # Sampled-data guard: keep the boundary-layer loop gain Ā³ρ²·dt/(A̲ εφ) ≤ max_loop_gain.
+            phi = max(phi, A_upper**3 * rho**2 * self.control_period / (A_lower * self.epsilon * self.max_loop_gain))
         if self.robust and rho > 0.0:
             gamma = (A_upper * rho) * r
             u_r = gamma * (rho * A_upper / (A_lower * (np.linalg.norm(gamma) + self.epsilon * phi)))
