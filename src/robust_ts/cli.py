@@ -1,6 +1,8 @@
 """The ``robust-ts`` command.
 
 robust-ts paper --out DIR [--control-period DT]     the paper's two-link case study
+robust-ts run --robot NAME | --urdf PATH --frame NAME [--out DIR]
+                                                    robust vs computed torque vs OSC on any arm
 """
 
 from __future__ import annotations
@@ -49,6 +51,16 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
         lines.append((f"RMS error {key} [mm]", [_fmt(rows[n]["rms_error"][key], 1e3) for n in names]))
         lines.append((f"max error {key} [mm]", [_fmt(rows[n]["max_error"][key], 1e3) for n in names]))
     lines.append(("RMS error last 5 s [mm]", [_fmt(max(rows[n]["rms_error_last_5s"].values()), 1e3) for n in names]))
+    if all("errors_after_1s" in rows[n] for n in names):
+        errs = [rows[n]["errors_after_1s"] for n in names]
+        if all(e.get("rms_position") is not None for e in errs):
+            lines.append(("RMS |e_p| after 1 s [mm]", [_fmt(e["rms_position"], 1e3) for e in errs]))
+        if all(e.get("rms_orientation") is not None for e in errs):
+            lines.append(("RMS |e_R| after 1 s [mrad]", [_fmt(e["rms_orientation"], 1e3) for e in errs]))
+    if all("min_sigma" in rows[n] for n in names):
+        lines.append(("min sigma", [_fmt(rows[n]["min_sigma"]) for n in names]))
+    if all(rows[n].get("limits", {}).get("saturation_share") is not None for n in names):
+        lines.append(("max saturated share", [_fmt(max(rows[n]["limits"]["saturation_share"])) for n in names]))
     lines.append(("max |tau| [N m]", [_fmt(max(rows[n]["max_torque"])) for n in names]))
     lines.append(("torque TV [N m/s]", [_fmt(rows[n]["torque_total_variation_per_s"]) for n in names]))
     lines.append(("Lyapunov ineq. held", [_fmt(rows[n].get("lyapunov_holds")) for n in names]))
@@ -113,6 +125,86 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+_CONTROLLERS = ("robust", "computed_torque", "osc")
+
+
+def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """The robust scenario and its baselines for ``robust-ts run``."""
+    from robust_ts import scenarios
+
+    kw: dict[str, Any] = {"control_period": args.control_period}
+    if args.duration is not None:
+        kw["duration"] = args.duration
+    if args.urdf is not None:
+        if not args.frame:
+            raise RobustTSError("--urdf needs --frame NAME (the end-effector frame)")
+        name = Path(args.urdf).stem
+        build = lambda c: scenarios.any_arm(name, urdf=args.urdf, ee_frame=args.frame, controller=c, **kw)  # noqa: E731
+        return name, {c: build(c) for c in _CONTROLLERS}
+    name = args.robot
+    task = args.task or ("pose" if name in scenarios.HOME else "circle")
+    if task == "pose":
+        if name not in scenarios.HOME:
+            raise RobustTSError(f"--task pose needs a robot with a home pose: {sorted(scenarios.HOME)}")
+        return name, {
+            c: scenarios.pose_scenario(name, controller=c, **kw) for c in ("robust", "computed_torque", "osc")
+        }
+    if args.frame:
+        kw["ee_frame"] = args.frame
+    return name, {c: scenarios.any_arm(name, controller=c, **kw) for c in _CONTROLLERS}
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run the robust controller and the computed-torque and OSC baselines on one arm; write figures and numbers."""
+    import warnings
+
+    from robust_ts.control.robust import SingularityWarning
+    from robust_ts.metrics import task_errors
+
+    name, cases = _run_scenarios(args)
+    out = Path(args.out or f"out/run_{name}")
+    out.mkdir(parents=True, exist_ok=True)
+    robust_sc = cases["robust"]
+    mode = "continuous time" if robust_sc.control_period is None else f"sampled data, dt = {robust_sc.control_period} s"
+    print(f"robust-ts run: {robust_sc.name}, {mode}, {robust_sc.duration} s")
+    results: dict[str, Result] = {}
+    ok = True
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SingularityWarning)
+        for label, sc in cases.items():
+            try:
+                results[label] = sc.run(saturate=True)
+            except SimulationDiverged as exc:
+                print(f"  {sc.name}: {exc}", file=sys.stderr)
+                results[label], ok = exc.result, ok and label != "robust"
+    for label, res in results.items():
+        res.save(out / f"result_{label}.npz")
+    labels = tuple(robust_sc.controller.task.labels)
+    files = write_figures(results["robust"], results["computed_torque"], out, labels)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from robust_ts.viz import plots
+
+    comp = plots.plot_error_comparison(
+        {"robust": results["robust"], "computed torque": results["computed_torque"], "OSC": results["osc"]}
+    )
+    files.append(plots.save(comp, out / "error_robust_vs_baselines.png"))
+    summaries = {label: summary(res) for label, res in results.items()}
+    report = {
+        "scenario": robust_sc.name,
+        "settings": robust_sc.settings,
+        "errors_after_1s": {label: task_errors(res, 1.0) for label, res in results.items()},
+        **{label: summaries[label] for label in results},
+    }
+    (out / "summary.json").write_text(json.dumps(report, indent=2, default=str))
+    print_table(
+        {"robust": summaries["robust"], "computed torque": summaries["computed_torque"], "OSC": summaries["osc"]}
+    )
+    print(f"wrote {len(files)} figures, {len(results)} results and summary.json to {out}/")
+    return 0 if ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robust-ts", description="Robust task-space tracking control on Pinocchio.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -121,10 +213,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-period", type=float, default=None, metavar="DT",
                    help="sampled-data control at period DT [s] (default: continuous time)")  # fmt: skip
     p.set_defaults(func=cmd_paper)
+    p = sub.add_parser("run", help="robust vs computed torque vs OSC on an example_robot_data arm or a URDF")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--robot", help="example_robot_data name (panda, ur5, ur10, z1, xarm7, kinova, so101, ...)")
+    src.add_argument("--urdf", help="a URDF file (fixed-base arm)")
+    p.add_argument("--frame", help="end-effector frame (required with --urdf)")
+    p.add_argument(
+        "--task",
+        choices=("pose", "circle"),
+        default=None,
+        help="6-D pose figure-eight (panda, ur5) or 3-D position circle (default: pose where available)",
+    )
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    p.add_argument(
+        "--control-period",
+        type=float,
+        default=1e-3,
+        metavar="DT",
+        help="sampled-data control period [s] (default 1e-3)",
+    )
+    p.add_argument("--out", default=None, help="output directory (default: out/run_NAME)")
+    p.set_defaults(func=cmd_run)  # fmt: skip
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import os
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices: BLAS threads only cost time
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
