@@ -81,6 +81,58 @@ class Perturbation:
     length_scale: float | npt.ArrayLike | dict[str, float] = 1.0
     payload: Payload | None = None
 
+    @classmethod
+    def sample(
+        cls,
+        robot: RobotModel,
+        rng: np.random.Generator,
+        *,
+        mass_range: tuple[float, float] = (0.8, 1.2),
+        inertia_range: tuple[float, float] = (1.0, 1.0),
+        com_shift: float = 0.0,
+        payload_range: tuple[float, float] | None = None,
+        payload_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> Perturbation:
+        """A random per-link perturbation (one draw of a Monte-Carlo study).
+
+        Every moving body gets a mass factor ``U(mass_range)`` and a rotational
+        inertia factor ``U(inertia_range)``; with ``com_shift`` > 0 its COM moves
+        by ``U(−com_shift, com_shift)`` [m] per axis; with ``payload_range`` a
+        point mass ``U(payload_range)`` [kg] is attached at ``payload_offset``.
+
+        Args:
+            robot: The model whose bodies are perturbed.
+            rng: The random generator (seed it for reproducible draws).
+            mass_range: ``(lo, hi)`` of the mass (whole spatial inertia) factor.
+            inertia_range: ``(lo, hi)`` of the extra rotational inertia factor.
+            com_shift: Half-width of the COM shift in [m].
+            payload_range: ``(lo, hi)`` payload mass in [kg]; ``None`` for none.
+            payload_offset: Payload position in the end-effector frame in [m].
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidArgument(f"`rng` must be a numpy.random.Generator, got {type(rng).__name__}")
+        for name, (lo, hi) in (("mass_range", mass_range), ("inertia_range", inertia_range)):
+            if not (0.0 < lo <= hi):
+                raise InvalidArgument(f"`{name}` must satisfy 0 < lo ≤ hi, got {(lo, hi)}")
+        positive(com_shift, "com_shift", allow_zero=True)
+        nb = robot.model.njoints - 1
+        names = list(robot.model.names[1:])
+        com = {}
+        if com_shift > 0:
+            com = {j: tuple(rng.uniform(-com_shift, com_shift, 3)) for j in names}
+        payload = None
+        if payload_range is not None:
+            lo, hi = payload_range
+            if not (0.0 <= lo <= hi):
+                raise InvalidArgument(f"`payload_range` must satisfy 0 ≤ lo ≤ hi, got {payload_range}")
+            payload = Payload(float(rng.uniform(lo, hi)), payload_offset)
+        return cls(
+            mass_scale=rng.uniform(*mass_range, nb),
+            inertia_scale=rng.uniform(*inertia_range, nb),
+            com_offset=com,
+            payload=payload,
+        )
+
     def apply(self, robot: RobotModel) -> RobotModel:
         """A perturbed, independent copy of ``robot`` (``robot`` is not changed)."""
         out = robot.copy()

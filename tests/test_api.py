@@ -1,0 +1,29 @@
+"""Public names and the random perturbation helper."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robust_ts as rts
+
+
+def test_every_name_in_all_exists():
+    for name in rts.__all__:
+        assert getattr(rts, name) is not None, name
+
+
+def test_perturbation_sample_is_seeded_and_within_ranges(ur5):
+    a = rts.Perturbation.sample(ur5, np.random.default_rng(1), payload_range=(0.5, 1.0), com_shift=0.01)
+    b = rts.Perturbation.sample(ur5, np.random.default_rng(1), payload_range=(0.5, 1.0), com_shift=0.01)
+    np.testing.assert_array_equal(a.mass_scale, b.mass_scale)
+    assert np.all((a.mass_scale >= 0.8) & (a.mass_scale <= 1.2)) and np.ptp(a.mass_scale) > 0
+    assert 0.5 <= a.payload.mass <= 1.0
+    plant = a.apply(ur5)
+    total = sum(plant.model.inertias[j].mass for j in range(1, plant.model.njoints))
+    nominal = sum(ur5.model.inertias[j].mass for j in range(1, ur5.model.njoints))
+    assert total != nominal
+    with pytest.raises(rts.InvalidArgument, match="rng"):
+        rts.Perturbation.sample(ur5, 0)
+    with pytest.raises(rts.InvalidArgument, match="mass_range"):
+        rts.Perturbation.sample(ur5, np.random.default_rng(0), mass_range=(1.2, 0.8))
