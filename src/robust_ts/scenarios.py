@@ -304,20 +304,19 @@ def pose_scenario(
     path = path_configurations(split.known, reference, task, q0, np.linspace(0.0, min(duration, period), 21))
     eps = robust_gains_for(split.known, task, path, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
                            phi_min=phi_floor)  # fmt: skip
-    common = {"posture": posture}
     ctrl: Controller
     if controller == "robust":
         ctrl = RobustTaskSpaceController(
             split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
             phi=ExponentialDecay(1.0, phi_rate, floor=phi_floor), bounds=bounds, task_metric=S,
-            control_period=control_period, max_loop_gain=rate_dt, **common,
+            control_period=control_period, max_loop_gain=rate_dt, posture=posture,
         )  # fmt: skip
     elif controller == "computed_torque":
         ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
-                                         **common)  # fmt: skip
+                                         posture=posture)  # fmt: skip
     elif controller == "osc":
         Kp = K + alpha**2
-        ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), **common)
+        ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
     else:
         raise InvalidArgument(f"`controller` must be 'robust', 'computed_torque' or 'osc', got {controller!r}")
     settings = {k: v for k, v in locals().items() if k in _POSE_KEYS}

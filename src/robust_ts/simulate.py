@@ -91,18 +91,16 @@ def simulate(
     model = plant.robot.model
     if any(j.nv != 1 for j in model.joints[1:]):
         raise InvalidArgument("simulate supports arms with 1-DoF joints only (no spherical/free-flyer joints)")
-    raw_compute = getattr(controller, "compute", None) or controller
+    raw_compute: Controller = getattr(controller, "compute", None) or controller
     euclidean = nq == nv
     limit = plant.robot.effort_limit
     limited = np.isfinite(limit) & (limit > 0)
     lim = np.where(limited, limit, np.inf)
+    compute: Controller = raw_compute
     if saturate:
 
         def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
             return np.clip(raw_compute(t, q, v), -lim, lim)
-
-    else:
-        compute = raw_compute
 
     def config(delta: np.ndarray) -> np.ndarray:
         return q0 + delta if euclidean else pin.integrate(model, q0, delta)

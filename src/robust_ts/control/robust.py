@@ -308,8 +308,8 @@ class RobustTaskSpaceController:
         Z = np.concatenate((e, de))
         rho = float(self.rho(Z, t))
         phi = float(self.phi(t))
-        if self._state_bounds:
-            A_upper, A_lower = self.bounds.at_state(q, J, lam_min, lam_max)
+        if isinstance(self.bounds, PayloadBounds) or self._state_bounds:
+            A_upper, A_lower = self.bounds.at_state(q, J, lam_min, lam_max)  # type: ignore[union-attr]
         else:
             A_upper, A_lower = self.bounds(lam_min, lam_max)
         if self.robust and rho > 0.0 and self.control_period is not None:
