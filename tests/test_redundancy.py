@@ -121,3 +121,20 @@ def test_payload_bounds_need_the_state(panda):
         bounds(1.0, 2.0)
     with pytest.raises(rts.InvalidArgument, match="lo"):
         rts.PayloadBounds(panda, 1.3, 1.2, rts.Payload(1.0))
+
+
+def test_sampled_data_guard_caps_the_robust_loop_gain(ur5):
+    """With control_period, φ is widened so that Ā³ρ²·dt/(A̲ εφ) ≤ max_loop_gain; without it φ is the paper's."""
+    ref = rts.PoseFigureEight(ur5.frame_pose(Q_UR5), 0.05, 2.0, rotation_amplitude=0.2)
+    kw = {"K": 100.0, "alpha": 20.0, "rho": 50.0, "epsilon": 1e-3, "phi": rts.ExponentialDecay(1.0, 0.2)}
+    task = rts.PoseTask("full", rotation_scale=0.3)
+    guarded = rts.RobustTaskSpaceController(ur5, task, ref, control_period=1e-3, max_loop_gain=0.5, **kw)
+    paper = rts.RobustTaskSpaceController(ur5, task, ref, **kw)
+    guarded(0.5, Q_UR5, V_UR5)
+    paper(0.5, Q_UR5, V_UR5)
+    d = guarded.last
+    assert paper.last.phi == pytest.approx(np.exp(-0.1))
+    assert d.phi > paper.last.phi  # widened ...
+    gain = d.A_upper**3 * d.rho**2 * 1e-3 / (d.A_lower * guarded.epsilon * d.phi)
+    assert gain == pytest.approx(0.5)  # ... exactly to the cap
+    assert np.linalg.norm(d.u_r) < np.linalg.norm(paper.last.u_r)

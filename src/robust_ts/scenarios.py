@@ -248,7 +248,7 @@ def pose_scenario(
     amplitude: float = 0.12,
     period: float = 4.0,
     rotation_amplitude: float = 0.35,
-    rotation_axis: tuple[float, float, float] = (0.0, 0.0, 1.0),
+    rotation_axis: tuple[float, float, float] = (0.3, 0.3, 1.0),
     rotation_scale: float = 0.2,
     mass_error: float = 0.2,
     payload: float = 1.0,
@@ -262,6 +262,7 @@ def pose_scenario(
     phi_floor: float = 0.5,
     phi_rate: float = 2.0,
     normalise: bool = True,
+    design_on_path: bool = False,
     controller: str = "robust",
 ) -> Scenario:
     r"""A 6-D pose-tracking case on a real arm at 1 kHz (the basis of :func:`panda_pose`, :func:`ur5_pose`).
@@ -275,8 +276,11 @@ def pose_scenario(
       viscous + Coulomb friction ``friction × effort limit`` and a disturbance
       ``disturbance × effort limit × (1 + ½ sin(3t + ψ_i))``; the controller
       knows the nominal URDF only.
-    - **Controller**: ``"robust"`` (Eq. 18 + 42, ``ρ`` constant, ε from
-      :func:`robust_gains_for`, φ = max(e^{−0.2t}, 0.5)), ``"computed_torque"``
+    - **Controller**: ``"robust"`` (Eq. 18 + 42 in the task metric
+      ``S = Φ_k(q₀)^{-1/2}``, ``ρ`` constant, ε from :func:`robust_gains_for` at
+      ``q₀`` (or the worst case along the IK path with ``design_on_path``),
+      φ = max(e^{−φ_rate·t}, φ_floor), and the sampled-data guard
+      ``max_loop_gain = rate_dt``), ``"computed_torque"``
       (ρ = 0) or ``"osc"`` (Khatib, ``K_p = K + α²``, ``K_d = 2√K_p``), all with
       the same gains; bounds :class:`~robust_ts.bounds.PayloadBounds` with
       ``[1 − mass_error, 1 + mass_error]`` and a payload up to ``payload_bound``.
@@ -301,7 +305,11 @@ def pose_scenario(
     posture = Posture(q0, stiffness=20.0, damping=5.0) if task.m < robot.nv else None
     dt = control_period if control_period is not None else 1e-3
     S = inertia_metric(split.known, task, q0, reference) if normalise else None
-    path = path_configurations(split.known, reference, task, q0, np.linspace(0.0, min(duration, period), 21))
+    path = (
+        path_configurations(split.known, reference, task, q0, np.linspace(0.0, min(duration, period), 21))
+        if design_on_path
+        else q0
+    )
     eps = robust_gains_for(split.known, task, path, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
                            phi_min=phi_floor)  # fmt: skip
     ctrl: Controller
@@ -338,7 +346,7 @@ _POSE_KEYS = (
     "name", "seed", "duration", "control_period", "amplitude", "period", "rotation_amplitude", "rotation_axis",
     "rotation_scale",
     "mass_error", "payload", "payload_bound", "friction", "disturbance", "K", "alpha", "rho", "rate_dt", "phi_floor",
-    "phi_rate", "normalise",
+    "phi_rate", "normalise", "design_on_path",
     "controller",
 )  # fmt: skip
 
@@ -404,8 +412,8 @@ def any_arm(
     ``U(1 ± mass_error)`` with small friction (0.2 % of the effort limit) and
     disturbance (0.5 %); the controller knows the nominal model and uses
     :class:`~robust_ts.bounds.MassIntervalBounds`, the task metric
-    :func:`~robust_ts.control.robust.inertia_metric` at the start and ε from
-    :func:`robust_gains_for` along the IK path.
+    :func:`~robust_ts.control.robust.inertia_metric` at the start, ε from
+    :func:`robust_gains_for` at the start and the sampled-data guard.
     """
     from robust_ts.control.baselines import OperationalSpaceController
 
@@ -427,8 +435,7 @@ def any_arm(
     posture = Posture(q0, stiffness=25.0, damping=10.0, inertia_weighted=True) if task.m < robot.nv else None
     dt = control_period if control_period is not None else 1e-3
     S = inertia_metric(split.known, task, q0, reference)
-    path = path_configurations(split.known, reference, task, q0, np.linspace(0.0, duration, 11))
-    eps = robust_gains_for(split.known, task, path, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
+    eps = robust_gains_for(split.known, task, q0, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
                            phi_min=0.5)  # fmt: skip
     ctrl: Controller
     if controller == "robust":
