@@ -22,7 +22,7 @@ def _errors(sc: rts.Scenario) -> tuple[dict, dict]:
 @pytest.mark.slow
 @pytest.mark.parametrize("factory", [scenarios.panda_pose, scenarios.ur5_pose], ids=["panda", "ur5"])
 def test_pose_scenario_robust_beats_baselines(factory):
-    """RMS after 1 s: robust < 1 mm and < 0.01 rad, and ≥ 5× below computed torque and OSC (unknown 1 kg payload)."""
+    """RMS after 1 s: robust < 1 mm and < 0.01 rad, ≥ 5× below computed torque, OSC and joint PD (1 kg payload)."""
     robust, s = _errors(factory())
     assert s["status"] == "ok"
     assert robust["rms_position"] < 1e-3
@@ -30,7 +30,7 @@ def test_pose_scenario_robust_beats_baselines(factory):
     # the paper's conditions held on the run: eigenvalue bounds (with the payload), ρ ≥ ‖ΔA‖, Lyapunov inequality
     assert s["eigen_bounds_hold"] and s["rho_bound_holds"] and s["lyapunov_holds"]
     assert max(s["limits"]["saturation_share"]) == 0.0
-    for baseline in ("computed_torque", "osc"):
+    for baseline in ("computed_torque", "osc", "joint_pd"):
         other, _ = _errors(factory(controller=baseline))
         assert other["rms_position"] >= 5.0 * robust["rms_position"], baseline
         assert other["rms_orientation"] >= 5.0 * robust["rms_orientation"], baseline
@@ -84,6 +84,11 @@ def test_any_arm_tracks_a_small_circle(name):
     assert err["rms_position"] < 1e-2
     assert err["max_position"] < 2e-2
     assert max(s["limits"]["saturation_share"]) < 0.05
+
+
+def test_unknown_controller_is_rejected():
+    with pytest.raises(rts.InvalidArgument, match="controller"):
+        scenarios.ur5_pose(controller="pid")
 
 
 def test_any_arm_rejects_unknown_and_tiny_arms():

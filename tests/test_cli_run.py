@@ -15,7 +15,7 @@ def test_run_robot_writes_summary_and_figures(tmp_path, capsys):
     code = main(["run", "--robot", "ur5", "--task", "circle", "--duration", "1.2", "--out", str(out)])
     assert code == 0
     report = json.loads((out / "summary.json").read_text())
-    assert set(report["errors_after_1s"]) == {"robust", "computed_torque", "osc"}
+    assert set(report["errors_after_1s"]) == {"robust", "computed_torque", "osc", "joint_pd"}
     assert report["robust"]["status"] == "ok"
     assert report["errors_after_1s"]["robust"]["rms_position"] < report["errors_after_1s"]["osc"]["rms_position"]
     assert (out / "error_robust_vs_baselines.png").is_file() and (out / "result_osc.npz").is_file()

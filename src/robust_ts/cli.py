@@ -125,7 +125,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-_CONTROLLERS = ("robust", "computed_torque", "osc")
+_CONTROLLERS = ("robust", "computed_torque", "osc", "joint_pd")
 
 
 def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -155,7 +155,7 @@ def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Run the robust controller and the computed-torque and OSC baselines on one arm; write figures and numbers."""
+    """Run the robust controller and the computed-torque, OSC and joint-PD baselines on one arm; write the results."""
     import warnings
 
     from robust_ts.control.robust import SingularityWarning
@@ -186,9 +186,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     from robust_ts.viz import plots
 
-    comp = plots.plot_error_comparison(
-        {"robust": results["robust"], "computed torque": results["computed_torque"], "OSC": results["osc"]}
-    )
+    names = {"robust": "robust", "computed_torque": "computed torque", "osc": "OSC", "joint_pd": "joint PD + g"}
+    comp = plots.plot_error_comparison({names[label]: res for label, res in results.items()})
     files.append(plots.save(comp, out / "error_robust_vs_baselines.png"))
     summaries = {label: summary(res) for label, res in results.items()}
     report = {
@@ -213,7 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-period", type=float, default=None, metavar="DT",
                    help="sampled-data control at period DT [s] (default: continuous time)")  # fmt: skip
     p.set_defaults(func=cmd_paper)
-    p = sub.add_parser("run", help="robust vs computed torque vs OSC on an example_robot_data arm or a URDF")
+    p = sub.add_parser("run", help="robust vs computed torque, OSC and joint PD on an example_robot_data arm or a URDF")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--robot", help="example_robot_data name (panda, ur5, ur10, z1, xarm7, kinova, so101, ...)")
     src.add_argument("--urdf", help="a URDF file (fixed-base arm)")

@@ -149,6 +149,28 @@ ARMS: tuple[str, ...] = (
 )  # fmt: skip
 
 
+#: The controllers a scenario can be built with.
+CONTROLLERS: tuple[str, ...] = ("robust", "computed_torque", "osc", "joint_pd")
+
+
+def joint_pd_baseline(
+    known: RobotModel, task: Task, reference: Any, q0: np.ndarray, duration: float, bandwidth_sq: float
+) -> Controller:
+    r"""Joint PD + gravity around the IK of the reference, with the same bandwidth as the task-space laws.
+
+    ``K_p = ω² m_i``, ``K_d = 2ω m_i`` with ``ω² = bandwidth_sq`` (``K + α²``
+    of the task-space controllers) and ``m_i = 1/(M_k(q₀)⁻¹)_ii`` the inertia
+    joint ``i`` feels when the others move freely: each joint is a critically
+    damped loop at ``ω`` (at most) and the sampled loop stays stable.
+    """
+    from robust_ts.control.baselines import IKJointTrajectory, JointPDGravity
+
+    m_diag = 1.0 / np.diag(np.linalg.inv(known.terms(q0, np.zeros(known.nv)).M))
+    traj = IKJointTrajectory(known, reference, duration, q0, task)
+    w = float(np.sqrt(bandwidth_sq))
+    return JointPDGravity(known, task, reference, traj, Kp=w**2 * m_diag, Kd=2.0 * w * m_diag)
+
+
 def _uncertainty(
     robot: RobotModel,
     rng: np.random.Generator,
@@ -325,8 +347,10 @@ def pose_scenario(
     elif controller == "osc":
         Kp = K + alpha**2
         ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
+    elif controller == "joint_pd":
+        ctrl = joint_pd_baseline(split.known, task, reference, q0, duration, K + alpha**2)
     else:
-        raise InvalidArgument(f"`controller` must be 'robust', 'computed_torque' or 'osc', got {controller!r}")
+        raise InvalidArgument(f"`controller` must be one of {list(CONTROLLERS)}, got {controller!r}")
     settings = {k: v for k, v in locals().items() if k in _POSE_KEYS}
     settings["epsilon"] = eps
     return Scenario(
@@ -450,8 +474,10 @@ def any_arm(
     elif controller == "osc":
         Kp = K + alpha**2
         ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
+    elif controller == "joint_pd":
+        ctrl = joint_pd_baseline(split.known, task, reference, q0, duration, K + alpha**2)
     else:
-        raise InvalidArgument(f"`controller` must be 'robust', 'computed_torque' or 'osc', got {controller!r}")
+        raise InvalidArgument(f"`controller` must be one of {list(CONTROLLERS)}, got {controller!r}")
     return Scenario(
         name=f"{robot.name}_circle" + ("" if controller == "robust" else f"_{controller}"),
         plant=split.true,
