@@ -27,3 +27,15 @@ def test_perturbation_sample_is_seeded_and_within_ranges(ur5):
         rts.Perturbation.sample(ur5, 0)
     with pytest.raises(rts.InvalidArgument, match="mass_range"):
         rts.Perturbation.sample(ur5, np.random.default_rng(0), mass_range=(1.2, 0.8))
+
+
+def test_result_roundtrip_keeps_new_fields(tmp_path, two_link):
+    ref = rts.Circle((1.2, 0.4), 0.3, 1.0)
+    ctrl = rts.RobustTaskSpaceController(two_link, rts.PositionTask("xz"), ref, K=5.0, alpha=2.0)
+    res = rts.simulate(rts.Plant(two_link), ctrl, [1.0, -1.4], [0.0, 0.0], 0.02, control_period=1e-3, saturate=True)
+    path = res.save(tmp_path / "r.npz")
+    back = rts.Result.load(path)
+    np.testing.assert_array_equal(back.saturated, res.saturated)
+    np.testing.assert_array_equal(back.sigma, res.sigma)
+    assert back.meta["task_labels"] == ["x", "z"] and back.meta["effort_limit"] == [5000.0, 5000.0]
+    assert rts.summary(back)["limits"] == rts.summary(res)["limits"]

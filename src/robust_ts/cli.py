@@ -37,19 +37,25 @@ def _fmt(x: Any, scale: float = 1.0, unit: str = "") -> str:
 
 
 def print_table(rows: dict[str, dict[str, Any]]) -> None:
-    """A short table: one column per run."""
+    """A short table: one column per run.
+
+    Rows are named by the task's labels (``x``, ``rz``, ...); rotation rows of a
+    pose task are in [mm] of ``L·rad`` (``L`` its ``rotation_scale``); the
+    "RMS |e_R|" row gives the orientation error in [mrad].
+    """
     names = list(rows)
     first = rows[names[0]]
     m = len(first["rms_error"])
+    shown = first.get("task_labels") or [f"X{i + 1}" for i in range(m)]
     lines: list[tuple[str, list[str]]] = []
     for i in range(m):
         key = f"X{i + 1}"
-        lines.append((f"settle <1 cm {key} [s]", [_fmt(rows[n]["settling_time"]["1cm"][key]) for n in names]))
-        lines.append((f"settle <1 mm {key} [s]", [_fmt(rows[n]["settling_time"]["1mm"][key]) for n in names]))
+        lines.append((f"settle <1 cm {shown[i]} [s]", [_fmt(rows[n]["settling_time"]["1cm"][key]) for n in names]))
+        lines.append((f"settle <1 mm {shown[i]} [s]", [_fmt(rows[n]["settling_time"]["1mm"][key]) for n in names]))
     for i in range(m):
         key = f"X{i + 1}"
-        lines.append((f"RMS error {key} [mm]", [_fmt(rows[n]["rms_error"][key], 1e3) for n in names]))
-        lines.append((f"max error {key} [mm]", [_fmt(rows[n]["max_error"][key], 1e3) for n in names]))
+        lines.append((f"RMS error {shown[i]} [mm]", [_fmt(rows[n]["rms_error"][key], 1e3) for n in names]))
+        lines.append((f"max error {shown[i]} [mm]", [_fmt(rows[n]["max_error"][key], 1e3) for n in names]))
     lines.append(("RMS error last 5 s [mm]", [_fmt(max(rows[n]["rms_error_last_5s"].values()), 1e3) for n in names]))
     if all("errors_after_1s" in rows[n] for n in names):
         errs = [rows[n]["errors_after_1s"] for n in names]
