@@ -152,9 +152,7 @@ def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     if task == "pose":
         if name not in scenarios.HOME:
             raise RobustTSError(f"--task pose needs a robot with a home pose: {sorted(scenarios.HOME)}")
-        return name, {
-            c: scenarios.pose_scenario(name, controller=c, **kw) for c in ("robust", "computed_torque", "osc")
-        }
+        return name, {c: scenarios.pose_scenario(name, controller=c, **kw) for c in _CONTROLLERS}
     if args.frame:
         kw["ee_frame"] = args.frame
     return name, {c: scenarios.any_arm(name, controller=c, **kw) for c in _CONTROLLERS}
