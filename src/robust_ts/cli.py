@@ -63,8 +63,8 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
             lines.append(("RMS |e_p| after 1 s [mm]", [_fmt(e["rms_position"], 1e3) for e in errs]))
         if all(e.get("rms_orientation") is not None for e in errs):
             lines.append(("RMS |e_R| after 1 s [mrad]", [_fmt(e["rms_orientation"], 1e3) for e in errs]))
-    if all("min_sigma" in rows[n] for n in names):
-        lines.append(("min sigma", [_fmt(rows[n]["min_sigma"]) for n in names]))
+    if any("min_sigma" in rows[n] for n in names):
+        lines.append(("min sigma", [_fmt(rows[n]["min_sigma"]) if "min_sigma" in rows[n] else "-" for n in names]))
     if all(rows[n].get("limits", {}).get("saturation_share") is not None for n in names):
         lines.append(("max saturated share", [_fmt(max(rows[n]["limits"]["saturation_share"])) for n in names]))
     lines.append(("max |tau| [N m]", [_fmt(max(rows[n]["max_torque"])) for n in names]))
@@ -201,9 +201,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         **{label: summaries[label] for label in results},
     }
     (out / "summary.json").write_text(json.dumps(report, indent=2, default=str))
-    print_table(
-        {"robust": summaries["robust"], "computed torque": summaries["computed_torque"], "OSC": summaries["osc"]}
-    )
+    print_table({names[label]: s for label, s in summaries.items()})
     print(f"wrote {len(files)} figures, {len(results)} results and summary.json to {out}/")
     return 0 if ok else 1
 
