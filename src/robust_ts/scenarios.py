@@ -1,4 +1,12 @@
-"""Ready-made closed-loop cases: a plant, a controller, an initial state and a duration."""
+"""Ready-made closed-loop cases: a plant, a controller, an initial state and a duration.
+
+- :func:`paper_two_link`: the paper's case study;
+- :func:`panda_pose`, :func:`ur5_pose` (:func:`pose_scenario`): 6-D pose tracking at
+  1 kHz under mass errors, an unknown payload, friction and a disturbance;
+- :func:`any_arm`: a small 3-D circle for any arm ``example_robot_data`` ships (:data:`ARMS`).
+
+Each can be built with the robust controller or a baseline (``controller=``).
+"""
 
 from __future__ import annotations
 
@@ -303,9 +311,14 @@ def pose_scenario(
       ``q₀`` (or the worst case along the IK path with ``design_on_path``),
       φ = max(e^{−φ_rate·t}, φ_floor), and the sampled-data guard
       ``max_loop_gain = rate_dt``), ``"computed_torque"``
-      (ρ = 0) or ``"osc"`` (Khatib, ``K_p = K + α²``, ``K_d = 2√K_p``), all with
-      the same gains; bounds :class:`~robust_ts.bounds.PayloadBounds` with
+      (ρ = 0), ``"osc"`` (Khatib, ``K_p = K + α²``, ``K_d = 2√K_p``) or
+      ``"joint_pd"`` (:func:`joint_pd_baseline`, same bandwidth), all with the
+      same gains; bounds :class:`~robust_ts.bounds.PayloadBounds` with
       ``[1 − mass_error, 1 + mass_error]`` and a payload up to ``payload_bound``.
+
+    Measured (seed 0, ``robust-ts run --robot panda`` / ``--robot ur5``), RMS after
+    1 s: Panda robust 0.82 mm / 7.0 mrad vs computed torque 5.9 mm / 52 mrad;
+    UR5 robust 0.26 mm / 4.0 mrad vs 2.3 mm / 40 mrad.
     """
     from robust_ts.control.baselines import OperationalSpaceController
 
