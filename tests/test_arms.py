@@ -68,6 +68,7 @@ def test_scenarios_are_seeded():
     assert m[0] == m[1] != m[2]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DEFAULT_EE_FRAMES))
 def test_default_ee_frames_exist(name):
     robot = rts.RobotModel.from_example_robot_data(name)
@@ -96,3 +97,16 @@ def test_any_arm_rejects_unknown_and_tiny_arms():
         scenarios.any_arm("nope")
     with pytest.raises(rts.InvalidArgument, match="3 joints"):
         scenarios.any_arm("double_pendulum")
+
+
+@pytest.mark.slow
+def test_continuous_time_pose_tracking_satisfies_the_papers_inequality():
+    """Without the zero-order hold (controller inside the ODE, no guard) the paper's V̇ bound holds and errors shrink."""
+    sc = scenarios.ur5_pose(control_period=None, duration=1.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", rts.SingularityWarning)
+        res = sc.run(max_step=5e-3)
+    s = rts.summary(res)
+    assert s["lyapunov_holds"] and s["rho_bound_holds"] and s["eigen_bounds_hold"]
+    err = rts.task_errors(res, 1.0)
+    assert err["rms_position"] < 2e-4 and err["rms_orientation"] < 2e-3

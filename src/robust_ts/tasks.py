@@ -195,7 +195,12 @@ class PoseTask(Task):
             (``"rz"`` is the world-z component of ``log3(R_d Rᵀ)``: the yaw
             error when roll and pitch are on target).
         frame: Frame name; ``None`` means the model's end effector.
-        rotation_scale: ``L`` in [m] (> 0).
+        rotation_scale: ``L`` in [m] (> 0). It sets the relative weight of
+            orientation and position rows, hence the conditioning of
+            ``J M⁻¹ Jᵀ`` and the controller's σ monitor (a mixed-unit task with
+            ``L = 1`` can look "near singular" at a regular pose; ``L`` ≈ 0.2–0.3 m
+            suits arms of about 1 m reach). Results report orientation errors
+            in [rad] whatever ``L`` is (:func:`~robust_ts.metrics.task_errors`).
     """
 
     def __init__(
