@@ -71,3 +71,13 @@ def test_compiled_path_rejects_what_it_cannot_do(two_link):
     sc = rts.scenarios.paper_two_link(rho="derived")
     with pytest.raises(rts.InvalidArgument, match="PolynomialBound"):
         sc.controller.compiled()
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_pose_scenarios_compiled_equal_reference(name, rng):
+    """6-D pose task, task metric, payload bounds, inertia-weighted posture and the sampled-data guard."""
+    sc = rts.scenarios.pose_scenario(name, duration=1.0)
+    ctrl = sc.controller
+    nq, nv = ctrl.model.nq, ctrl.model.nv
+    states = [(float(rng.uniform(0, 1)), sc.q0 + rng.normal(0, 0.05, nq), rng.normal(0, 0.3, nv)) for _ in range(8)]
+    _assert_same(ctrl, states)

@@ -100,7 +100,7 @@ def test_cli_paper_writes_everything(tmp_path):
         [sys.executable, "-m", "robust_ts.cli", "paper", "--out", str(out)], capture_output=True, text=True, timeout=300
     )
     assert proc.returncode == 0, proc.stderr
-    assert "Lyapunov" in proc.stdout and "RMS error X1" in proc.stdout
+    assert "Lyapunov" in proc.stdout and "RMS error x" in proc.stdout
     names = {p.name for p in out.iterdir()}
     for f in ("result.npz", "result_contrast.npz", "summary.json", "fig2_tracking_X1.png", "fig3_tracking_X2.png",
               "fig4_error_X1.png", "fig5_error_X2.png", "torques.png", "lyapunov.png", "uncertainty.png",

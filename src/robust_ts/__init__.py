@@ -8,23 +8,37 @@ Typical use::
     print(rts.summary(res))
 """
 
-from robust_ts import scenarios
+from robust_ts import scenarios, trajectories
 from robust_ts.bounds import (
     BoundContext,
     DerivedRho,
     FixedBounds,
     MassIntervalBounds,
+    PayloadBounds,
     PolynomialBound,
     StateDependentBound,
 )
-from robust_ts.control import ControllerDiagnostics, ExponentialDecay, Posture, RobustTaskSpaceController
+from robust_ts.control import (
+    BaselineDiagnostics,
+    ControllerDiagnostics,
+    ExponentialDecay,
+    IKJointTrajectory,
+    JointPDGravity,
+    OperationalSpaceController,
+    Posture,
+    RobustTaskSpaceController,
+    SingularityWarning,
+    computed_torque,
+)
 from robust_ts.coverage import check_coverage, coverage
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
 from robust_ts.metrics import (
     high_frequency_share,
+    limit_report,
     lyapunov_violations,
     settling_time,
     summary,
+    task_errors,
     torque_total_variation,
 )
 from robust_ts.model import RobotModel, Terms, bundled_urdf
@@ -37,13 +51,14 @@ from robust_ts.sampling import (
 )
 from robust_ts.scenarios import Scenario
 from robust_ts.simulate import simulate
-from robust_ts.tasks import PositionTask, Task, TaskState
-from robust_ts.trajectories import Circle, MinimumJerk
+from robust_ts.tasks import PoseTask, PositionTask, Task, TaskState
+from robust_ts.trajectories import Circle, MinimumJerk, PoseFigureEight, PoseWaypoints
 from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel, UncertaintySet
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BaselineDiagnostics",
     "BoundContext",
     "ChatteringWarning",
     "Circle",
@@ -52,13 +67,20 @@ __all__ = [
     "ExponentialDecay",
     "FixedBounds",
     "Friction",
+    "IKJointTrajectory",
     "InvalidArgument",
+    "JointPDGravity",
     "MassIntervalBounds",
     "MinimumJerk",
+    "OperationalSpaceController",
     "Payload",
+    "PayloadBounds",
     "Perturbation",
     "Plant",
     "PolynomialBound",
+    "PoseFigureEight",
+    "PoseTask",
+    "PoseWaypoints",
     "PositionTask",
     "Posture",
     "Result",
@@ -67,6 +89,7 @@ __all__ = [
     "RobustTaskSpaceController",
     "Scenario",
     "SimulationDiverged",
+    "SingularityWarning",
     "SplitModel",
     "StateDependentBound",
     "Task",
@@ -76,8 +99,10 @@ __all__ = [
     "UnknownFrame",
     "bundled_urdf",
     "check_coverage",
+    "computed_torque",
     "coverage",
     "high_frequency_share",
+    "limit_report",
     "lyapunov_violations",
     "predict_chattering",
     "predicted_ultimate_bound",
@@ -85,6 +110,8 @@ __all__ = [
     "settling_time",
     "simulate",
     "summary",
+    "task_errors",
     "torque_total_variation",
+    "trajectories",
     "ultimate_error_bound",
 ]

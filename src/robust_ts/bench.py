@@ -17,13 +17,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.bounds import MassIntervalBounds, PolynomialBound
-from robust_ts.control.robust import Posture, RobustTaskSpaceController
+from robust_ts.control.robust import RobustTaskSpaceController
 from robust_ts.model import RobotModel
 from robust_ts.simulate import SampledLoop, simulate
-from robust_ts.tasks import PositionTask
-from robust_ts.trajectories import Circle
-from robust_ts.uncertainty import Friction, Plant
+from robust_ts.uncertainty import Plant
 
 
 @dataclass
@@ -39,52 +36,16 @@ class Arm:
 
 
 def make_arm(name: str) -> Arm:
-    """The two-link (paper settings), UR5 or Panda with a robust controller on a small circle."""
+    """The two-link (paper settings) or a 6-D pose scenario (:func:`~robust_ts.scenarios.pose_scenario`)."""
     from robust_ts import scenarios
 
     if name == "two_link":
         sc = scenarios.paper_two_link()
         return Arm(name, sc.controller.model, sc.q0.copy(), np.array([0.1, -0.2]), sc.controller, sc.plant)
-    robot = RobotModel.from_example_robot_data(name)
-    q = _home(name, robot)
-    task = _task_for(robot)
-    p0 = robot.frame_pose(q).translation
-    ref = Circle(p0, 0.05, 1.0, u=(0.0, 1.0, 0.0), w=(0.0, 0.0, 1.0))
-    ref_task = _reference_for(task, ref, robot, q)
-    ctrl = RobustTaskSpaceController(
-        robot, task, ref_task, K=100.0, alpha=20.0, epsilon=1.0, rho=PolynomialBound(20.0, 5.0, 5.0),
-        bounds=MassIntervalBounds(0.8, 1.2), posture=Posture(q) if task.m < robot.nv else None,
-        control_period=1e-3,
-    )  # fmt: skip
-    v = np.random.default_rng(0).normal(0.0, 0.1, robot.nv)
-    plant = Plant(robot.copy(), Friction(viscous=0.5, coulomb=0.2), disturbance=0.5)
-    return Arm(name, robot, q, v, ctrl, plant)
-
-
-def _home(name: str, robot: RobotModel) -> np.ndarray:
-    q = robot.neutral
-    if name.startswith("panda"):
-        q[3], q[5] = -1.5, 1.5
-    elif name.startswith("ur"):
-        q[:6] = [0.0, -1.2, 1.5, -1.9, -1.57, 0.0]
-    return q
-
-
-def _task_for(robot: RobotModel) -> Any:
-    """The 6-D pose task where available (PoseTask), else 3-D position."""
-    import robust_ts.tasks as tasks
-
-    if hasattr(tasks, "PoseTask") and robot.nv >= 6:
-        return tasks.PoseTask()
-    return PositionTask("xyz")
-
-
-def _reference_for(task: Any, circle: Circle, robot: RobotModel, q: np.ndarray) -> Callable[[float], tuple]:
-    if isinstance(task, PositionTask):
-        return circle
-    import robust_ts.trajectories as traj
-
-    return traj.pose_circle(robot.frame_pose(q), radius=0.05, omega=1.0)  # type: ignore[attr-defined]
+    sc = scenarios.pose_scenario(name)
+    ctrl = sc.controller
+    v = np.random.default_rng(0).normal(0.0, 0.1, ctrl.model.nv)
+    return Arm(name, ctrl.model, sc.q0.copy(), v, ctrl, sc.plant)
 
 
 def floor_call(arm: Arm) -> Callable[[], Any]:
@@ -116,7 +77,7 @@ def cases(arm: Arm) -> dict[str, Callable[[], Any]]:
     ctrl = arm.controller
     fast = ctrl.compiled()
     rho0 = RobustTaskSpaceController(ctrl.model, ctrl.task, ctrl.reference, K=ctrl.K, alpha=ctrl.alpha, rho=0.0,
-                                     posture=ctrl.posture).compiled()  # fmt: skip
+                                     posture=ctrl.posture, task_metric=ctrl.task_metric).compiled()  # fmt: skip
     fast(0.3, q, v), rho0(0.3, q, v)  # compile before timing
     loop = SampledLoop(arm.plant, fast, q, v, control_period=1e-3)
     loop.control()

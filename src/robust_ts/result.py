@@ -10,6 +10,9 @@ true ``q̈``):
     \dot V = K e^\top \dot e + r^\top \dot r \ \text{(Eq. 29)}
 
 and the bound ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` it is checked against (Eq. 30, 47).
+For a controller with a ``task_metric`` ``S`` these are computed in its
+coordinates ``x' = S x`` (``e' = S e``, ...), where its proof applies; ``e``,
+``x`` and ``x_des`` stay in the task's own coordinates.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numpy as np
 
 _OPTIONAL = (
     "V", "dV", "dV_bound", "u_r", "rho", "phi", "delta_A", "A_upper", "A_lower",
-    "eig_min", "eig_max", "sigma",
+    "eig_min", "eig_max",
 )  # fmt: skip
 
 
@@ -48,7 +51,10 @@ class Result:
         delta_A: True ‖ΔA‖ (Eq. 23). ``(N,)``
         A_upper, A_lower: ``Ā``, ``A̲`` used by the controller. ``(N,)``
         eig_min, eig_max: Extreme eigenvalues of the true ``J M⁻¹ Jᵀ``. ``(N,)``
-        sigma: The controller's conditioning monitor ``sqrt(λmin/λmax)``. ``(N,)``
+        sigma: The controller's conditioning monitor ``sqrt(λmin/λmax)``
+            (from its diagnostics, when it reports one). ``(N,)``
+        saturated: Samples where the applied torque was clipped to the
+            effort limit (``simulate(saturate=True)``). ``(N, nv)`` bool
         meta: Mode, periods, wall time, status and the controller's settings.
     """
 
@@ -72,6 +78,7 @@ class Result:
     eig_min: np.ndarray | None = None
     eig_max: np.ndarray | None = None
     sigma: np.ndarray | None = None
+    saturated: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------ properties
@@ -132,16 +139,24 @@ class Result:
         controller: Any,
         analyse: bool = True,
         meta: dict[str, Any] | None = None,
+        saturated: np.ndarray | None = None,
     ) -> Result:
         """Build a result from raw samples, analysing each with the true plant."""
         meta = dict(meta or {})
         task = getattr(controller, "task", None)
         reference = getattr(controller, "reference", None)
         n = len(t)
+        sig = [getattr(d, "sigma", None) for d in diagnostics[:n]]
+        sigma = np.array([np.nan if s is None else s for s in sig], float) if any(s is not None for s in sig) else None
         if task is None or reference is None:
             empty = np.zeros((n, 0))
-            return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta)
+            return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta,
+                       sigma=sigma, saturated=saturated)  # fmt: skip
         meta.update(_controller_settings(controller))
+        meta["task_labels"] = list(task.labels)
+        meta["position_rows"] = [int(i) for i in task.position_rows]
+        meta["rotation_rows"] = [int(i) for i in task.rotation_rows]
+        meta["rotation_scale"] = float(task.rotation_scale)
         robot = plant.robot
         frame = getattr(controller, "frame", None) or task.frame or robot.ee_frame
         fid = robot.frame_id(frame)
@@ -152,34 +167,39 @@ class Result:
         epsilon = getattr(controller, "epsilon", None)
         full = analyse and K is not None and alpha is not None
         opt = {name: np.full(n, np.nan) for name in _OPTIONAL if name != "u_r"}
+        S = getattr(controller, "task_metric", None)
         u_r = np.zeros((n, m))
         for i in range(n):
             ref = reference(float(t[i]))
             terms = robot._terms(q[i], v[i], fid)
             ts = task.state(terms, v[i], ref)
-            x[i], x_des[i], e[i], de[i] = ts.x, ts.x + ts.e, ts.e, ts.de
+            x[i], e[i], de[i] = ts.x, ts.e, ts.de
+            x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
             d = diagnostics[i] if i < len(diagnostics) else None
             if not full:
                 continue
             qdd = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
-            dde = ts.drift - ts.J @ qdd
-            r = alpha * ts.e + ts.de
-            dr = alpha * ts.de + dde
-            Phi = ts.J @ np.linalg.solve(terms.M, ts.J.T)  # true J M⁻¹ Jᵀ = A⁻¹
+            ei, dei, Ji, dde = ts.e, ts.de, ts.J, ts.drift - ts.J @ qdd
+            if S is not None:  # the controller's coordinates x' = S x
+                ei, dei, Ji, dde = S @ ei, S @ dei, S @ Ji, S @ dde
+            r = alpha * ei + dei
+            dr = alpha * dei + dde
+            Phi = Ji @ np.linalg.solve(terms.M, Ji.T)  # true J M⁻¹ Jᵀ = A⁻¹
             lam = np.linalg.eigvalsh(Phi)
             ur = getattr(d, "u_r", None)
             if ur is not None:
                 u_r[i] = ur
-            opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ts.e + alpha * r) + u_r[i])
-            opt["V"][i] = 0.5 * K * (ts.e @ ts.e) + 0.5 * (r @ r)
-            opt["dV"][i] = K * (ts.e @ ts.de) + r @ dr
+            opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ei + alpha * r) + u_r[i])
+            opt["V"][i] = 0.5 * K * (ei @ ei) + 0.5 * (r @ r)
+            opt["dV"][i] = K * (ei @ dei) + r @ dr
             opt["eig_min"][i], opt["eig_max"][i] = lam[0], lam[-1]
             if d is not None:
                 opt["rho"][i], opt["phi"][i] = d.rho, d.phi
-                opt["A_upper"][i], opt["A_lower"][i], opt["sigma"][i] = d.A_upper, d.A_lower, d.sigma
+                opt["A_upper"][i], opt["A_lower"][i] = d.A_upper, d.A_lower
                 if epsilon is not None:
-                    opt["dV_bound"][i] = -alpha * (K * (ts.e @ ts.e) + r @ r) + epsilon * d.phi
-        result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta)
+                    opt["dV_bound"][i] = -alpha * (K * (ei @ ei) + r @ r) + epsilon * d.phi
+        result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta, sigma=sigma,
+                     saturated=saturated)  # fmt: skip
         if full:
             result.u_r = u_r
             for name, arr in opt.items():

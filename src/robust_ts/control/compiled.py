@@ -23,7 +23,7 @@ except ImportError as exc:  # pragma: no cover
 #: Layout of the parameter vector of the kernels.
 PARAMS = (
     "K", "alpha", "epsilon", "phi", "c0", "c1", "c2", "lo", "hi", "known", "sigma0", "max_damping",
-    "control_period", "sampling_margin", "null", "fixed_upper", "fixed_lower", "kp", "kd",
+    "control_period", "max_loop_gain", "null", "fixed_upper", "fixed_lower", "kp", "kd", "payload_lower",
 )  # fmt: skip
 
 #: Layout of the scalar diagnostics buffer written by :func:`robust_kernel`.
@@ -216,6 +216,8 @@ def robust_kernel(
     rho = c0 + z * (c1 + c2 * z)
     if fixed_up > 0.0:
         A_up, A_lo = fixed_up, fixed_lo
+    elif params[19] > 0.0:  # PayloadBounds: A̲ computed outside (needs M_up), Ā = λmax/lo
+        A_up, A_lo = lam_max / lo, params[19]
     else:
         A_up, A_lo = lam_max / lo, (lam_min + damping * lam_max) / hi
     u_r = np.zeros(m)
@@ -317,7 +319,7 @@ class CompiledController:
         import pinocchio as pin
 
         from robust_ts._validate import vector
-        from robust_ts.bounds import FixedBounds, PolynomialBound
+        from robust_ts.bounds import FixedBounds, MassIntervalBounds, PayloadBounds, PolynomialBound
         from robust_ts.errors import InvalidArgument
         from robust_ts.tasks import PositionTask
 
@@ -325,16 +327,30 @@ class CompiledController:
         self._pin, self._vector = pin, vector
         self.source = c
         for name in ("model", "task", "reference", "frame", "K", "alpha", "epsilon", "phi", "rho", "bounds",
-                     "known_dynamics", "posture", "robust", "control_period", "sampling_margin"):  # fmt: skip
+                     "known_dynamics", "posture", "robust", "control_period", "max_loop_gain",
+                     "task_metric"):  # fmt: skip
             setattr(self, name, getattr(c, name))
         if not isinstance(self.rho, PolynomialBound):
             raise InvalidArgument(f"the compiled path needs rho as a PolynomialBound or a number, got {self.rho!r}")
+        if not isinstance(self.bounds, (MassIntervalBounds, FixedBounds, PayloadBounds)):
+            raise InvalidArgument(
+                f"the compiled path needs mass-interval, payload or fixed bounds, got {self.bounds!r}"
+            )
+        self._payload_bounds = isinstance(self.bounds, PayloadBounds)
         robot = self.model
         if c.posture is not None and robot.nq != robot.nv:
             raise InvalidArgument("the compiled path's posture term needs nq == nv")
         self._model, self._data = robot.model, robot.model.createData()
         self._fid = c._fid
-        self._position = isinstance(self.task, PositionTask)
+        weighted = c.posture is not None and getattr(c.posture, "inertia_weighted", False)
+        # Position tasks run wholly in the kernel; a task metric, an inertia-weighted posture or
+        # another task take the generic branch (task state and τ₀ in Python, the algebra compiled).
+        self._position = (
+            isinstance(self.task, PositionTask)
+            and self.task_metric is None
+            and not weighted
+            and not self._payload_bounds
+        )
         self._rows = np.asarray(self.task.rows, dtype=np.int64) if self._position else np.zeros(0, np.int64)
         n, m = robot.nv, self.task.m
         fixed = isinstance(self.bounds, FixedBounds)
@@ -343,7 +359,7 @@ class CompiledController:
             K=c.K, alpha=c.alpha, epsilon=c.epsilon, c0=self.rho.c0, c1=self.rho.c1, c2=self.rho.c2,
             lo=0.0 if fixed else self.bounds.lo, hi=0.0 if fixed else self.bounds.hi,
             known=float(c.known_dynamics), sigma0=c.singular_threshold, max_damping=c.max_damping,
-            control_period=c.control_period or 0.0, sampling_margin=c.sampling_margin,
+            control_period=c.control_period or 0.0, max_loop_gain=c.max_loop_gain,
             null=float(c.redundant and c.posture is not None),
             fixed_upper=self.bounds.upper if fixed else 0.0, fixed_lower=self.bounds.lower if fixed else 0.0,
             kp=c.posture.stiffness if c.posture is not None else 0.0,
@@ -403,13 +419,19 @@ class CompiledController:
 
         terms = Terms(M=self._M, h=self._h, J=J6, dJv=a6, pose=data.oMf[fid])
         ts = self.task.state(terms, v, self.reference(t))
+        e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
+        S = self.task_metric
+        if S is not None:
+            e, de, J, drift = S @ e, S @ de, S @ J, S @ drift
+        if self._payload_bounds:  # A̲ = λmin(J M_up⁻¹ Jᵀ): one CRBA of the heaviest model
+            params[19] = self.bounds.at_state(q, J, 0.0, 1.0)[1]  # type: ignore[union-attr]
         tau0 = self._tau0
         if params[14] > 0.5:
-            tau0 = self.posture.torque(model, q, v)  # type: ignore[union-attr]
+            tau0 = self.posture.torque(model, q, v, self._M)  # type: ignore[union-attr]
         m = self.task.m
         out = np.empty(3 * m)
-        robust_kernel(self._M, self._h, ts.J, ts.drift, ts.e, ts.de, tau0, params, self._tau, out, self._scal)
-        self._vec[:m], self._vec[m : 2 * m], self._vec[2 * m :] = ts.e, ts.de, out
+        robust_kernel(self._M, self._h, J, drift, e, de, tau0, params, self._tau, out, self._scal)
+        self._vec[:m], self._vec[m : 2 * m], self._vec[2 * m :] = e, de, out
         return self._tau
 
     @property

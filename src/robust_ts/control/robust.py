@@ -22,6 +22,7 @@ loop satisfies ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` whenever ‖�
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -31,14 +32,25 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.bounds import BoundContext, FixedBounds, MassIntervalBounds, PolynomialBound, StateDependentBound
+from robust_ts.bounds import (
+    BoundContext,
+    FixedBounds,
+    MassIntervalBounds,
+    PayloadBounds,
+    PolynomialBound,
+    StateDependentBound,
+)
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel
-from robust_ts.tasks import Task
+from robust_ts.tasks import Task, TaskState
 
 Reference = Callable[[float], tuple]
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
+
+
+class SingularityWarning(RuntimeWarning):
+    """The task Jacobian came close to losing rank (σ below the controller's threshold)."""
 
 
 @dataclass(frozen=True)
@@ -71,20 +83,36 @@ class ExponentialDecay:
 
 @dataclass(frozen=True)
 class Posture:
-    r"""Null-space posture torque ``τ₀ = K_p (q_rest ⊖ q) − K_d q̇`` (used when m < n).
+    r"""Null-space posture torque (used when m < n).
+
+    .. math::  \tau_0 = K_p (q_{rest} \ominus q) - K_d \dot q
+               \quad\text{or, inertia weighted,}\quad
+               \tau_0 = M_k \big(K_p (q_{rest} \ominus q) - K_d \dot q\big)
+
+    The inertia-weighted form is a PD on joint *accelerations*: every joint
+    answers at the same rate (``√K_p``), so a light wrist joint does not make
+    the sampled loop unstable (``K_d·dt ≪ 1`` suffices).
 
     Attributes:
         q_rest: Rest configuration. ``(nq,)``
-        stiffness: ``K_p`` in [N·m/rad].
-        damping: ``K_d`` in [N·m·s/rad].
+        stiffness: ``K_p`` in [N·m/rad] (or [1/s²] when inertia weighted).
+        damping: ``K_d`` in [N·m·s/rad] (or [1/s] when inertia weighted).
+        inertia_weighted: Multiply by the known ``M_k``.
     """
 
     q_rest: npt.ArrayLike
     stiffness: float = 10.0
     damping: float = 2.0
+    inertia_weighted: bool = False
 
-    def torque(self, model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return self.stiffness * pin.difference(model, q, np.asarray(self.q_rest, float)) - self.damping * v
+    def torque(self, model: pin.Model, q: np.ndarray, v: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
+        """``τ₀`` at ``(q, v)``; ``M`` (the known inertia) is needed when inertia weighted."""
+        acc = self.stiffness * pin.difference(model, q, np.asarray(self.q_rest, float)) - self.damping * v
+        if self.inertia_weighted:
+            if M is None:
+                raise InvalidArgument("an inertia-weighted Posture needs `M`")
+            return M @ acc
+        return acc
 
 
 @dataclass(frozen=True)
@@ -97,7 +125,7 @@ class ControllerDiagnostics:
         u_r: Robust term (Eq. 42). ``(m,)``
         f: Task-space force ``f`` (Eq. 18). ``(m,)``
         rho: ρ(Z, t).
-        phi: φ(t).
+        phi: φ(t) used (``φ_eff`` when the sampled-data guard widened it).
         A_upper, A_lower: ``Ā``, ``A̲`` used in Eq. 42.
         V: ``½K‖e‖² + ½‖r‖²`` (Eq. 28).
         gain: ``κ = Ā²ρ²/(A̲εφ)``, the robust term's gain on r inside its
@@ -141,20 +169,32 @@ class RobustTaskSpaceController:
             the computed-torque baseline).
         bounds: ``(Ā, A̲)`` of the true ``J M⁻¹ Jᵀ``: a
             :class:`~robust_ts.bounds.MassIntervalBounds` (default ``[0.5, 1.5]``)
-            or :class:`~robust_ts.bounds.FixedBounds`.
+            :class:`~robust_ts.bounds.PayloadBounds` (mass interval plus an
+            unknown payload; state dependent) or :class:`~robust_ts.bounds.FixedBounds`.
         known_dynamics: ``False`` is the paper's "no model" case
             ``Λ_k = I, μ_k = 0`` (the model is then used for kinematics and
             the bounds only).
         posture: Null-space posture task for m < n; default a PD towards the
             model's neutral configuration.
-        singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped.
+        singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped and a
+            :class:`SingularityWarning` is issued (once per controller).
         max_damping: ``δ_max``: damping at ``σ = 0``, relative to ``λmax``.
-        control_period: If set, the period ``dt`` [s] the law runs at; φ then gets
-            the boundary-layer floor ``φ_min = dt Ā³ρ² / (c A̲ ε)``, which keeps
-            ``dt · Ā · κ ≤ c``: the boundary layer is never thinner than one
-            sample can resolve, so the robust term cannot chatter.
-        sampling_margin: ``c`` above (``≤ 1``: the discrete pole ``1 − dt λ κ``
-            of the fastest direction stays in ``[0, 1)``).
+        task_metric: A constant invertible ``S`` (m × m): the law is applied in
+            the task coordinates ``x' = S x`` (``e' = S e``, ``J' = S J``, ...)
+            and mapped back by ``τ = J'ᵀ f'``. The computed-torque part does not
+            change (it is coordinate free); the robust term, the eigenvalue
+            bounds, ``V`` and the singularity monitor are those of the new
+            coordinates. ``S = Φ_k(q₀)^{-1/2}`` (:func:`inertia_metric`) makes
+            ``J' M_k⁻¹ J'ᵀ ≈ I`` near ``q₀``, so that one robust gain suits every
+            task direction. ``None``: ``S = I``.
+        control_period: If set, the period ``dt`` [s] the law runs at (sampled-data
+            guard): φ then gets the boundary-layer floor
+            ``φ_min = dt Ā³ρ² / (g A̲ ε)``, which keeps the boundary layer's discrete
+            loop gain ``dt · Ā · κ ≤ g`` (``κ = Ā²ρ²/(A̲εφ)``): the layer is never
+            thinner than one sample can resolve, so the robust term cannot chatter
+            (see :mod:`robust_ts.sampling`).
+        max_loop_gain: ``g`` above (``≤ 1`` keeps the discrete pole ``1 − dt λ κ`` of
+            the fastest direction in ``[0, 1)``).
 
     The damped operational-space inertia near rank loss is
 
@@ -179,13 +219,14 @@ class RobustTaskSpaceController:
         epsilon: float = 30.0,
         phi: PhiFunction | None = None,
         rho: RhoFunction | float = 0.0,
-        bounds: MassIntervalBounds | FixedBounds | None = None,
+        bounds: MassIntervalBounds | PayloadBounds | FixedBounds | None = None,
         known_dynamics: bool = True,
         posture: Posture | None = None,
         singular_threshold: float = 0.05,
         max_damping: float = 2.5e-3,
+        task_metric: npt.ArrayLike | None = None,
         control_period: float | None = None,
-        sampling_margin: float = 1.0,
+        max_loop_gain: float = 0.6,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
@@ -193,6 +234,9 @@ class RobustTaskSpaceController:
             raise InvalidArgument(f"`task` must be a Task, got {type(task).__name__}")
         if not callable(reference):
             raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
+        self.task_metric = None if task_metric is None else _metric(task_metric, task.m)
+        self.control_period = None if control_period is None else positive(control_period, "control_period")
+        self.max_loop_gain = positive(max_loop_gain, "max_loop_gain")
         self.model = model
         self.task = task
         self.reference = reference
@@ -218,11 +262,12 @@ class RobustTaskSpaceController:
         self.posture = posture if posture is not None else (Posture(model.neutral) if self.redundant else None)
         self.singular_threshold = positive(singular_threshold, "singular_threshold")
         self.max_damping = positive(max_damping, "max_damping", allow_zero=True)
-        self.control_period = None if control_period is None else positive(control_period, "control_period")
-        self.sampling_margin = positive(sampling_margin, "sampling_margin")
         self._rho_needs_state = isinstance(self.rho, StateDependentBound)
         self.last: ControllerDiagnostics | None = None
         self._singular_warned = False
+        self._state_bounds = bool(getattr(self.bounds, "state_dependent", False))
+        #: Smallest ``σ`` seen so far (``inf`` before the first call).
+        self.min_sigma = np.inf
 
     @property
     def m(self) -> int:
@@ -240,28 +285,42 @@ class RobustTaskSpaceController:
         terms = self.model._terms(q, v, self._fid)
         ts = self.task.state(terms, v, self.reference(t))
         K, alpha = self.K, self.alpha
-        e, de, J = ts.e, ts.de, ts.J
+        e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
+        metric = self.task_metric
+        if metric is not None:
+            e, de, J, drift = metric @ e, metric @ de, metric @ J, metric @ drift
+            ts = TaskState(x=ts.x, e=e, de=de, J=J, drift=drift)
         r = alpha * e + de
 
         # M_k⁻¹ [Jᵀ | h_k] by one solve (no inverse); Φ = J M_k⁻¹ Jᵀ.
         m = J.shape[0]
-        S = np.linalg.solve(terms.M, np.column_stack((J.T, terms.h)))
-        X = S[:, :m]  # M_k⁻¹ Jᵀ  (n, m)
+        sol = np.linalg.solve(terms.M, np.column_stack((J.T, terms.h)))
+        X = sol[:, :m]  # M_k⁻¹ Jᵀ  (n, m)
         Phi = J @ X  # (m, m)
         lam, U = np.linalg.eigh(Phi)
         lam_min, lam_max = max(lam[0], 0.0), lam[-1]
         sigma = float(np.sqrt(lam_min / lam_max))
         damping = 0.0
+        if sigma < self.min_sigma:
+            self.min_sigma = sigma
         if sigma < self.singular_threshold:
             damping = self.max_damping * (1.0 - (sigma / self.singular_threshold) ** 2)
+            if not self._singular_warned:
+                self._singular_warned = True
+                warnings.warn(
+                    f"task Jacobian near singular at t = {t:.4g} s: sigma = {sigma:.3g} < "
+                    f"singular_threshold = {self.singular_threshold:g}; damping the operational-space inertia",
+                    SingularityWarning,
+                    stacklevel=2,
+                )
 
         # Eq. 18: f = Λ_k (ẍ_d − J̇q̇ + αė + Ke + αr + J M_k⁻¹ h_k) + u_r
-        w = ts.drift + alpha * de + K * e + alpha * r
+        w = drift + alpha * de + K * e + alpha * r
         if self.known_dynamics:
-            w = w + J @ S[:, m]  # J M_k⁻¹ h_k
+            w = w + J @ sol[:, m]  # J M_k⁻¹ h_k
         tau0 = None
         if self.redundant and self.posture is not None:
-            tau0 = self.posture.torque(self.model.model, q, v)
+            tau0 = self.posture.torque(self.model.model, q, v, terms.M)
             w_null = X.T @ tau0  # J M_k⁻¹ τ₀, removed so that τ₀ acts in the null space only
         if self.known_dynamics:
             lam_damped = lam + damping * lam_max
@@ -278,11 +337,15 @@ class RobustTaskSpaceController:
         phi = float(self.phi(t))
         # Near rank loss the damped λmin stands in for λmin (A̲ would be 0): torques stay
         # bounded, but the eigenvalue bound of the proof is not claimed there (damping > 0).
-        A_upper, A_lower = self.bounds(lam_min + damping * lam_max, lam_max)
+        lam_low = lam_min + damping * lam_max
+        if isinstance(self.bounds, PayloadBounds) or self._state_bounds:
+            A_upper, A_lower = self.bounds.at_state(q, J, lam_low, lam_max)  # type: ignore[union-attr]
+        else:
+            A_upper, A_lower = self.bounds(lam_low, lam_max)
         gain = 0.0
         if self.robust and rho > 0.0:
-            if self.control_period is not None:
-                floor = self.control_period * A_upper**3 * rho**2 / (self.sampling_margin * A_lower * self.epsilon)
+            if self.control_period is not None:  # sampled-data guard: dt·Ā·κ ≤ max_loop_gain
+                floor = self.control_period * A_upper**3 * rho**2 / (self.max_loop_gain * A_lower * self.epsilon)
                 phi = max(phi, floor)
             gamma = (A_upper * rho) * r
             u_r = gamma * (rho * A_upper / (A_lower * (np.linalg.norm(gamma) + self.epsilon * phi)))
@@ -328,3 +391,56 @@ class RobustTaskSpaceController:
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
             f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
         )
+
+
+def _metric(value: npt.ArrayLike, m: int) -> np.ndarray:
+    S = np.asarray(value, dtype=float)
+    if S.shape != (m, m) or not np.all(np.isfinite(S)):
+        raise InvalidArgument(f"`task_metric` must be a finite ({m}, {m}) matrix, got shape {S.shape}")
+    if np.linalg.cond(S) > 1e12:
+        raise InvalidArgument("`task_metric` must be invertible")
+    return S
+
+
+def inertia_metric(model: RobotModel, task: Task, q: npt.ArrayLike, reference: Reference, t: float = 0.0) -> np.ndarray:
+    r"""The task metric ``S = Φ_k(q)^{-1/2}``, ``Φ_k = J M_k⁻¹ Jᵀ``, at configuration ``q``.
+
+    In the coordinates ``x' = S x`` the known operational-space inertia is the
+    identity at ``q`` (``S Φ_k Sᵀ = I``): every task direction then answers the
+    same way to the robust term.
+    """
+    q = vector(q, model.nq, "q")
+    v = np.zeros(model.nv)
+    terms = model.terms(q, v)
+    J = task.state(terms, v, reference(t)).J
+    lam, U = np.linalg.eigh(J @ np.linalg.solve(terms.M, J.T))
+    if lam[0] <= 0:
+        raise InvalidArgument("J M_k⁻¹ Jᵀ is singular at `q`; choose another configuration")
+    return (U / np.sqrt(lam)) @ U.T
+
+
+def operational_space(
+    M: np.ndarray, h: np.ndarray, J: np.ndarray, dJv: np.ndarray, *, damping: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Operational-space inertia and bias force of a task (the general m ≤ n form).
+
+    .. math::  \Lambda = (J M^{-1} J^\top + \delta\,\lambda_{max} I)^{-1},\qquad
+               \mu = \Lambda\,(J M^{-1} h - \dot J \dot q)
+
+    For m = n and δ = 0 these are the paper's ``A_k = J⁻ᵀ M J⁻¹`` and
+    ``N_k = J⁻ᵀ h − A_k J̇ q̇`` (Eq. 14–15).
+
+    Args:
+        M: Joint-space inertia. ``(n, n)``
+        h: Non-linear effects in [N·m]. ``(n,)``
+        J: Task Jacobian. ``(m, n)``
+        dJv: ``J̇ q̇`` of the task. ``(m,)``
+        damping: ``δ`` relative to ``λmax(J M⁻¹ Jᵀ)`` (0: exact inverse).
+
+    Returns:
+        ``(Λ, μ)``: ``(m, m)`` and ``(m,)``.
+    """
+    X = np.linalg.solve(M, J.T)  # M⁻¹ Jᵀ
+    lam, U = np.linalg.eigh(J @ X)
+    Lam = (U / (lam + damping * lam[-1])) @ U.T
+    return Lam, Lam @ (X.T @ h - dJv)
