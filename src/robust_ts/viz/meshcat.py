@@ -1,0 +1,806 @@
+"""Meshcat views of a tracking run, on Pinocchio's ``MeshcatVisualizer``.
+
+The scene holds the robot, the desired path (a line), the actual
+end-effector trail (a line), the current target (a sphere) and, for pose tasks
+(a :class:`~robust_ts.result.Result` whose ``x`` has 6 columns ``[position,
+rotation vector]``), a triad for the target and one for the actual orientation.
+
+Two back-ends:
+
+- **offline** (default): the scene is recorded in-process; nothing listens on
+  any port. :meth:`TrackingViewer.static_html` gives a self-contained HTML page
+  (Meshcat's ``static_html()`` with ``main.min.js`` inlined) that opens without
+  a network; :func:`export_html` writes an animated one.
+- **live** (``live=True`` or ``server=``): a Meshcat server bound to
+  ``127.0.0.1`` only (:class:`MeshcatServer`), viewed in a browser at
+  :attr:`TrackingViewer.url`; :meth:`TrackingViewer.play` replays a run at
+  real time or faster.
+
+``meshcat`` is an optional dependency (``pip install "robust_ts[viz]"``).
+
+Example::
+
+    import robust_ts as rts
+    from robust_ts.viz.meshcat import TrackingViewer, export_html
+
+    sc = rts.scenarios.paper_two_link()
+    res = sc.run()
+    export_html(res, sc.plant.robot, "two_link.html")
+    with TrackingViewer(sc.plant.robot, live=True) as viewer:
+        print(viewer.url)
+        viewer.play(res, speed=2.0)
+"""
+
+from __future__ import annotations
+
+import base64
+import html as _html
+import itertools
+import os
+import selectors
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from robust_ts.errors import InvalidArgument, RobustTSError
+from robust_ts.model import RobotModel
+from robust_ts.result import Result
+
+_INSTALL_HINT = 'the Meshcat viewer needs the `meshcat` package: pip install "robust_ts[viz]" (or pip install meshcat)'
+
+#: Colours of the scene elements (0xRRGGBB); the browser tests look for them.
+PATH_COLOR = 0x159A9C  # desired path: teal
+TRAIL_COLOR = 0xD62BD6  # actual end-effector trail: magenta
+TARGET_COLOR = 0xE8202A  # current target: red
+#: Uniform background (RGB in [0, 1]); grid and axes are hidden.
+BACKGROUND = (0.93, 0.94, 0.96)
+
+_AXIS_POSITIONS = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]], dtype=float).T
+_AXIS_COLORS = np.array([[1, 0, 0], [1, 0.6, 0], [0, 0.8, 0], [0.6, 1, 0], [0, 0, 1], [0, 0.6, 1]], dtype=float).T
+
+
+def _meshcat() -> Any:
+    """Import meshcat lazily, with an install hint if it is missing."""
+    try:
+        import meshcat
+        import meshcat.animation
+        import meshcat.geometry
+        import meshcat.servers.tree
+        import meshcat.servers.zmqserver
+        import meshcat.transformations
+    except ImportError as exc:
+        raise ImportError(_INSTALL_HINT) from exc
+    return meshcat
+
+
+# --------------------------------------------------------------------- server
+class MeshcatServer:
+    """A Meshcat server process listening on ``127.0.0.1`` only.
+
+    Both its ZeroMQ socket and its web server are bound to the loopback
+    interface (``meshcat-server`` binds the web server to every interface).
+    Use it as a context manager, or call :meth:`close`.
+
+    Args:
+        timeout: How long to wait for the server to start, in [s].
+
+    Attributes:
+        zmq_url: ``tcp://127.0.0.1:PORT`` for ``meshcat.Visualizer(zmq_url=...)``.
+        web_url: ``http://127.0.0.1:PORT/static/``, the page to open.
+        pid: The server's process id.
+    """
+
+    def __init__(self, timeout: float = 30.0) -> None:
+        _meshcat()
+        env = dict(os.environ)
+        src = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+        self._proc: subprocess.Popen | None = subprocess.Popen(
+            [sys.executable, "-u", "-m", "robust_ts.viz._meshcat_server"],
+            stdout=subprocess.PIPE,
+            bufsize=0,  # unbuffered, so select() sees every line that readline() has not consumed
+            stderr=subprocess.DEVNULL,
+            stdin=subprocess.DEVNULL,
+            env=env,
+        )
+        self.pid = self._proc.pid
+        urls: dict[str, str] = {}
+        assert self._proc.stdout is not None
+        deadline = time.monotonic() + timeout
+        with selectors.DefaultSelector() as sel:
+            sel.register(self._proc.stdout, selectors.EVENT_READ)
+            while len(urls) < 2:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._proc.poll() is not None or not sel.select(left):
+                    code = self._proc.poll()
+                    self.close()
+                    raise RobustTSError(f"the Meshcat server did not start (exit code {code}, waited {timeout} s)")
+                line = self._proc.stdout.readline().decode().strip()
+                key, _, value = line.partition("=")
+                if key in ("zmq_url", "web_url"):
+                    urls[key] = value
+        self.zmq_url = urls["zmq_url"]
+        self.web_url = urls["web_url"]
+
+    @property
+    def running(self) -> bool:
+        """Whether the server process is alive."""
+        return self._proc is not None and self._proc.poll() is None
+
+    def close(self) -> None:
+        """Stop the server process (terminate, then kill after 5 s)."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:  # pragma: no cover
+                proc.kill()
+                proc.wait()
+        if proc.stdout is not None:
+            proc.stdout.close()
+
+    def __enter__(self) -> MeshcatServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"MeshcatServer(web_url={getattr(self, 'web_url', None)!r}, running={self.running})"
+
+
+_HTML = """<!DOCTYPE html>
+<html>
+<head><meta charset=utf-8><title>{title}</title></head>
+<body>
+<div id="meshcat-pane"></div>
+<script>
+{mainminjs}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+{commands}
+</script>
+<style>
+body {{margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+</style>
+<script id="embedded-json"></script>
+</body>
+</html>
+"""
+
+
+class _OfflineWindow:
+    """A stand-in for ``meshcat.visualizer.ViewerWindow`` that records the scene in-process.
+
+    It keeps the same scene tree as the Meshcat server and answers
+    ``get_scene()`` with the same self-contained page, so
+    ``meshcat.Visualizer(window=_OfflineWindow()).static_html()`` works
+    without any server or socket.
+    """
+
+    web_url = None
+
+    def __init__(self, title: str = "robust_ts") -> None:
+        mc = _meshcat()
+        self._tree_mod = mc.servers.tree
+        self.tree = self._tree_mod.SceneTree()
+        self.title = title
+
+    def send(self, command: Any) -> None:
+        import umsgpack
+
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        kind = data["type"]
+        path = [p for p in data["path"].split("/") if p]
+        find = self._tree_mod.find_node
+        if kind == "set_transform":
+            find(self.tree, path).transform = packed
+        elif kind == "set_object":
+            node = find(self.tree, path)
+            node.object = packed
+            node.properties = []
+        elif kind == "set_property":
+            find(self.tree, path).properties.append(packed)
+        elif kind == "set_animation":
+            find(self.tree, path).animation = packed
+        elif kind == "delete":
+            if path:
+                parent = find(self.tree, path[:-1])
+                parent.pop(path[-1], None)
+            else:
+                self.tree = self._tree_mod.SceneTree()
+
+    def get_scene(self) -> str:
+        from meshcat.servers.zmqserver import VIEWER_ROOT
+
+        commands = []
+        for node in self._tree_mod.walk(self.tree):
+            blobs = [node.object, *node.properties, node.transform, node.animation]
+            commands.extend(_fetch_command(b) for b in blobs if b is not None)
+        js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
+        return _HTML.format(title=_html.escape(self.title), mainminjs=js, commands="".join(commands))
+
+    def connect_zmq(self) -> None:  # the interface of ViewerWindow
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _fetch_command(blob: bytes) -> str:
+    # the same encoding as meshcat.servers.zmqserver.create_command: a data: URL, no network
+    return (
+        f'fetch("data:application/octet-binary;base64,{base64.b64encode(blob).decode()}")\n'
+        "    .then(res => res.arrayBuffer())\n"
+        "    .then(buffer => viewer.handle_command_bytearray(new Uint8Array(buffer)));\n"
+    )
+
+
+# --------------------------------------------------------------------- tracks
+@dataclass(frozen=True)
+class Track:
+    """A run resampled for display, in world coordinates.
+
+    Attributes:
+        t: Display times in [s]. ``(F,)``
+        q: Configurations. ``(F, nq)``
+        p_des: Target positions (task axes from ``x_des``, the others from the
+            actual end effector). ``(F, 3)``
+        p_act: Actual end-effector positions (forward kinematics). ``(F, 3)``
+        R_des, R_act: Target and actual orientations for pose tasks
+            (``exp3`` of the rotation-vector columns), else ``None``. ``(F, 3, 3)``
+        path: The whole desired path at full resolution (≤ 2000 points). ``(P, 3)``
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    p_des: np.ndarray
+    p_act: np.ndarray
+    R_des: np.ndarray | None
+    R_act: np.ndarray | None
+    path: np.ndarray
+
+
+def _indices(t: np.ndarray, fps: float) -> np.ndarray:
+    if t.size == 0:
+        raise InvalidArgument("`result` has no samples")
+    times = np.arange(t[0], t[-1], 1.0 / fps)
+    idx = np.searchsorted(t, times).clip(0, t.size - 1)
+    return np.unique(np.append(idx, t.size - 1))
+
+
+def _positions(robot: RobotModel, q: np.ndarray, fid: int) -> np.ndarray:
+    model, data = robot.model, robot.data
+    out = np.empty((len(q), 3))
+    for i, qi in enumerate(q):
+        pin.framesForwardKinematics(model, data, qi)
+        out[i] = data.oMf[fid].translation
+    return out
+
+
+def _task_rows(result: Result, p_act: np.ndarray, idx: np.ndarray, axes: str | None) -> list[int]:
+    """Which world axis each position column of ``result.x`` is."""
+    m = result.x.shape[1]
+    if axes is not None:
+        if not isinstance(axes, str) or any(a not in "xyz" for a in axes) or len(set(axes)) != len(axes):
+            raise InvalidArgument(f"`axes` must be distinct letters of 'xyz', got {axes!r}")
+        if len(axes) != min(m, 3):
+            raise InvalidArgument(f"`axes` has {len(axes)} letters but `result.x` has {m} position columns")
+        return ["xyz".index(a) for a in axes]
+    if m in (3, 6):
+        return [0, 1, 2]
+    if m not in (1, 2):
+        raise InvalidArgument(f"`result.x` must have 1, 2, 3 or 6 columns, got {m}")
+    rows = []
+    for j in range(m):
+        dev = np.abs(result.x[idx, j][:, None] - p_act).max(axis=0)
+        k = int(np.argmin(dev))
+        if dev[k] > 1e-6:
+            raise InvalidArgument(f"cannot tell which world axis task column {j} is; pass `axes=` (e.g. 'xz')")
+        rows.append(k)
+    return rows
+
+
+def make_track(
+    result: Result, robot: RobotModel, *, fps: float = 30.0, frame: str | None = None, axes: str | None = None
+) -> Track:
+    """Resample ``result`` at ``fps`` and express it in world coordinates.
+
+    Args:
+        result: The run.
+        robot: The robot it ran on (its visual model is not needed here).
+        fps: Display frames per second of simulated time.
+        frame: End-effector frame (default ``robot.ee_frame``).
+        axes: World axes of the task's position columns (e.g. ``"xz"``);
+            by default inferred by matching ``result.x`` with forward kinematics.
+    """
+    if not isinstance(result, Result):
+        raise InvalidArgument(f"`result` must be a Result, got {type(result).__name__}")
+    if not np.isfinite(fps) or fps <= 0:
+        raise InvalidArgument(f"`fps` must be positive, got {fps!r}")
+    if result.q.shape[1] != robot.nq:
+        raise InvalidArgument(f"`result.q` has {result.q.shape[1]} columns but `robot` has nq = {robot.nq}")
+    fid = robot.ee_frame_id if frame is None else robot.frame_id(frame)
+    idx = _indices(result.t, fps)
+    q = result.q[idx]
+    p_act = _positions(robot, q, fid)
+    m = result.x.shape[1]
+    if m == 0:  # a controller without a task: no target, only the trail
+        rows: list[int] = []
+    else:
+        rows = _task_rows(result, p_act, idx, axes)
+    cols = list(range(len(rows)))
+    p_des = p_act.copy()
+    p_des[:, rows] = result.x_des[idx][:, cols]
+    step = max(1, len(result.t) // 2000)
+    pidx = np.unique(np.append(np.arange(0, len(result.t), step), len(result.t) - 1))
+    if len(pidx) > len(idx):
+        path = _positions(robot, result.q[pidx], fid)
+        path[:, rows] = result.x_des[pidx][:, cols]
+    else:
+        path = p_des
+    R_des = R_act = None
+    if m == 6:
+        R_des = np.array([pin.exp3(w) for w in result.x_des[idx, 3:]])
+        R_act = np.array([pin.exp3(w) for w in result.x[idx, 3:]])
+    return Track(t=result.t[idx], q=q, p_des=p_des, p_act=p_act, R_des=R_des, R_act=R_act, path=path)
+
+
+def _tube(points: np.ndarray, radius: float, sides: int = 6) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vertices ``(N·sides, 3)`` and faces of a tube of ``radius`` along a polyline (WebGL lines are 1 px)."""
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9
+    pts = points[keep]
+    if len(pts) < 2:
+        return None
+    tangent = np.gradient(pts, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    # a normal carried along the curve (parallel transport) so the tube does not twist
+    normals = np.empty_like(pts)
+    seed = np.eye(3)[int(np.argmin(np.abs(tangent[0])))]
+    n = np.cross(tangent[0], seed)
+    for i, tg in enumerate(tangent):
+        n = n - (n @ tg) * tg
+        norm = np.linalg.norm(n)
+        if norm < 1e-9:
+            n = np.cross(tg, np.eye(3)[int(np.argmin(np.abs(tg)))])
+            norm = np.linalg.norm(n)
+        n = n / norm
+        normals[i] = n
+    binormals = np.cross(tangent, normals)
+    angles = 2 * np.pi * np.arange(sides) / sides
+    ring = np.cos(angles)[None, :, None] * normals[:, None, :] + np.sin(angles)[None, :, None] * binormals[:, None, :]
+    vertices = (pts[:, None, :] + radius * ring).reshape(-1, 3)
+    i = np.arange(len(pts) - 1)[:, None] * sides
+    j = np.arange(sides)[None, :]
+    a, b = i + j, i + (j + 1) % sides
+    c, d = a + sides, b + sides
+    faces = np.concatenate([np.stack([a, b, c], -1), np.stack([b, d, c], -1)], axis=1).reshape(-1, 3)
+    return vertices, faces
+
+
+def _homogeneous(p: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    if R is not None:
+        T[:3, :3] = R
+    return T
+
+
+# --------------------------------------------------------------------- viewer
+class TrackingViewer:
+    """The robot, desired path, end-effector trail and target in Meshcat.
+
+    Args:
+        robot: The robot to show; it needs a visual model (URDF loaded with
+            ``load_geometry=True``, or ``from_example_robot_data``).
+        live: Start a :class:`MeshcatServer` on 127.0.0.1 (closed with the
+            viewer); ``False`` (default) records the scene offline for
+            :meth:`static_html`.
+        server: Use this running server instead (it is not closed with the viewer).
+        scale: Size of the target sphere and triads relative to the default
+            (3.5 % and 10 % of the robot's reach).
+
+    Raises:
+        InvalidArgument: if ``robot`` has no visual model.
+        ImportError: if meshcat is not installed (with an install hint).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        live: bool = False,
+        server: MeshcatServer | None = None,
+        scale: float = 1.0,
+    ) -> None:
+        mc = _meshcat()
+        from pinocchio.visualize import MeshcatVisualizer
+
+        if not isinstance(robot, RobotModel):
+            raise InvalidArgument(f"`robot` must be a RobotModel, got {type(robot).__name__}")
+        if robot.visual_model is None:
+            raise InvalidArgument("`robot` has no visual model; load it with geometry (RobotModel.from_urdf(...))")
+        if not np.isfinite(scale) or scale <= 0:
+            raise InvalidArgument(f"`scale` must be positive, got {scale!r}")
+        self.robot = robot
+        self._own_server: MeshcatServer | None = None
+        if server is None and live:
+            server = self._own_server = MeshcatServer()
+        self.server = server
+        if server is not None:
+            import contextlib
+            import io
+
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL
+                self.vis = mc.Visualizer(zmq_url=server.zmq_url)
+        else:
+            self.vis = mc.Visualizer(window=_OfflineWindow(title=f"robust_ts: {robot.name}"))
+        self.pin_viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
+        self.pin_viz.initViewer(viewer=self.vis)
+        self.pin_viz.loadViewerModel(rootNodeName="robot")
+        reach = self._reach()
+        self.radius = 0.035 * reach * scale
+        self.axis_length = 0.1 * reach * scale
+        self.line_radius = 0.0035 * reach * scale
+        self._setup_scene()
+        self.show(robot.neutral)
+        self._track: Track | None = None
+
+    # -------------------------------------------------------------- scene
+    def _reach(self) -> float:
+        q = self.robot.neutral
+        pts = self.robot.joint_positions(q)
+        pin.framesForwardKinematics(self.robot.model, self.robot.data, q)
+        tip = self.robot.data.oMf[self.robot.ee_frame_id].translation
+        return float(max(np.linalg.norm(np.vstack([pts, tip]) - pts[0], axis=1).max(), 0.2))
+
+    def _setup_scene(self) -> None:
+        mg = sys.modules["meshcat.geometry"]
+        vis = self.vis
+        vis["/Grid"].set_property("visible", False)
+        vis["/Axes"].set_property("visible", False)
+        vis["/Background"].set_property("top_color", list(BACKGROUND))
+        vis["/Background"].set_property("bottom_color", list(BACKGROUND))
+        vis["tracking/target"].set_object(
+            mg.Sphere(self.radius), mg.MeshLambertMaterial(color=TARGET_COLOR, opacity=0.6, transparent=True)
+        )
+        vis["tracking/target"].set_property("visible", False)
+
+    def _line(self, name: str, points: np.ndarray, color: int, radius: float, opacity: float = 1.0) -> None:
+        mg = sys.modules["meshcat.geometry"]
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+            raise InvalidArgument(f"`points` must be a finite array of shape (N, 3), got {pts.shape}")
+        tube = _tube(pts, radius)
+        if tube is None:
+            self.vis[name].delete()
+            return
+        material = mg.MeshBasicMaterial(color=color, opacity=opacity, transparent=opacity < 1.0)
+        self.vis[name].set_object(mg.TriangularMeshGeometry(*tube), material)
+
+    def _triad(self, name: str, R: np.ndarray | None, p: np.ndarray, dim: float = 1.0) -> None:
+        mg = sys.modules["meshcat.geometry"]
+        colors = _AXIS_COLORS * dim + (1 - dim) * 0.5
+        self.vis[name].set_object(
+            mg.LineSegments(
+                mg.PointsGeometry(self.axis_length * _AXIS_POSITIONS, color=colors),
+                mg.LineBasicMaterial(linewidth=3, vertexColors=True),
+            )
+        )
+        self.vis[name].set_transform(_homogeneous(p, R))
+
+    def show(self, q: npt.ArrayLike) -> None:
+        """Place the robot at configuration ``q``."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.robot.nq,) or not np.all(np.isfinite(q)):
+            raise InvalidArgument(f"`q` must be a finite vector of length {self.robot.nq}, got shape {q.shape}")
+        self.pin_viz.display(q)
+
+    def set_path(self, points: npt.ArrayLike) -> None:
+        """Draw the desired path, a line through ``points`` ``(N, 3)`` in [m]."""
+        self._line("tracking/path", np.asarray(points, dtype=float), PATH_COLOR, self.line_radius)
+
+    def set_trail(self, points: npt.ArrayLike) -> None:
+        """Draw the actual end-effector trail through ``points`` ``(N, 3)`` in [m]."""
+        self._line("tracking/trail/all", np.asarray(points, dtype=float), TRAIL_COLOR, 1.6 * self.line_radius)
+
+    def set_target(self, position: npt.ArrayLike, rotation: npt.ArrayLike | None = None) -> None:
+        """Move the target sphere (and its triad, for a pose target) to ``position`` in [m]."""
+        p = np.asarray(position, dtype=float).reshape(3)
+        self.vis["tracking/target"].set_transform(_homogeneous(p))
+        self.vis["tracking/target"].set_property("visible", True)
+        if rotation is not None:
+            self._triad("tracking/target_frame", np.asarray(rotation, dtype=float).reshape(3, 3), p, dim=0.55)
+
+    def set_actual_frame(self, position: npt.ArrayLike, rotation: npt.ArrayLike) -> None:
+        """Draw the triad of the actual end-effector orientation."""
+        p = np.asarray(position, dtype=float).reshape(3)
+        self._triad("tracking/actual_frame", np.asarray(rotation, dtype=float).reshape(3, 3), p)
+
+    def set_camera(self, target: npt.ArrayLike, position: npt.ArrayLike) -> None:
+        """Look at ``target`` from ``position`` (world coordinates, z up, in [m])."""
+        target = np.asarray(target, dtype=float).reshape(3)
+        offset = np.asarray(position, dtype=float).reshape(3) - target
+        # meshcat 0.3.2's orbit controls always look at the origin: shift the scene instead
+        self.vis.set_transform(_homogeneous(-target))
+        # the camera object lives in a y-up frame rotated from the world's z-up one
+        self.vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
+        )
+
+    def frame_camera(self, points: np.ndarray) -> None:
+        """Point the camera at the box around ``points`` and the robot's joints."""
+        pts = np.vstack([points, self.robot.joint_positions(self.robot.neutral)])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        center = 0.5 * (lo + hi)
+        size = float(max(np.linalg.norm(hi - lo), 0.3))
+        if np.ptp(pts[:, 1]) < 1e-6:  # a planar arm in the x-z plane: look along +y
+            direction = np.array([0.0, -1.0, 0.12])
+        else:
+            direction = np.array([1.0, -1.1, 0.55])
+        direction /= np.linalg.norm(direction)
+        self.set_camera(center, center + 1.25 * size * direction)
+
+    # -------------------------------------------------------------- runs
+    def load(
+        self,
+        result: Result,
+        *,
+        fps: float = 30.0,
+        frame: str | None = None,
+        axes: str | None = None,
+        camera: bool = True,
+    ) -> Track:
+        """Show a whole run: the desired path, the full trail, the final pose and target.
+
+        Args:
+            result: The run.
+            fps: Display frames per second (of simulated time).
+            frame: End-effector frame (default ``robot.ee_frame``).
+            axes: World axes of the task columns, e.g. ``"xz"`` (inferred by default).
+            camera: Also point the camera at the run.
+
+        Returns:
+            The resampled :class:`Track`.
+        """
+        track = make_track(result, self.robot, fps=fps, frame=frame, axes=axes)
+        self._track = track
+        if result.x.shape[1]:
+            self.set_path(track.path)
+        self.set_trail(track.p_act)
+        self._show_frame(track, len(track.t) - 1, target=bool(result.x.shape[1]))
+        if camera:
+            self.frame_camera(np.vstack([track.path, track.p_act]))
+        return track
+
+    def _show_frame(self, track: Track, k: int, target: bool = True) -> None:
+        self.show(track.q[k])
+        if target:
+            self.set_target(track.p_des[k], None if track.R_des is None else track.R_des[k])
+        if track.R_act is not None:
+            self.set_actual_frame(track.p_act[k], track.R_act[k])
+
+    def play(
+        self,
+        result: Result,
+        speed: float = 1.0,
+        *,
+        fps: float = 30.0,
+        frame: str | None = None,
+        axes: str | None = None,
+    ) -> float:
+        """Replay a run in the viewer, the trail growing behind the end effector.
+
+        Args:
+            result: The run.
+            speed: Playback rate: 1 is real time, 2 twice as fast; ``inf`` as fast as possible.
+            fps: Display frames per second of simulated time.
+            frame: End-effector frame.
+            axes: World axes of the task columns (inferred by default).
+
+        Returns:
+            The wall time the playback took in [s].
+        """
+        if not (isinstance(speed, (int, float)) and speed > 0) or np.isnan(speed):
+            raise InvalidArgument(f"`speed` must be positive, got {speed!r}")
+        track = self.load(result, fps=fps, frame=frame, axes=axes)
+        has_target = bool(result.x.shape[1])
+        start = time.perf_counter()
+        for k in range(len(track.t)):
+            due = (track.t[k] - track.t[0]) / speed
+            lag = due - (time.perf_counter() - start)
+            if lag > 0:
+                time.sleep(lag)
+            self._show_frame(track, k, target=has_target)
+            self.set_trail(track.p_act[: k + 1])
+        return time.perf_counter() - start
+
+    def animate(
+        self,
+        result: Result,
+        *,
+        fps: float = 30.0,
+        frame: str | None = None,
+        axes: str | None = None,
+        autoplay: bool = True,
+        trail_segments: int = 60,
+    ) -> Track:
+        """Load a run and attach a Meshcat animation of it (``set_animation``).
+
+        The static scene is the end of the run (:meth:`load`); the animation
+        moves the robot, the target and the triads, and reveals the trail in
+        ``trail_segments`` pieces as the end effector passes.
+
+        Args:
+            result: The run.
+            fps: Animation frames per second (of simulated time; played in real time).
+            frame: End-effector frame.
+            axes: World axes of the task columns (inferred by default).
+            autoplay: Start playing when the page opens.
+            trail_segments: Number of pieces the trail is revealed in.
+        """
+        mc = sys.modules["meshcat"]
+        track = self.load(result, fps=fps, frame=frame, axes=axes)
+        n = len(track.t)
+        has_target = bool(result.x.shape[1])
+        self.vis["tracking/trail/all"].delete()
+        bounds = np.unique(np.linspace(0, n - 1, max(2, min(int(trail_segments), n)) + 1).astype(int))
+        for s, (a, b) in enumerate(itertools.pairwise(bounds)):
+            self._line(f"tracking/trail/s{s:03d}", track.p_act[a : b + 1], TRAIL_COLOR, 1.6 * self.line_radius)
+        anim = mc.animation.Animation(default_framerate=fps)
+        viz = self.pin_viz
+        live = viz.viewer
+        try:
+            for k in range(n):
+                with anim.at_frame(live, k) as f:
+                    viz.viewer = f  # MeshcatVisualizer.display writes into the animation frame
+                    viz.display(track.q[k])
+                    if has_target:
+                        f["tracking/target"].set_transform(_homogeneous(track.p_des[k]))
+                    if track.R_des is not None:
+                        f["tracking/target_frame"].set_transform(_homogeneous(track.p_des[k], track.R_des[k]))
+                    if track.R_act is not None:
+                        f["tracking/actual_frame"].set_transform(_homogeneous(track.p_act[k], track.R_act[k]))
+        finally:
+            viz.viewer = live
+        for s, a in enumerate(bounds[:-1]):
+            seg = anim.at_frame(live, 0)["tracking/trail"][f"s{s:03d}"]
+            seg.set_property("visible", "boolean", bool(a == 0))
+            if a > 0:
+                anim.at_frame(live, int(a))["tracking/trail"][f"s{s:03d}"].set_property("visible", "boolean", True)
+        self.vis.set_animation(anim, play=autoplay, repetitions=1)
+        return track
+
+    # -------------------------------------------------------------- output
+    def static_html(self) -> str:
+        """The scene as one self-contained HTML page (Meshcat's ``static_html()``)."""
+        return self.vis.static_html()
+
+    @property
+    def url(self) -> str | None:
+        """The live viewer's address (``None`` offline)."""
+        return None if self.server is None else self.server.web_url
+
+    def close(self) -> None:
+        """Disconnect, and stop the server if this viewer started it."""
+        window = getattr(self.vis, "window", None)
+        sock = getattr(window, "zmq_socket", None)
+        if sock is not None:
+            sock.close(linger=0)
+            window.zmq_socket = None
+        if self._own_server is not None:
+            self._own_server.close()
+            self._own_server = None
+
+    def __enter__(self) -> TrackingViewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        where = self.url or "offline"
+        return f"TrackingViewer({self.robot.name!r}, {where})"
+
+
+# --------------------------------------------------------------------- export
+def export_html(
+    result: Result,
+    robot: RobotModel,
+    path: str | os.PathLike,
+    *,
+    fps: float = 30.0,
+    frame: str | None = None,
+    axes: str | None = None,
+    autoplay: bool = True,
+) -> Path:
+    """Write an animated, self-contained HTML view of a run (opens offline).
+
+    Args:
+        result: The run.
+        robot: The robot it ran on, with its visual model.
+        path: The ``.html`` file to write.
+        fps: Animation frames per second of simulated time.
+        frame: End-effector frame (default ``robot.ee_frame``).
+        axes: World axes of the task columns (inferred by default).
+        autoplay: Start the animation when the page opens.
+
+    Returns:
+        The path written.
+    """
+    with TrackingViewer(robot) as viewer:
+        viewer.animate(result, fps=fps, frame=frame, axes=axes, autoplay=autoplay)
+        page = viewer.static_html()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(page, encoding="utf-8")
+    return path
+
+
+def scene_html(robot: RobotModel, q: npt.ArrayLike | None = None) -> str:
+    """A static page of the robot alone at ``q`` (default: neutral), framed like :meth:`TrackingViewer.load`."""
+    with TrackingViewer(robot) as viewer:
+        qq = robot.neutral if q is None else np.asarray(q, dtype=float)
+        viewer.show(qq)
+        viewer.frame_camera(robot.joint_positions(qq))
+        return viewer.static_html()
+
+
+def iframe(page: str, height: int = 420) -> str:
+    """Embed a page from :func:`export_html` / :meth:`TrackingViewer.static_html` in an iframe ``srcdoc``.
+
+    For notebooks: ``IPython.display.HTML(iframe(page))``.
+    """
+    return (
+        f'<iframe srcdoc="{_html.escape(page, quote=True)}" style="width: 100%; height: {int(height)}px; '
+        'border: none"></iframe>'
+    )
+
+
+def external_urls(page: str) -> list[str]:
+    """URLs a page would fetch: ``src=``/``href=``/``url(...)``/``import`` of ``http(s)://`` or ``//`` addresses.
+
+    XML namespace names (``xmlns="http://..."`` in inlined COLLADA meshes) are
+    identifiers, not fetches, and are not reported.
+    """
+    import re
+
+    pattern = re.compile(
+        r"""(?:\bsrc\s*=\s*|\bhref\s*=\s*|url\(\s*|@import\s+|\bimport\s*\(\s*|\bfetch\(\s*)["']?((?:https?:)?//[^"')\s>]+)""",
+        re.IGNORECASE,
+    )
+    return sorted(set(pattern.findall(page)))
+
+
+__all__: Sequence[str] = (
+    "BACKGROUND",
+    "PATH_COLOR",
+    "TARGET_COLOR",
+    "TRAIL_COLOR",
+    "MeshcatServer",
+    "Track",
+    "TrackingViewer",
+    "export_html",
+    "external_urls",
+    "iframe",
+    "make_track",
+    "scene_html",
+)
