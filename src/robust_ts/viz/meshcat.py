@@ -546,18 +546,22 @@ class TrackingViewer:
             "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
         )
 
-    def frame_camera(self, points: np.ndarray) -> None:
-        """Point the camera at the box around ``points`` and the robot's joints."""
-        pts = np.vstack([points, self.robot.joint_positions(self.robot.neutral)])
+    def frame_camera(self, points: npt.ArrayLike, configurations: Sequence[np.ndarray] = ()) -> None:
+        """Point the camera at the box around ``points`` ``(N, 3)`` and the robot's joints at ``configurations``.
+
+        A planar arm (everything in the x-z plane) is seen along +y, others from the front right.
+        """
+        qs = list(configurations) or [self.robot.neutral]
+        pts = np.vstack([np.asarray(points, dtype=float).reshape(-1, 3), *(self.robot.joint_positions(q) for q in qs)])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         center = 0.5 * (lo + hi)
         size = float(max(np.linalg.norm(hi - lo), 0.3))
         if np.ptp(pts[:, 1]) < 1e-6:  # a planar arm in the x-z plane: look along +y
             direction = np.array([0.0, -1.0, 0.12])
         else:
-            direction = np.array([1.0, -1.1, 0.55])
+            direction = np.array([0.5, -1.0, 0.35])
         direction /= np.linalg.norm(direction)
-        self.set_camera(center, center + 1.25 * size * direction)
+        self.set_camera(center, center + 1.05 * size * direction)
 
     # -------------------------------------------------------------- runs
     def load(
@@ -588,7 +592,7 @@ class TrackingViewer:
         self.set_trail(track.p_act)
         self._show_frame(track, len(track.t) - 1, target=bool(result.x.shape[1]))
         if camera:
-            self.frame_camera(np.vstack([track.path, track.p_act]))
+            self.frame_camera(np.vstack([track.path, track.p_act]), (track.q[0], track.q[-1]))
         return track
 
     def _show_frame(self, track: Track, k: int, target: bool = True) -> None:
@@ -760,7 +764,7 @@ def scene_html(robot: RobotModel, q: npt.ArrayLike | None = None) -> str:
     with TrackingViewer(robot) as viewer:
         qq = robot.neutral if q is None else np.asarray(q, dtype=float)
         viewer.show(qq)
-        viewer.frame_camera(robot.joint_positions(qq))
+        viewer.frame_camera(np.zeros((0, 3)), [qq])
         return viewer.static_html()
 
 

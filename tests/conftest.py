@@ -1,0 +1,48 @@
+"""Shared, session-scoped runs (short, so the suite stays fast)."""
+
+from __future__ import annotations
+
+import matplotlib
+import numpy as np
+import pytest
+
+import robust_ts as rts
+
+matplotlib.use("Agg")
+
+#: A comfortable Panda configuration (elbow bent, hand down), fingers slightly open.
+PANDA_Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02, 0.02])
+
+
+@pytest.fixture(scope="session")
+def two_link():
+    """The paper's scenario, 3 s of it, recorded every 10 ms."""
+    sc = rts.scenarios.paper_two_link(duration=3.0)
+    return sc, sc.run(sample_period=1e-2)
+
+
+@pytest.fixture(scope="session")
+def two_link_rho0():
+    """The ρ = 0 contrast, 3 s."""
+    sc = rts.scenarios.paper_two_link(duration=3.0, robust=False)
+    return sc.run(sample_period=1e-2)
+
+
+@pytest.fixture(scope="session")
+def panda_robot():
+    return rts.RobotModel.from_example_robot_data("panda")
+
+
+@pytest.fixture(scope="session")
+def panda_result(panda_robot):
+    """The Panda tracing a 10 cm vertical circle for 3.2 s at 1 kHz (known model, ρ = 0)."""
+    robot = panda_robot
+    x0 = robot.frame_pose(PANDA_Q0).translation
+    radius = 0.1
+    ref = rts.Circle(x0 - [0.0, radius, 0.0], radius, omega=2.0, u=(0, 1, 0), w=(0, 0, 1))
+    ctrl = rts.RobustTaskSpaceController(
+        robot, rts.PositionTask("xyz"), ref, K=100.0, alpha=10.0, epsilon=1.0, rho=0.0,
+        posture=rts.Posture(PANDA_Q0, 10.0, 2.0),
+    )  # fmt: skip
+    plant = rts.Plant(robot.copy())
+    return rts.simulate(plant, ctrl, PANDA_Q0, np.zeros(robot.nv), 3.2, control_period=1e-3, sample_period=1e-2)

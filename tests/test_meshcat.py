@@ -1,0 +1,166 @@
+"""The Meshcat viewer: tracks, the offline HTML export, the loopback-only server."""
+
+from __future__ import annotations
+
+import builtins
+import re
+import sys
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robust_ts as rts
+from robust_ts.viz import meshcat as rmc
+
+
+def _listeners(port: int) -> list[str]:
+    """Local addresses listening on TCP ``port`` (from /proc/net/tcp{,6})."""
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        path = Path(table)
+        if not path.exists():
+            continue
+        for line in path.read_text().splitlines()[1:]:
+            cols = line.split()
+            addr, hexport = cols[1].split(":")
+            if cols[3] == "0A" and int(hexport, 16) == port:  # 0A = LISTEN
+                if len(addr) == 8:
+                    found.append(".".join(str(int(addr[i : i + 2], 16)) for i in (6, 4, 2, 0)))
+                else:
+                    found.append("ipv6:" + addr)
+    return found
+
+
+def test_track_infers_the_task_plane(two_link):
+    sc, res = two_link
+    track = rmc.make_track(res, sc.plant.robot, fps=20)
+    assert track.p_act.shape == track.p_des.shape == (len(track.t), 3)
+    np.testing.assert_allclose(track.p_des[:, [0, 2]], res.x_des[np.searchsorted(res.t, track.t)], atol=1e-12)
+    np.testing.assert_allclose(track.p_act[:, 1], 0.0, atol=1e-12)  # the planar arm stays in y = 0
+    assert track.R_des is None and track.R_act is None
+    assert track.t[-1] == res.t[-1]
+    explicit = rmc.make_track(res, sc.plant.robot, fps=20, axes="xz")
+    np.testing.assert_allclose(explicit.p_des, track.p_des)
+
+
+def test_track_rejects_bad_arguments(two_link):
+    sc, res = two_link
+    with pytest.raises(rts.InvalidArgument, match="fps"):
+        rmc.make_track(res, sc.plant.robot, fps=0)
+    with pytest.raises(rts.InvalidArgument, match="axes"):
+        rmc.make_track(res, sc.plant.robot, axes="xyz")
+    with pytest.raises(rts.InvalidArgument, match="result"):
+        rmc.make_track("not a result", sc.plant.robot)  # type: ignore[arg-type]
+    shifted = rts.Result(t=res.t, q=res.q, v=res.v, tau=res.tau, x=res.x + 1.0, x_des=res.x_des, e=res.e, de=res.de)
+    with pytest.raises(rts.InvalidArgument, match="axes="):
+        rmc.make_track(shifted, sc.plant.robot)
+
+
+def test_pose_result_gets_triads(panda_robot, panda_result):
+    """A 6-column result ([position, rotation vector]) shows target and actual frames."""
+    res, robot = panda_result, panda_robot
+    rot = np.array([pin.log3(robot.frame_pose(q).rotation) for q in res.q])
+    x = np.hstack([res.x, rot])
+    x_des = np.hstack([res.x_des, rot + 0.1])
+    pose = rts.Result(t=res.t, q=res.q, v=res.v, tau=res.tau, x=x, x_des=x_des, e=x_des - x, de=np.zeros_like(x))
+    track = rmc.make_track(pose, robot, fps=10)
+    assert track.R_des.shape == track.R_act.shape == (len(track.t), 3, 3)
+    np.testing.assert_allclose(track.R_act[-1], robot.frame_pose(res.q[-1]).rotation, atol=1e-9)
+    with rmc.TrackingViewer(robot) as viewer:
+        viewer.animate(pose, fps=10)
+        page = viewer.static_html()
+    tree = viewer.vis.window.tree["meshcat"]["tracking"]
+    assert tree["target_frame"].object is not None and tree["actual_frame"].object is not None
+    assert "viewer.handle_command_bytearray" in page
+
+
+def test_export_html_is_self_contained(two_link, tmp_path):
+    sc, res = two_link
+    out = rmc.export_html(res, sc.plant.robot, tmp_path / "sub" / "two_link.html", fps=20)
+    page = out.read_text()
+    assert page.startswith("<!DOCTYPE html>")
+    assert "MeshCat.Viewer" in page and len(page) > 500_000  # main.min.js is inlined
+    assert rmc.external_urls(page) == []
+    assert not re.search(r"<script[^>]+src=", page)
+    commands = _commands(page)  # msgpack blobs in data: URLs, one per scene node
+    kinds = {c["type"] for c in commands}
+    assert {"set_object", "set_transform", "set_property", "set_animation"} <= kinds
+    (anim,) = [c for c in commands if c["type"] == "set_animation"]
+    assert anim["options"]["play"] is True
+    paths = {a["path"] for a in anim["animations"]}
+    assert "/meshcat/tracking/target" in paths and any(p.startswith("/meshcat/robot/visuals/") for p in paths)
+    assert any(p.startswith("/meshcat/tracking/trail/s") for p in paths)  # the trail is revealed piece by piece
+
+
+def _commands(page: str) -> list[dict]:
+    import base64
+
+    import umsgpack
+
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", page)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def test_external_urls_finds_fetches():
+    page = '<script src="https://cdn.example.com/x.js"></script><img src=//example.org/a.png> xmlns="http://www.w3.org/1999/xhtml"'
+    assert rmc.external_urls(page) == ["//example.org/a.png", "https://cdn.example.com/x.js"]
+
+
+def test_viewer_needs_visual_geometry():
+    robot = rts.RobotModel.from_urdf(rts.bundled_urdf(), load_geometry=False)
+    with pytest.raises(rts.InvalidArgument, match="visual model"):
+        rmc.TrackingViewer(robot)
+
+
+def test_missing_meshcat_gives_an_install_hint(monkeypatch, two_link):
+    real_import = builtins.__import__
+
+    def no_meshcat(name, *args, **kwargs):
+        if name == "meshcat" or name.startswith("meshcat."):
+            raise ImportError("No module named 'meshcat'")
+        return real_import(name, *args, **kwargs)
+
+    for mod in [m for m in sys.modules if m == "meshcat" or m.startswith("meshcat.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setattr(builtins, "__import__", no_meshcat)
+    with pytest.raises(ImportError, match=r"pip install \"robust_ts\[viz\]\""):
+        rmc.TrackingViewer(two_link[0].plant.robot)
+
+
+def test_iframe_escapes_the_page():
+    html = rmc.iframe('<p class="x">a & b</p>', height=300)
+    assert html.startswith("<iframe srcdoc=") and "&quot;x&quot;" in html and "&amp;" in html and "300px" in html
+
+
+def test_server_listens_on_loopback_only_and_stops(two_link):
+    sc, res = two_link
+    with rmc.TrackingViewer(sc.plant.robot, live=True) as viewer:
+        server = viewer.server
+        assert server.running
+        web = urlparse(viewer.url)
+        zmq = urlparse(server.zmq_url)
+        assert web.hostname == "127.0.0.1" and zmq.hostname == "127.0.0.1"
+        for port in (web.port, zmq.port):
+            assert _listeners(port) == ["127.0.0.1"], f"port {port}: {_listeners(port)}"
+        wall = viewer.play(res, speed=50.0, fps=10)
+        assert wall < 3.0
+        with pytest.raises(rts.InvalidArgument, match="speed"):
+            viewer.play(res, speed=0.0)
+    assert not server.running
+    assert _listeners(web.port) == [] and _listeners(zmq.port) == []
+
+
+def test_play_keeps_real_time(two_link):
+    """speed=1 takes (about) the run's duration, speed=4 a quarter of it."""
+    sc, res = two_link
+    short = rts.Result(t=res.t[:101], q=res.q[:101], v=res.v[:101], tau=res.tau[:101], x=res.x[:101],
+                       x_des=res.x_des[:101], e=res.e[:101], de=res.de[:101])  # fmt: skip
+    with rmc.MeshcatServer() as server, rmc.TrackingViewer(sc.plant.robot, server=server) as viewer:
+        wall1 = viewer.play(short, speed=1.0, fps=20)
+        wall4 = viewer.play(short, speed=4.0, fps=20)
+        assert server.running  # a server passed in is not the viewer's to stop
+    assert 0.95 <= wall1 <= 1.6
+    assert 0.2 <= wall4 <= 0.6
