@@ -42,7 +42,7 @@ def panda_result(panda_robot):
     ref = rts.Circle(x0 - [0.0, radius, 0.0], radius, omega=2.0, u=(0, 1, 0), w=(0, 0, 1))
     ctrl = rts.RobustTaskSpaceController(
         robot, rts.PositionTask("xyz"), ref, K=100.0, alpha=10.0, epsilon=1.0, rho=0.0,
-        posture=rts.Posture(PANDA_Q0, 10.0, 2.0),
+        posture=rts.Posture(PANDA_Q0, 50.0, 10.0),
     )  # fmt: skip
     plant = rts.Plant(robot.copy())
     return rts.simulate(plant, ctrl, PANDA_Q0, np.zeros(robot.nv), 3.2, control_period=1e-3, sample_period=1e-2)

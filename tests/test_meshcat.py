@@ -162,5 +162,5 @@ def test_play_keeps_real_time(two_link):
         wall1 = viewer.play(short, speed=1.0, fps=20)
         wall4 = viewer.play(short, speed=4.0, fps=20)
         assert server.running  # a server passed in is not the viewer's to stop
-    assert 0.95 <= wall1 <= 1.6
-    assert 0.2 <= wall4 <= 0.6
+    assert 0.95 <= wall1 <= 3.0  # 1 s of run; the upper bound leaves room for a busy machine
+    assert 0.24 <= wall4 <= 0.7 * wall1

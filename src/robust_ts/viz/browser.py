@@ -36,7 +36,7 @@ CHROMIUM_FLAGS = (
     "--no-first-run",
     "--hide-scrollbars",
     "--mute-audio",
-    "--host-resolver-rules=MAP * ~NOTFOUND",  # no network: names never resolve (IP literals still work)
+    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",  # no network: only the loopback resolves
 )
 
 #: Rows at the top of a capture left out of the census (Meshcat's "Open Controls" bar).

@@ -536,15 +536,28 @@ class TrackingViewer:
         self._triad("tracking/actual_frame", np.asarray(rotation, dtype=float).reshape(3, 3), p)
 
     def set_camera(self, target: npt.ArrayLike, position: npt.ArrayLike) -> None:
-        """Look at ``target`` from ``position`` (world coordinates, z up, in [m])."""
+        """Look at ``target`` from ``position`` (world coordinates, z up, in [m]).
+
+        meshcat 0.3.2 cannot aim its camera from Python (its orbit controls look
+        at the origin, along the camera's initial direction, world +y). So the
+        scene is moved instead: rotated and shifted so that ``target`` is at the
+        origin and ``position`` on the −y axis, where the camera is put. The
+        mouse then orbits around ``target``.
+        """
         target = np.asarray(target, dtype=float).reshape(3)
         offset = np.asarray(position, dtype=float).reshape(3) - target
-        # meshcat 0.3.2's orbit controls always look at the origin: shift the scene instead
-        self.vis.set_transform(_homogeneous(-target))
-        # the camera object lives in a y-up frame rotated from the world's z-up one
-        self.vis["/Cameras/default/rotated/<object>"].set_property(
-            "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
-        )
+        dist = float(np.linalg.norm(offset))
+        if not np.isfinite(dist) or dist < 1e-9:
+            raise InvalidArgument("`position` must differ from `target`")
+        yaw = np.arctan2(offset[0], -offset[1])  # turns the horizontal part of the offset onto −y
+        elevation = np.arcsin(np.clip(offset[2] / dist, -1.0, 1.0))
+        R = pin.utils.rotate("x", elevation) @ pin.utils.rotate("z", -yaw)
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = -R @ target
+        self.vis.set_transform(T)
+        # the camera lives in a y-up frame: (x, y, z)_world = (x, -z, y)_camera
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.0, dist])
 
     def frame_camera(self, points: npt.ArrayLike, configurations: Sequence[np.ndarray] = ()) -> None:
         """Point the camera at the box around ``points`` ``(N, 3)`` and the robot's joints at ``configurations``.
@@ -559,9 +572,9 @@ class TrackingViewer:
         if np.ptp(pts[:, 1]) < 1e-6:  # a planar arm in the x-z plane: look along +y
             direction = np.array([0.0, -1.0, 0.12])
         else:
-            direction = np.array([0.5, -1.0, 0.35])
+            direction = np.array([0.35, -1.0, 0.3])
         direction /= np.linalg.norm(direction)
-        self.set_camera(center, center + 1.05 * size * direction)
+        self.set_camera(center, center + 1.4 * size * direction)
 
     # -------------------------------------------------------------- runs
     def load(
