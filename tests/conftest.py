@@ -16,8 +16,8 @@ PANDA_Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02, 0.02])
 
 @pytest.fixture(scope="session")
 def two_link():
-    """The paper's scenario, 3 s of it, recorded every 10 ms."""
-    sc = rts.scenarios.paper_two_link(duration=3.0)
+    """The paper's scenario, 6.5 s of it (one lap of the circle), recorded every 10 ms."""
+    sc = rts.scenarios.paper_two_link(duration=6.5)
     return sc, sc.run(sample_period=1e-2)
 
 

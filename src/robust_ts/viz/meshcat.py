@@ -396,6 +396,16 @@ def _tube(points: np.ndarray, radius: float, sides: int = 6) -> tuple[np.ndarray
     return vertices, faces
 
 
+def _plane_normal(points: np.ndarray) -> np.ndarray | None:
+    """Unit normal of the plane the points lie in, or ``None`` if they do not span one."""
+    if len(points) < 3:
+        return None
+    _, sv, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    if sv[1] < 1e-6 or sv[2] > 0.05 * sv[1]:
+        return None
+    return vt[2]
+
+
 def _homogeneous(p: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = p
@@ -573,6 +583,9 @@ class TrackingViewer:
             direction = np.array([0.0, -1.0, 0.12])
         else:
             direction = np.array([0.35, -1.0, 0.3])
+            normal = _plane_normal(np.asarray(points, dtype=float).reshape(-1, 3))
+            if normal is not None:  # a planar path (a circle, say): face it, a little from the side
+                direction = np.sign(normal @ direction or 1.0) * normal + 0.5 * direction / np.linalg.norm(direction)
         direction /= np.linalg.norm(direction)
         self.set_camera(center, center + 1.4 * size * direction)
 
