@@ -1,6 +1,9 @@
 """The ``robust-ts`` command.
 
-robust-ts paper --out DIR [--control-period DT]     the paper's two-link case study
+robust-ts paper --out DIR [--control-period DT] [--duration T] [--html FILE] [--view]
+    the paper's two-link case study; --html writes an animated, self-contained
+    Meshcat page of the robust run, --view replays it in a live Meshcat viewer
+    (served on 127.0.0.1)
 """
 
 from __future__ import annotations
@@ -95,6 +98,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     kw: dict[str, Any] = {"control_period": args.control_period}
+    if args.duration is not None:
+        kw["duration"] = args.duration
     mode = "continuous time" if args.control_period is None else f"sampled data, dt = {args.control_period} s"
     print(f"robust-ts paper: two-link elbow arm, {mode}, {kw.get('duration', 10.0)} s")
     robust_sc = scenarios.paper_two_link(**kw)
@@ -110,6 +115,14 @@ def cmd_paper(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(json.dumps(report, indent=2, default=str))
     print_table({"robust": s_robust, "rho = 0": s_base})
     print(f"wrote {len(files)} figures, result.npz, result_rho0.npz and summary.json to {out}/")
+    if args.html or args.view:
+        from robust_ts.viz import meshcat as viewer
+
+        if args.html:
+            page = viewer.export_html(result, robust_sc.plant.robot, args.html)
+            print(f"wrote {page} (open it in a browser; it works offline)")
+        if args.view:
+            viewer.serve(result, robust_sc.plant.robot, interactive=sys.stdin.isatty())
     return 0 if ok else 1
 
 
@@ -120,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/paper", help="output directory (default: out/paper)")
     p.add_argument("--control-period", type=float, default=None, metavar="DT",
                    help="sampled-data control at period DT [s] (default: continuous time)")  # fmt: skip
+    p.add_argument("--duration", type=float, default=None, metavar="T", help="simulated time [s] (default: 10)")
+    p.add_argument("--html", default=None, metavar="FILE",
+                   help="also write an animated, self-contained Meshcat HTML view of the robust run")  # fmt: skip
+    p.add_argument("--view", action="store_true",
+                   help="replay the robust run in a live Meshcat viewer on 127.0.0.1 (needs meshcat)")  # fmt: skip
     p.set_defaults(func=cmd_paper)
     return parser
 
@@ -130,6 +148,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except RobustTSError as exc:
+        print(f"robust-ts: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # an optional dependency (meshcat) is missing; the message says what to install
         print(f"robust-ts: error: {exc}", file=sys.stderr)
         return 2
 

@@ -785,6 +785,39 @@ def export_html(
     return path
 
 
+def serve(
+    result: Result,
+    robot: RobotModel,
+    *,
+    speed: float = 1.0,
+    interactive: bool = True,
+    prompt: Any = input,
+) -> None:
+    """Replay a run in a live viewer on 127.0.0.1 (what ``robust-ts paper --view`` does).
+
+    Prints the viewer's address; when ``interactive``, waits for Enter before
+    playing and again before closing the server, otherwise plays once and closes.
+
+    Args:
+        result: The run.
+        robot: The robot it ran on.
+        speed: Playback rate (1 = real time).
+        interactive: Wait for the user (Enter) before playing and before closing.
+        prompt: The function that waits (``input``).
+    """
+    with TrackingViewer(robot, live=True) as viewer:
+        print(f"Meshcat viewer at {viewer.url}")
+        viewer.load(result)
+        try:
+            if interactive:
+                prompt("open it in a browser, then press Enter to play ")
+            viewer.play(result, speed=speed)
+            if interactive:
+                prompt("press Enter to close the viewer ")
+        except (KeyboardInterrupt, EOFError):
+            pass
+
+
 def scene_html(robot: RobotModel, q: npt.ArrayLike | None = None) -> str:
     """A static page of the robot alone at ``q`` (default: neutral), framed like :meth:`TrackingViewer.load`."""
     with TrackingViewer(robot) as viewer:
@@ -833,4 +866,5 @@ __all__: Sequence[str] = (
     "iframe",
     "make_track",
     "scene_html",
+    "serve",
 )
