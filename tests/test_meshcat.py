@@ -132,7 +132,7 @@ def test_missing_meshcat_gives_an_install_hint(monkeypatch, two_link):
 
 def test_iframe_escapes_the_page():
     html = rmc.iframe('<p class="x">a & b</p>', height=300)
-    assert html.startswith("<iframe srcdoc=") and "&quot;x&quot;" in html and "&amp;" in html and "300px" in html
+    assert "<iframe srcdoc=" in html and "&quot;x&quot;" in html and "&amp;" in html and "300px" in html
 
 
 def test_server_listens_on_loopback_only_and_stops(two_link):

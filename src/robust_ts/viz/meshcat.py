@@ -833,8 +833,9 @@ def iframe(page: str, height: int = 420) -> str:
     For notebooks: ``IPython.display.HTML(iframe(page))``.
     """
     return (
-        f'<iframe srcdoc="{_html.escape(page, quote=True)}" style="width: 100%; height: {int(height)}px; '
-        'border: none"></iframe>'
+        f'<div style="width: 100%; height: {int(height)}px; resize: both; overflow: hidden">'
+        f'<iframe srcdoc="{_html.escape(page, quote=True)}" style="width: 100%; height: 100%; border: none">'
+        "</iframe></div>"
     )
 
 
