@@ -1,4 +1,4 @@
-"""Shared, session-scoped runs (short, so the suite stays fast)."""
+"""Shared fixtures: the bundled two-link arm, the paper's runs and short viewer cases (simulated once per session)."""
 
 from __future__ import annotations
 
@@ -10,19 +10,42 @@ import robust_ts as rts
 
 matplotlib.use("Agg")
 
+
+@pytest.fixture(scope="session")
+def two_link() -> rts.RobotModel:
+    return rts.RobotModel.from_urdf(rts.bundled_urdf(), ee_frame="tool", gravity=(0, 0, -9.8))
+
+
+@pytest.fixture(scope="session")
+def paper_run() -> rts.Result:
+    """The paper's case in continuous time (10 s)."""
+    return rts.scenarios.paper_two_link().run()
+
+
+@pytest.fixture(scope="session")
+def paper_run_rho0() -> rts.Result:
+    """The same case with ρ = 0 (computed torque with the known model)."""
+    return rts.scenarios.paper_two_link(robust=False).run()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
 #: A comfortable Panda configuration (elbow bent, hand down), fingers slightly open.
 PANDA_Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02, 0.02])
 
 
 @pytest.fixture(scope="session")
-def two_link():
+def two_link_case():
     """The paper's scenario, 6.5 s of it (one lap of the circle), recorded every 10 ms."""
     sc = rts.scenarios.paper_two_link(duration=6.5)
     return sc, sc.run(sample_period=1e-2)
 
 
 @pytest.fixture(scope="session")
-def two_link_rho0():
+def two_link_case_rho0():
     """The ρ = 0 contrast, 3 s."""
     sc = rts.scenarios.paper_two_link(duration=3.0, robust=False)
     return sc.run(sample_period=1e-2)

@@ -35,9 +35,9 @@ def _keep(png: Path, name: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def two_link_still(two_link, tmp_path_factory):
+def two_link_still(two_link_case, tmp_path_factory):
     """The two-link export (animation paused: the end of the run) and its capture's census."""
-    sc, res = two_link
+    sc, res = two_link_case
     tmp = tmp_path_factory.mktemp("two_link")
     page = rmc.export_html(res, sc.plant.robot, tmp / "two_link.html", autoplay=False)
     return _shoot(page, tmp / "two_link.png"), tmp / "two_link.png"
@@ -73,9 +73,9 @@ def test_empty_scene_fails_the_check(tmp_path):
     assert any("trail" in p for p in problems) and any("robot" in p for p in problems), problems  # ... nothing else
 
 
-def test_animation_plays_in_the_browser(two_link, two_link_still, tmp_path):
+def test_animation_plays_in_the_browser(two_link_case, two_link_still, tmp_path):
     """Autoplay: after ~1 s of page time only part of the trail is shown, the path shows where it is not yet."""
-    sc, res = two_link
+    sc, res = two_link_case
     c_still, _ = two_link_still
     playing = rmc.export_html(res, sc.plant.robot, tmp_path / "playing.html", autoplay=True)
     c_playing = _shoot(playing, tmp_path / "playing.png", budget_ms=1000)
@@ -83,9 +83,9 @@ def test_animation_plays_in_the_browser(two_link, two_link_still, tmp_path):
     assert c_playing.path > c_still.path, (c_playing, c_still)
 
 
-def test_live_server_renders(two_link, tmp_path):
+def test_live_server_renders(two_link_case, tmp_path):
     """The live viewer (server on 127.0.0.1), after setting the robot and the run."""
-    sc, res = two_link
+    sc, res = two_link_case
     with rmc.TrackingViewer(sc.plant.robot, live=True) as viewer:
         viewer.load(res)
         c = _shoot(viewer.url, tmp_path / "live.png", budget_ms=3000)

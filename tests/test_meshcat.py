@@ -34,8 +34,8 @@ def _listeners(port: int) -> list[str]:
     return found
 
 
-def test_track_infers_the_task_plane(two_link):
-    sc, res = two_link
+def test_track_infers_the_task_plane(two_link_case):
+    sc, res = two_link_case
     track = rmc.make_track(res, sc.plant.robot, fps=20)
     assert track.p_act.shape == track.p_des.shape == (len(track.t), 3)
     np.testing.assert_allclose(track.p_des[:, [0, 2]], res.x_des[np.searchsorted(res.t, track.t)], atol=1e-12)
@@ -46,8 +46,8 @@ def test_track_infers_the_task_plane(two_link):
     np.testing.assert_allclose(explicit.p_des, track.p_des)
 
 
-def test_track_rejects_bad_arguments(two_link):
-    sc, res = two_link
+def test_track_rejects_bad_arguments(two_link_case):
+    sc, res = two_link_case
     with pytest.raises(rts.InvalidArgument, match="fps"):
         rmc.make_track(res, sc.plant.robot, fps=0)
     with pytest.raises(rts.InvalidArgument, match="axes"):
@@ -77,9 +77,9 @@ def test_pose_result_gets_triads(panda_robot, panda_result):
     assert "viewer.handle_command_bytearray" in page
 
 
-def test_export_html_is_self_contained(two_link, tmp_path):
-    sc, res = two_link
-    out = rmc.export_html(res, sc.plant.robot, tmp_path / "sub" / "two_link.html", fps=20)
+def test_export_html_is_self_contained(two_link_case, tmp_path):
+    sc, res = two_link_case
+    out = rmc.export_html(res, sc.plant.robot, tmp_path / "sub" / "two_link_case.html", fps=20)
     page = out.read_text()
     assert page.startswith("<!DOCTYPE html>")
     assert "MeshCat.Viewer" in page and len(page) > 500_000  # main.min.js is inlined
@@ -115,7 +115,7 @@ def test_viewer_needs_visual_geometry():
         rmc.TrackingViewer(robot)
 
 
-def test_missing_meshcat_gives_an_install_hint(monkeypatch, two_link):
+def test_missing_meshcat_gives_an_install_hint(monkeypatch, two_link_case):
     real_import = builtins.__import__
 
     def no_meshcat(name, *args, **kwargs):
@@ -127,7 +127,7 @@ def test_missing_meshcat_gives_an_install_hint(monkeypatch, two_link):
         monkeypatch.delitem(sys.modules, mod)
     monkeypatch.setattr(builtins, "__import__", no_meshcat)
     with pytest.raises(ImportError, match=r"pip install \"robust_ts\[viz\]\""):
-        rmc.TrackingViewer(two_link[0].plant.robot)
+        rmc.TrackingViewer(two_link_case[0].plant.robot)
 
 
 def test_iframe_escapes_the_page():
@@ -135,8 +135,8 @@ def test_iframe_escapes_the_page():
     assert "<iframe srcdoc=" in html and "&quot;x&quot;" in html and "&amp;" in html and "300px" in html
 
 
-def test_server_listens_on_loopback_only_and_stops(two_link):
-    sc, res = two_link
+def test_server_listens_on_loopback_only_and_stops(two_link_case):
+    sc, res = two_link_case
     with rmc.TrackingViewer(sc.plant.robot, live=True) as viewer:
         server = viewer.server
         assert server.running
@@ -153,9 +153,9 @@ def test_server_listens_on_loopback_only_and_stops(two_link):
     assert _listeners(web.port) == [] and _listeners(zmq.port) == []
 
 
-def test_play_keeps_real_time(two_link):
+def test_play_keeps_real_time(two_link_case):
     """speed=1 takes (about) the run's duration, speed=4 a quarter of it."""
-    sc, res = two_link
+    sc, res = two_link_case
     short = rts.Result(t=res.t[:101], q=res.q[:101], v=res.v[:101], tau=res.tau[:101], x=res.x[:101],
                        x_des=res.x_des[:101], e=res.e[:101], de=res.de[:101])  # fmt: skip
     with rmc.MeshcatServer() as server, rmc.TrackingViewer(sc.plant.robot, server=server) as viewer:
