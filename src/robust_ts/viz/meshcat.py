@@ -587,7 +587,7 @@ class TrackingViewer:
             if normal is not None:  # a planar path (a circle, say): face it, a little from the side
                 direction = np.sign(normal @ direction or 1.0) * normal + 0.5 * direction / np.linalg.norm(direction)
         direction /= np.linalg.norm(direction)
-        self.set_camera(center, center + 1.4 * size * direction)
+        self.set_camera(center, center + 1.0 * size * direction)
 
     # -------------------------------------------------------------- runs
     def load(
