@@ -164,3 +164,21 @@ def test_play_keeps_real_time(two_link_case):
         assert server.running  # a server passed in is not the viewer's to stop
     assert 0.95 <= wall1 <= 3.0  # 1 s of run; the upper bound leaves room for a busy machine
     assert 0.24 <= wall4 <= 0.7 * wall1
+
+
+def test_public_names_exist():
+    for name in rmc.__all__:
+        assert hasattr(rmc, name), name
+
+
+def test_scene_html_shows_the_robot_alone(panda_robot):
+    page = rmc.scene_html(panda_robot)
+    kinds = [c["type"] for c in _commands(page)]
+    assert kinds.count("set_object") >= len(panda_robot.visual_model.geometryObjects)
+    assert "set_animation" not in kinds and rmc.external_urls(page) == []
+
+
+def test_camera_rejects_a_degenerate_view(two_link_case):
+    with rmc.TrackingViewer(two_link_case[0].plant.robot) as viewer:
+        with pytest.raises(rts.InvalidArgument, match="position"):
+            viewer.set_camera((1, 0, 0), (1, 0, 0))

@@ -230,7 +230,7 @@ class _OfflineWindow:
     def get_scene(self) -> str:
         from meshcat.servers.zmqserver import VIEWER_ROOT
 
-        commands = []
+        commands: list[str] = []
         for node in self._tree_mod.walk(self.tree):
             blobs = [node.object, *node.properties, node.transform, node.animation]
             commands.extend(_fetch_command(b) for b in blobs if b is not None)
@@ -388,9 +388,9 @@ def _tube(points: np.ndarray, radius: float, sides: int = 6) -> tuple[np.ndarray
     angles = 2 * np.pi * np.arange(sides) / sides
     ring = np.cos(angles)[None, :, None] * normals[:, None, :] + np.sin(angles)[None, :, None] * binormals[:, None, :]
     vertices = (pts[:, None, :] + radius * ring).reshape(-1, 3)
-    i = np.arange(len(pts) - 1)[:, None] * sides
+    start = np.arange(len(pts) - 1)[:, None] * sides
     j = np.arange(sides)[None, :]
-    a, b = i + j, i + (j + 1) % sides
+    a, b = start + j, start + (j + 1) % sides
     c, d = a + sides, b + sides
     faces = np.concatenate([np.stack([a, b, c], -1), np.stack([b, d, c], -1)], axis=1).reshape(-1, 3)
     return vertices, faces
@@ -578,7 +578,7 @@ class TrackingViewer:
         pts = np.vstack([np.asarray(points, dtype=float).reshape(-1, 3), *(self.robot.joint_positions(q) for q in qs)])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         center = 0.5 * (lo + hi)
-        size = float(max(np.linalg.norm(hi - lo), 0.3))
+        size = max(float(np.linalg.norm(hi - lo)), 0.3)
         if np.ptp(pts[:, 1]) < 1e-6:  # a planar arm in the x-z plane: look along +y
             direction = np.array([0.0, -1.0, 0.12])
         else:
@@ -733,7 +733,7 @@ class TrackingViewer:
         """Disconnect, and stop the server if this viewer started it."""
         window = getattr(self.vis, "window", None)
         sock = getattr(window, "zmq_socket", None)
-        if sock is not None:
+        if window is not None and sock is not None:
             sock.close(linger=0)
             window.zmq_socket = None
         if self._own_server is not None:
