@@ -73,7 +73,8 @@ def test_pose_result_gets_triads(panda_robot, panda_result):
         viewer.animate(pose, fps=10)
         page = viewer.static_html()
     tree = viewer.vis.window.tree["meshcat"]["tracking"]
-    assert tree["target_frame"].object is not None and tree["actual_frame"].object is not None
+    for triad in ("target_frame", "actual_frame"):
+        assert all(tree[triad][axis].object is not None for axis in "xyz"), triad
     assert "viewer.handle_command_bytearray" in page
 
 

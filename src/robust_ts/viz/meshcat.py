@@ -63,9 +63,6 @@ TARGET_COLOR = 0xE8202A  # current target: red
 #: Uniform background (RGB in [0, 1]); grid and axes are hidden.
 BACKGROUND = (0.93, 0.94, 0.96)
 
-_AXIS_POSITIONS = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]], dtype=float).T
-_AXIS_COLORS = np.array([[1, 0, 0], [1, 0.6, 0], [0, 0.8, 0], [0.6, 1, 0], [0, 0, 1], [0, 0.6, 1]], dtype=float).T
-
 
 def _meshcat() -> Any:
     """Import meshcat lazily, with an install hint if it is missing."""
@@ -507,14 +504,16 @@ class TrackingViewer:
         self.vis[name].set_object(mg.TriangularMeshGeometry(*tube), material)
 
     def _triad(self, name: str, R: np.ndarray | None, p: np.ndarray, dim: float = 1.0) -> None:
+        """Three tubes along the frame's x (red), y (green), z (blue) axes; ``dim`` < 1 greys them."""
         mg = sys.modules["meshcat.geometry"]
-        colors = _AXIS_COLORS * dim + (1 - dim) * 0.5
-        self.vis[name].set_object(
-            mg.LineSegments(
-                mg.PointsGeometry(self.axis_length * _AXIS_POSITIONS, color=colors),
-                mg.LineBasicMaterial(linewidth=3, vertexColors=True),
-            )
-        )
+        for k, axis in enumerate("xyz"):
+            rgb = np.eye(3)[k] * dim + (1 - dim) * 0.55
+            color = int(rgb[0] * 255) << 16 | int(rgb[1] * 255) << 8 | int(rgb[2] * 255)
+            seg = np.array([np.zeros(3), self.axis_length * np.eye(3)[k]])
+            tube = _tube(seg, 0.8 * self.line_radius)
+            if tube is None:  # pragma: no cover (a segment of positive length always makes a tube)
+                continue
+            self.vis[f"{name}/{axis}"].set_object(mg.TriangularMeshGeometry(*tube), mg.MeshBasicMaterial(color=color))
         self.vis[name].set_transform(_homogeneous(p, R))
 
     def show(self, q: npt.ArrayLike) -> None:
