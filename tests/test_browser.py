@@ -6,6 +6,7 @@ The captures of the exports are kept as ``docs/img/two_link.png`` and
 
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from pathlib import Path
@@ -16,8 +17,11 @@ from robust_ts.viz import browser
 from robust_ts.viz import meshcat as rmc
 
 CHROMIUM = browser.find_chromium()
+# Skipped where Chromium is absent, except on CI (CI=true), where .ci/install-system.sh installs it: there a
+# missing browser must fail the run, not hide it.
 pytestmark = pytest.mark.skipif(
-    CHROMIUM is None, reason="Chromium is not installed (bash .ci/install-chromium.sh installs it)"
+    CHROMIUM is None and os.environ.get("CI", "").lower() not in ("1", "true"),
+    reason="Chromium is not installed (bash .ci/install-chromium.sh installs it)",
 )
 DOCS_IMG = Path(__file__).resolve().parents[1] / "docs" / "img"
 

@@ -77,9 +77,6 @@ def screenshot(
     Raises:
         RobustTSError: if Chromium is missing, fails or writes no picture.
     """
-    exe = chromium or find_chromium()
-    if exe is None:
-        raise RobustTSError("no Chromium found (install it: apt-get install chromium, or set $CHROMIUM)")
     width, height = (int(s) for s in size)
     if width <= 0 or height <= 0:
         raise InvalidArgument(f"`size` must be two positive integers, got {size!r}")
@@ -89,6 +86,9 @@ def screenshot(
         if not page.is_file():
             raise FileNotFoundError(f"`url`: no such page {page}")
         target = page.as_uri()
+    exe = chromium or find_chromium()
+    if exe is None:
+        raise RobustTSError("no Chromium found (install it: apt-get install chromium, or set $CHROMIUM)")
     png = Path(png).resolve()
     png.parent.mkdir(parents=True, exist_ok=True)
     png.unlink(missing_ok=True)
