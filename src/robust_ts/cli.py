@@ -1,8 +1,13 @@
 """The ``robust-ts`` command.
 
-robust-ts paper --out DIR [--control-period DT]     the paper's two-link case study
+robust-ts paper --out DIR [--control-period DT] [--tuned] [--duration T] [--html FILE] [--view]
+    the paper's two-link case study; --html writes an animated, self-contained
+    Meshcat page of the robust run, --view replays it in a live Meshcat viewer
+    (served on 127.0.0.1)
 robust-ts run --robot NAME | --urdf PATH --frame NAME [--out DIR]
-                                                    robust vs computed torque vs OSC on any arm
+    robust vs computed torque, OSC and joint PD on any arm
+robust-ts bench [--arms two_link,ur5,panda] [--quick]
+    control-loop timings against the Pinocchio floor
 """
 
 from __future__ import annotations
@@ -127,18 +132,20 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    kw: dict[str, Any] = {} if args.duration is None else {"duration": args.duration}
+    duration = kw.get("duration", 10.0)
     if args.tuned:
         dt = args.control_period or 1e-3
-        main_sc = scenarios.tuned_two_link(control_period=dt)
-        contrast_sc = scenarios.paper_two_link(control_period=dt)
+        main_sc = scenarios.tuned_two_link(control_period=dt, **kw)
+        contrast_sc = scenarios.paper_two_link(control_period=dt, **kw)
         names = ("tuned", "paper settings")
-        print(f"robust-ts paper --tuned: two-link elbow arm, sampled data at dt = {dt} s, 10 s")
+        print(f"robust-ts paper --tuned: two-link elbow arm, sampled data at dt = {dt} s, {duration} s")
     else:
-        main_sc = scenarios.paper_two_link(control_period=args.control_period)
-        contrast_sc = scenarios.paper_two_link(robust=False, control_period=args.control_period)
+        main_sc = scenarios.paper_two_link(control_period=args.control_period, **kw)
+        contrast_sc = scenarios.paper_two_link(robust=False, control_period=args.control_period, **kw)
         names = ("robust", "rho = 0")
         mode = "continuous time" if args.control_period is None else f"sampled data, dt = {args.control_period} s"
-        print(f"robust-ts paper: two-link elbow arm, {mode}, 10 s")
+        print(f"robust-ts paper: two-link elbow arm, {mode}, {duration} s")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ChatteringWarning)  # reported below, from the numbers
         result, ok = _run(main_sc)
@@ -159,7 +166,20 @@ def cmd_paper(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(json.dumps(report, indent=2, default=str))
     print_table({names[0]: s_main, names[1]: s_contrast})
     print(f"wrote {len(files)} figures, result.npz, result_contrast.npz and summary.json to {out}/")
+    if args.html or args.view:
+        _show(result, main_sc.plant.robot, html=args.html, view=args.view)
     return 0 if ok else 1
+
+
+def _show(result: Result, robot: Any, *, html: str | None, view: bool) -> None:
+    """``--html FILE`` and ``--view``: the run in Meshcat (offline page, live viewer on 127.0.0.1)."""
+    from robust_ts.viz import meshcat as viewer
+
+    if html:
+        page = viewer.export_html(result, robot, html)
+        print(f"wrote {page} (open it in a browser; it works offline)")
+    if view:
+        viewer.serve(result, robot, interactive=sys.stdin.isatty())
 
 
 def _is_robust(scenario: Any) -> bool:
@@ -272,6 +292,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sampled-data control at period DT [s] (default: continuous time)")  # fmt: skip
     p.add_argument("--tuned", action="store_true",
                    help="1 kHz tuned scenario (derived rho, boundary-layer floor) vs the paper's settings")  # fmt: skip
+    p.add_argument("--duration", type=float, default=None, metavar="T", help="simulated time [s] (default: 10)")
+    p.add_argument("--html", default=None, metavar="FILE",
+                   help="also write an animated, self-contained Meshcat HTML view of the main run")  # fmt: skip
+    p.add_argument("--view", action="store_true",
+                   help="replay the main run in a live Meshcat viewer on 127.0.0.1 (needs meshcat)")  # fmt: skip
     p.set_defaults(func=cmd_paper)
     b = sub.add_parser("bench", help="time the control loop against the Pinocchio floor")
     b.add_argument("--arms", default="two_link,ur5,panda", help="comma-separated arms (default: two_link,ur5,panda)")
@@ -311,6 +336,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except RobustTSError as exc:
+        print(f"robust-ts: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # an optional dependency (meshcat) is missing; the message says what to install
         print(f"robust-ts: error: {exc}", file=sys.stderr)
         return 2
 
