@@ -28,8 +28,12 @@ def test_run_urdf(tmp_path):
 
     urdf = ROBOTS["ur5"]().df_path
     out = tmp_path / "urdf"
-    assert main(["run", "--urdf", urdf, "--frame", "tool0", "--duration", "1.0", "--out", str(out)]) == 0
+    page = tmp_path / "ur5.html"
+    args = ["run", "--urdf", urdf, "--frame", "tool0", "--duration", "1.0", "--out", str(out), "--html", str(page)]
+    assert main(args) == 0
     assert json.loads((out / "summary.json").read_text())["scenario"].startswith("ur5")
+    html = page.read_text()
+    assert "<html" in html.lower() and "animation" in html.lower() and len(html) > 100_000  # meshcat inlined
 
 
 def test_run_urdf_needs_a_frame(tmp_path, capsys):

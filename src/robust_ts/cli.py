@@ -4,7 +4,7 @@ robust-ts paper --out DIR [--control-period DT] [--tuned] [--duration T] [--html
     the paper's two-link case study; --html writes an animated, self-contained
     Meshcat page of the robust run, --view replays it in a live Meshcat viewer
     (served on 127.0.0.1)
-robust-ts run --robot NAME | --urdf PATH --frame NAME [--out DIR]
+robust-ts run --robot NAME | --urdf PATH --frame NAME [--out DIR] [--html FILE] [--view]
     robust vs computed torque, OSC and joint PD on any arm
 robust-ts bench [--arms two_link,ur5,panda] [--quick]
     control-loop timings against the Pinocchio floor
@@ -280,6 +280,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(json.dumps(report, indent=2, default=str))
     print_table({names[label]: s for label, s in summaries.items()})
     print(f"wrote {len(files)} figures, {len(results)} results and summary.json to {out}/")
+    if args.html or args.view:
+        _show(results["robust"], robust_sc.plant.robot, html=args.html, view=args.view)
     return 0 if ok else 1
 
 
@@ -323,6 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="sampled-data control period [s] (default 1e-3)",
     )
     p.add_argument("--out", default=None, help="output directory (default: out/run_NAME)")
+    p.add_argument("--html", default=None, metavar="FILE",
+                   help="also write an animated, self-contained Meshcat HTML view of the robust run")  # fmt: skip
+    p.add_argument("--view", action="store_true", help="replay the robust run in a live Meshcat viewer on 127.0.0.1")
     p.set_defaults(func=cmd_run)  # fmt: skip
     return parser
 

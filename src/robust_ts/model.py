@@ -14,6 +14,7 @@ expressed LOCAL_WORLD_ALIGNED, and the frame pose.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -138,7 +139,9 @@ class RobotModel:
             ee_frame: Name of the end-effector frame.
             gravity: Gravity vector in [m/s²] (the paper uses 9.8 m/s² along −z);
                 ``None`` keeps Pinocchio's default (−9.81 z).
-            package_dirs: Where ``package://`` mesh paths are looked up.
+            package_dirs: Where ``package://`` mesh paths are looked up (default: every
+                folder above the URDF; if the meshes are not found there the model
+                loads without geometry, with a warning).
             load_geometry: Also load the visual geometry (for the viewer).
         """
         path = Path(path)
@@ -146,8 +149,16 @@ class RobotModel:
             raise FileNotFoundError(f"URDF file not found: {path}")
         visual = None
         if load_geometry:
-            dirs = package_dirs if package_dirs is not None else [str(path.parent)]
-            model, _, visual = pin.buildModelsFromUrdf(str(path), dirs)
+            # ``package://PKG/...`` is looked up in every folder above the URDF by default
+            # (the ROS layout: share/PKG/urdf/robot.urdf).
+            dirs = package_dirs if package_dirs is not None else [str(p) for p in path.resolve().parents]
+            try:
+                model, _, visual = pin.buildModelsFromUrdf(str(path), dirs)
+            except (ValueError, RuntimeError) as exc:
+                if package_dirs is not None:
+                    raise
+                warnings.warn(f"{path.name}: visual meshes not found ({exc}); loading without geometry", stacklevel=2)
+                model = pin.buildModelFromUrdf(str(path))
         else:
             model = pin.buildModelFromUrdf(str(path))
         return cls(model, ee_frame, visual_model=visual, gravity=gravity, name=path.stem)

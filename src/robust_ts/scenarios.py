@@ -517,7 +517,7 @@ def any_arm(
     from robust_ts.control.baselines import OperationalSpaceController
 
     if urdf is not None:
-        robot = RobotModel.from_urdf(urdf, ee_frame=ee_frame or "tool", load_geometry=False)
+        robot = RobotModel.from_urdf(urdf, ee_frame=ee_frame or "tool")
     else:
         robot = RobotModel.from_example_robot_data(name, ee_frame=ee_frame, locked_joints=LOCKED_JOINTS.get(name, ()))
     if robot.nv < 3:
