@@ -66,8 +66,9 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
             lines.append((f"stays < {level[:-2]} {level[-2:]} {shown[i]} after [s]", [_settle(v) for v in values]))
     for i in range(m):
         key = f"X{i + 1}"
-        lines.append((f"RMS error {shown[i]} [mm]", [_fmt(rows[n]["rms_error"][key], 1e3) for n in names]))
-        lines.append((f"max error {shown[i]} [mm]", [_fmt(rows[n]["max_error"][key], 1e3) for n in names]))
+        unit = "mrad" if shown[i] in ("rx", "ry", "rz", "yaw") else "mm"  # rotation rows are in rad
+        lines.append((f"RMS error {shown[i]} [{unit}]", [_fmt(rows[n]["rms_error"][key], 1e3) for n in names]))
+        lines.append((f"max error {shown[i]} [{unit}]", [_fmt(rows[n]["max_error"][key], 1e3) for n in names]))
     lines.append(("RMS error last 5 s [mm]", [_fmt(max(rows[n]["rms_error_last_5s"].values()), 1e3) for n in names]))
     if all("errors_after_1s" in rows[n] for n in names):
         errs = [rows[n]["errors_after_1s"] for n in names]
