@@ -31,7 +31,7 @@ class Arm:
     robot: RobotModel
     q: np.ndarray
     v: np.ndarray
-    controller: RobustTaskSpaceController
+    controller: Any
     plant: Plant
 
 
@@ -39,12 +39,11 @@ def make_arm(name: str) -> Arm:
     """The two-link (paper settings) or a 6-D pose scenario (:func:`~robust_ts.scenarios.pose_scenario`)."""
     from robust_ts import scenarios
 
+    sc = scenarios.paper_two_link() if name == "two_link" else scenarios.pose_scenario(name)
+    ctrl: Any = sc.controller
     if name == "two_link":
-        sc = scenarios.paper_two_link()
-        return Arm(name, sc.controller.model, sc.q0.copy(), np.array([0.1, -0.2]), sc.controller, sc.plant)
-    sc = scenarios.pose_scenario(name)
-    ctrl = sc.controller
-    v = np.random.default_rng(0).normal(0.0, 0.1, ctrl.model.nv)
+        return Arm(name, ctrl.model, sc.q0.copy(), np.array([0.1, -0.2]), ctrl, sc.plant)
+    v: np.ndarray = np.random.default_rng(0).normal(0.0, 0.1, ctrl.model.nv)
     return Arm(name, ctrl.model, sc.q0.copy(), v, ctrl, sc.plant)
 
 

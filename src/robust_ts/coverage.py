@@ -17,11 +17,19 @@ from robust_ts.uncertainty import UncertaintySet
 
 def coverage(result: Result) -> dict[str, Any]:
     """Coverage of one run: the worst ``‖ΔA‖/ρ`` and whether the eigenvalue bounds held at every sample."""
-    if result.delta_A is None or result.rho is None:
+    dA, rho, A_up, A_lo, e_max, e_min = (
+        result.delta_A,
+        result.rho,
+        result.A_upper,
+        result.A_lower,
+        result.eig_max,
+        result.eig_min,
+    )
+    if dA is None or rho is None or A_up is None or A_lo is None or e_max is None or e_min is None:
         raise ValueError("result has no ΔA analysis (simulate a RobustTaskSpaceController)")
-    ratio = result.delta_A / np.maximum(result.rho, 1e-300)
-    upper = result.eig_max <= result.A_upper * (1 + 1e-12)
-    lower = result.eig_min >= result.A_lower * (1 - 1e-12)
+    ratio = dA / np.maximum(rho, 1e-300)
+    upper = e_max <= A_up * (1 + 1e-12)
+    lower = e_min >= A_lo * (1 - 1e-12)
     return {
         "max_delta_A_over_rho": float(np.max(ratio)),
         "rho_violations": int(np.count_nonzero(ratio > 1.0)),

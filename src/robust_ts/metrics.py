@@ -74,7 +74,8 @@ def lyapunov_violations(result: Result, rtol: float = 1e-7, atol: float = 1e-9) 
     """
     if result.dV is None or result.dV_bound is None:
         raise ValueError("result has no Lyapunov analysis (simulate a RobustTaskSpaceController)")
-    scale = np.abs(result.dV) + np.abs(result.dV_bound) + np.nan_to_num(result.phi) * 1.0
+    phi = np.zeros_like(result.dV) if result.phi is None else np.nan_to_num(result.phi)
+    scale = np.abs(result.dV) + np.abs(result.dV_bound) + phi
     bad = result.dV > result.dV_bound + atol + rtol * scale
     return int(np.count_nonzero(bad))
 
@@ -174,17 +175,16 @@ def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tai
         out["lyapunov_violations"] = lyapunov_violations(result)
         out["lyapunov_holds"] = out["lyapunov_violations"] == 0
         out["min_lyapunov_margin"] = float(np.min(result.dV_bound - result.dV))
-    has_rho = result.rho is not None and np.all(np.isfinite(result.rho)) and np.any(result.rho > 0)
-    if result.delta_A is not None and has_rho:
-        gap = result.rho - result.delta_A
+    rho = result.rho
+    has_rho = rho is not None and bool(np.all(np.isfinite(rho))) and bool(np.any(rho > 0))
+    if result.delta_A is not None and rho is not None and has_rho:
+        gap = rho - result.delta_A
         out["min_rho_minus_delta_A"] = float(np.min(gap))
-        out["max_delta_A_over_rho"] = float(np.max(result.delta_A / np.maximum(result.rho, 1e-300)))
+        out["max_delta_A_over_rho"] = float(np.max(result.delta_A / np.maximum(rho, 1e-300)))
         out["rho_bound_holds"] = bool(np.all(gap >= 0))
-    if result.A_upper is not None and result.eig_max is not None and np.all(np.isfinite(result.A_upper)):
-        out["eigen_bounds_hold"] = bool(
-            np.all(result.eig_max <= result.A_upper * (1 + 1e-12))
-            and np.all(result.eig_min >= result.A_lower * (1 - 1e-12))
-        )
+    A_up, A_lo, e_max, e_min = result.A_upper, result.A_lower, result.eig_max, result.eig_min
+    if A_up is not None and A_lo is not None and e_max is not None and e_min is not None and np.all(np.isfinite(A_up)):
+        out["eigen_bounds_hold"] = bool(np.all(e_max <= A_up * (1 + 1e-12)) and np.all(e_min >= A_lo * (1 - 1e-12)))
     if result.sigma is not None and np.any(np.isfinite(result.sigma)):
         out["min_sigma"] = float(np.nanmin(result.sigma))
     out["task_labels"] = result.meta.get("task_labels")

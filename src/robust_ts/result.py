@@ -162,8 +162,8 @@ class Result:
         fid = robot.frame_id(frame)
         m = task.m
         x, x_des, e, de = (np.zeros((n, m)) for _ in range(4))
-        K = getattr(controller, "K", None)
-        alpha = getattr(controller, "alpha", None)
+        K: Any = getattr(controller, "K", None)
+        alpha: Any = getattr(controller, "alpha", None)
         epsilon = getattr(controller, "epsilon", None)
         full = analyse and K is not None and alpha is not None
         opt = {name: np.full(n, np.nan) for name in _OPTIONAL if name != "u_r"}

@@ -13,6 +13,8 @@ checks that it returns the same τ as the reference to round-off.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 try:  # numba is a dependency; keep import errors readable
@@ -323,13 +325,26 @@ class CompiledController:
         from robust_ts.errors import InvalidArgument
         from robust_ts.tasks import PositionTask
 
-        c = reference_controller
+        c: Any = reference_controller
         self._pin, self._vector = pin, vector
         self.source = c
-        for name in ("model", "task", "reference", "frame", "K", "alpha", "epsilon", "phi", "rho", "bounds",
-                     "known_dynamics", "posture", "robust", "control_period", "max_loop_gain",
-                     "task_metric"):  # fmt: skip
-            setattr(self, name, getattr(c, name))
+        # The reference controller's settings, readable under the same names.
+        self.model: Any = c.model
+        self.task: Any = c.task
+        self.reference: Any = c.reference
+        self.frame: str = c.frame
+        self.K: float = c.K
+        self.alpha: float = c.alpha
+        self.epsilon: float = c.epsilon
+        self.phi: Any = c.phi
+        self.rho: Any = c.rho
+        self.bounds: Any = c.bounds
+        self.known_dynamics: bool = c.known_dynamics
+        self.posture: Any = c.posture
+        self.robust: bool = c.robust
+        self.control_period: float | None = c.control_period
+        self.max_loop_gain: float = c.max_loop_gain
+        self.task_metric: np.ndarray | None = c.task_metric
         if not isinstance(self.rho, PolynomialBound):
             raise InvalidArgument(f"the compiled path needs rho as a PolynomialBound or a number, got {self.rho!r}")
         if not isinstance(self.bounds, (MassIntervalBounds, FixedBounds, PayloadBounds)):
@@ -353,15 +368,16 @@ class CompiledController:
         )
         self._rows = np.asarray(self.task.rows, dtype=np.int64) if self._position else np.zeros(0, np.int64)
         n, m = robot.nv, self.task.m
-        fixed = isinstance(self.bounds, FixedBounds)
+        bounds: Any = self.bounds
+        fixed = isinstance(bounds, FixedBounds)
         params = dict.fromkeys(PARAMS, 0.0)
         params.update(
             K=c.K, alpha=c.alpha, epsilon=c.epsilon, c0=self.rho.c0, c1=self.rho.c1, c2=self.rho.c2,
-            lo=0.0 if fixed else self.bounds.lo, hi=0.0 if fixed else self.bounds.hi,
+            lo=0.0 if fixed else bounds.lo, hi=0.0 if fixed else bounds.hi,
             known=float(c.known_dynamics), sigma0=c.singular_threshold, max_damping=c.max_damping,
             control_period=c.control_period or 0.0, max_loop_gain=c.max_loop_gain,
             null=float(c.redundant and c.posture is not None),
-            fixed_upper=self.bounds.upper if fixed else 0.0, fixed_lower=self.bounds.lower if fixed else 0.0,
+            fixed_upper=bounds.upper if fixed else 0.0, fixed_lower=bounds.lower if fixed else 0.0,
             kp=c.posture.stiffness if c.posture is not None else 0.0,
             kd=c.posture.damping if c.posture is not None else 0.0,
         )  # fmt: skip

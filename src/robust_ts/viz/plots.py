@@ -97,7 +97,7 @@ def plot_torques(result: Result, ax: Axes | None = None) -> Axes:
 
 def plot_lyapunov(result: Result, ax: Axes | None = None) -> Axes:
     """``V̇`` against its bound ``−α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47), and V on a twin axis."""
-    if result.dV is None or result.V is None:
+    if result.dV is None or result.V is None or result.dV_bound is None:
         raise ValueError("result has no Lyapunov analysis")
     ax = _axes(ax)
     ax.plot(result.t, result.dV, "C0", lw=1.2, label="dV/dt (true plant)")
@@ -110,7 +110,7 @@ def plot_lyapunov(result: Result, ax: Axes | None = None) -> Axes:
     twin.semilogy(result.t, np.maximum(result.V, 1e-16), "C2", lw=1.0, label="V")
     twin.set_ylabel("V")
     lines = ax.get_lines() + twin.get_lines()
-    ax.legend(lines, [ln.get_label() for ln in lines], loc="best", fontsize=8)
+    ax.legend(lines, [str(ln.get_label()) for ln in lines], loc="best", fontsize=8)
     return ax
 
 
@@ -153,7 +153,9 @@ def save(ax: Axes, path: str | Path, dpi: int = 120) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig = ax.get_figure()
+    fig = ax.get_figure(root=True)
+    if fig is None:
+        raise ValueError("`ax` belongs to no figure")
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    plt.close(fig)  # type: ignore[arg-type]
     return path
