@@ -268,7 +268,8 @@ class DerivedRho(StateDependentBound):
         JinvT_norm = 1.0 / np.sqrt(np.linalg.eigvalsh(J @ J.T)[0])  # ‖J⁻ᵀ‖₂ = 1/σmin(J)
         xi_ft = float(JinvT_norm * np.linalg.norm(b))
         rho = self.margin * (A_u * kin + xi_c + xi_g + xi_ft)
-        self.last = {"A_u": A_u, "inertia": A_u * kin, "xi_c": xi_c, "xi_g": xi_g, "xi_f_t": xi_ft, "rho": rho}
+        self.last = {"A_u": float(A_u), "inertia": float(A_u * kin), "xi_c": xi_c, "xi_g": xi_g, "xi_f_t": xi_ft,
+                     "rho": float(rho)}  # fmt: skip
         return rho
 
     def __repr__(self) -> str:
