@@ -382,7 +382,6 @@ def pose_scenario(
     1 s: Panda robust 0.82 mm / 7.0 mrad vs computed torque 5.9 mm / 52 mrad;
     UR5 robust 0.26 mm / 4.0 mrad vs 2.3 mm / 40 mrad.
     """
-    from robust_ts.control.baselines import OperationalSpaceController
 
     robot = RobotModel.from_example_robot_data(name, locked_joints=LOCKED_JOINTS.get(name, ()))
     rng = np.random.default_rng(seed)
@@ -409,23 +408,11 @@ def pose_scenario(
     )
     eps = robust_gains_for(split.known, task, path, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
                            phi_min=phi_floor)  # fmt: skip
-    ctrl: Controller
-    if controller == "robust":
-        ctrl = RobustTaskSpaceController(
-            split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
-            phi=ExponentialDecay(1.0, phi_rate, floor=phi_floor), bounds=bounds, task_metric=S,
-            control_period=control_period, max_loop_gain=rate_dt, posture=posture,
-        )  # fmt: skip
-    elif controller == "computed_torque":
-        ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
-                                         posture=posture)  # fmt: skip
-    elif controller == "osc":
-        Kp = K + alpha**2
-        ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
-    elif controller == "joint_pd":
-        ctrl = joint_pd_baseline(split.known, task, reference, q0, duration, K + alpha**2)
-    else:
-        raise InvalidArgument(f"`controller` must be one of {list(CONTROLLERS)}, got {controller!r}")
+    ctrl = _make_controller(
+        controller, split.known, task, reference, q0, duration, K=K, alpha=alpha, epsilon=eps, rho=rho,
+        phi=ExponentialDecay(1.0, phi_rate, floor=phi_floor), bounds=bounds, posture=posture, metric=S,
+        control_period=control_period, rate_dt=rate_dt,
+    )  # fmt: skip
     settings = {k: v for k, v in locals().items() if k in _POSE_KEYS}
     settings["epsilon"] = eps
     return Scenario(
@@ -439,6 +426,30 @@ def pose_scenario(
         split=split,
         settings=settings,
     )
+
+
+def _make_controller(
+    kind: str, known: RobotModel, task: Task, reference: Any, q0: np.ndarray, duration: float, *, K: float,
+    alpha: float, epsilon: float, rho: float, phi: Any, bounds: Any, posture: Posture | None, metric: Any,
+    control_period: float | None, rate_dt: float,
+) -> Controller:  # fmt: skip
+    """The robust law or one of its baselines, all with the same gains (see :func:`pose_scenario`)."""
+    from robust_ts.control.baselines import OperationalSpaceController
+
+    if kind == "robust":
+        return RobustTaskSpaceController(
+            known, task, reference, K=K, alpha=alpha, epsilon=epsilon, rho=rho, phi=phi, bounds=bounds,
+            posture=posture, task_metric=metric, control_period=control_period, max_loop_gain=rate_dt,
+        )  # fmt: skip
+    if kind == "computed_torque":
+        return RobustTaskSpaceController(known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
+                                         posture=posture)  # fmt: skip
+    if kind == "osc":
+        Kp = K + alpha**2
+        return OperationalSpaceController(known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
+    if kind == "joint_pd":
+        return joint_pd_baseline(known, task, reference, q0, duration, K + alpha**2)
+    raise InvalidArgument(f"`controller` must be one of {list(CONTROLLERS)}, got {kind!r}")
 
 
 _POSE_KEYS = (
@@ -514,7 +525,6 @@ def any_arm(
     :func:`~robust_ts.control.robust.inertia_metric` at the start, ε from
     :func:`robust_gains_for` at the start and the sampled-data guard.
     """
-    from robust_ts.control.baselines import OperationalSpaceController
 
     if urdf is not None:
         robot = RobotModel.from_urdf(urdf, ee_frame=ee_frame or "tool")
@@ -536,23 +546,11 @@ def any_arm(
     S = inertia_metric(split.known, task, q0, reference)
     eps = robust_gains_for(split.known, task, q0, bounds, rho=rho, control_period=dt, rate_dt=rate_dt, metric=S,
                            phi_min=0.5)  # fmt: skip
-    ctrl: Controller
-    if controller == "robust":
-        ctrl = RobustTaskSpaceController(
-            split.known, task, reference, K=K, alpha=alpha, epsilon=eps, rho=rho,
-            phi=ExponentialDecay(1.0, 2.0, floor=0.5), bounds=bounds, posture=posture, task_metric=S,
-            control_period=control_period, max_loop_gain=rate_dt,
-        )  # fmt: skip
-    elif controller == "computed_torque":
-        ctrl = RobustTaskSpaceController(split.known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=bounds,
-                                         posture=posture)  # fmt: skip
-    elif controller == "osc":
-        Kp = K + alpha**2
-        ctrl = OperationalSpaceController(split.known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
-    elif controller == "joint_pd":
-        ctrl = joint_pd_baseline(split.known, task, reference, q0, duration, K + alpha**2)
-    else:
-        raise InvalidArgument(f"`controller` must be one of {list(CONTROLLERS)}, got {controller!r}")
+    ctrl = _make_controller(
+        controller, split.known, task, reference, q0, duration, K=K, alpha=alpha, epsilon=eps, rho=rho,
+        phi=ExponentialDecay(1.0, 2.0, floor=0.5), bounds=bounds, posture=posture, metric=S,
+        control_period=control_period, rate_dt=rate_dt,
+    )  # fmt: skip
     return Scenario(
         name=f"{robot.name}_circle" + ("" if controller == "robust" else f"_{controller}"),
         plant=split.true,

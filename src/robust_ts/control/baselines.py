@@ -25,7 +25,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.control.robust import Posture, Reference, RobustTaskSpaceController
+from robust_ts.control.robust import Posture, Reference, RobustTaskSpaceController, check_task_controller
 from robust_ts.errors import InvalidArgument
 from robust_ts.model import RobotModel
 from robust_ts.tasks import PoseTask, Task
@@ -97,17 +97,10 @@ class OperationalSpaceController:
         singular_threshold: float = 0.05,
         max_damping: float = 2.5e-3,
     ) -> None:
-        if not isinstance(model, RobotModel):
-            raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
-        if not isinstance(task, Task):
-            raise InvalidArgument(f"`task` must be a Task, got {type(task).__name__}")
-        if not callable(reference):
-            raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
+        check_task_controller(model, task, reference)
         self.model, self.task, self.reference = model, task, reference
         self.frame = task.frame or model.ee_frame
         self._fid = model.frame_id(self.frame)
-        if task.m > model.nv:
-            raise InvalidArgument(f"task dimension m={task.m} exceeds the arm's nv={model.nv}")
         self.Kp = positive(Kp, "Kp")
         self.Kd = 2.0 * np.sqrt(self.Kp) if Kd is None else positive(Kd, "Kd")
         self.redundant = task.m < model.nv

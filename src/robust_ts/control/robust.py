@@ -228,12 +228,7 @@ class RobustTaskSpaceController:
         control_period: float | None = None,
         max_loop_gain: float = 0.6,
     ) -> None:
-        if not isinstance(model, RobotModel):
-            raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
-        if not isinstance(task, Task):
-            raise InvalidArgument(f"`task` must be a Task, got {type(task).__name__}")
-        if not callable(reference):
-            raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
+        check_task_controller(model, task, reference)
         self.task_metric = None if task_metric is None else _metric(task_metric, task.m)
         self.control_period = None if control_period is None else positive(control_period, "control_period")
         self.max_loop_gain = positive(max_loop_gain, "max_loop_gain")
@@ -243,8 +238,6 @@ class RobustTaskSpaceController:
         self.frame = task.frame or model.ee_frame
         self._fid = model.frame_id(self.frame)
         m, n = task.m, model.nv
-        if m > n:
-            raise InvalidArgument(f"task dimension m={m} exceeds the arm's nv={n}")
         self.K = positive(K, "K")
         self.alpha = positive(alpha, "alpha")
         self.epsilon = positive(epsilon, "epsilon")
@@ -391,6 +384,18 @@ class RobustTaskSpaceController:
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
             f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
         )
+
+
+def check_task_controller(model: RobotModel, task: Task, reference: Reference) -> None:
+    """The argument checks every task-space controller shares."""
+    if not isinstance(model, RobotModel):
+        raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
+    if not isinstance(task, Task):
+        raise InvalidArgument(f"`task` must be a Task, got {type(task).__name__}")
+    if not callable(reference):
+        raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
+    if task.m > model.nv:
+        raise InvalidArgument(f"task dimension m={task.m} exceeds the arm's nv={model.nv}")
 
 
 def _metric(value: npt.ArrayLike, m: int) -> np.ndarray:
