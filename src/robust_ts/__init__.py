@@ -20,6 +20,18 @@ from robust_ts.bounds import (
 from robust_ts.control import ControllerDiagnostics, ExponentialDecay, Posture, RobustTaskSpaceController
 from robust_ts.coverage import check_coverage, coverage
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
+from robust_ts.faults import (
+    EncoderNoise,
+    Fault,
+    FaultyController,
+    Latency,
+    MissedCycles,
+    PayloadChange,
+    SwitchedPlant,
+    TaskNoise,
+    TorqueSaturation,
+    apply_faults,
+)
 from robust_ts.metrics import (
     high_frequency_share,
     lyapunov_violations,
@@ -37,6 +49,7 @@ from robust_ts.sampling import (
 )
 from robust_ts.scenarios import Scenario
 from robust_ts.simulate import simulate
+from robust_ts.sweep import read_sweep, sweep
 from robust_ts.tasks import PositionTask, Task, TaskState
 from robust_ts.trajectories import Circle, MinimumJerk
 from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel, UncertaintySet
@@ -49,13 +62,19 @@ __all__ = [
     "Circle",
     "ControllerDiagnostics",
     "DerivedRho",
+    "EncoderNoise",
     "ExponentialDecay",
+    "Fault",
+    "FaultyController",
     "FixedBounds",
     "Friction",
     "InvalidArgument",
+    "Latency",
     "MassIntervalBounds",
     "MinimumJerk",
+    "MissedCycles",
     "Payload",
+    "PayloadChange",
     "Perturbation",
     "Plant",
     "PolynomialBound",
@@ -69,11 +88,15 @@ __all__ = [
     "SimulationDiverged",
     "SplitModel",
     "StateDependentBound",
+    "SwitchedPlant",
     "Task",
+    "TaskNoise",
     "TaskState",
     "Terms",
+    "TorqueSaturation",
     "UncertaintySet",
     "UnknownFrame",
+    "apply_faults",
     "bundled_urdf",
     "check_coverage",
     "coverage",
@@ -81,10 +104,12 @@ __all__ = [
     "lyapunov_violations",
     "predict_chattering",
     "predicted_ultimate_bound",
+    "read_sweep",
     "scenarios",
     "settling_time",
     "simulate",
     "summary",
+    "sweep",
     "torque_total_variation",
     "ultimate_error_bound",
 ]

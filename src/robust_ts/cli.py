@@ -1,6 +1,8 @@
 """The ``robust-ts`` command.
 
 robust-ts paper --out DIR [--control-period DT]     the paper's two-link case study
+robust-ts sweep --scenario paper --n 1000 --out sweep.parquet [--scheduler tcp://HOST:PORT]
+                                                    Monte-Carlo sweep over the uncertainty set
 """
 
 from __future__ import annotations
@@ -148,6 +150,45 @@ def _is_robust(scenario: Any) -> bool:
     return bool(getattr(scenario.controller, "robust", False))
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a Monte-Carlo sweep and write its table (a directory of Parquet parts) to ``--out``."""
+    import time
+
+    from robust_ts.faults import parse_faults
+    from robust_ts.sweep import sweep
+
+    faults = parse_faults(args.faults)
+    kwargs: dict[str, Any] = {}
+    if args.duration is not None:
+        kwargs["duration"] = args.duration
+    client = None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise ImportError("--scheduler needs dask.distributed; pip install 'robust_ts[sweep]'") from exc
+        client = Client(args.scheduler)
+        executor: Any = client
+    elif args.workers is not None:
+        executor = "serial" if args.workers == 1 else args.workers
+    else:
+        executor = None
+    wall = time.perf_counter()
+    try:
+        df = sweep(args.scenario, n=args.n, seed=args.seed, faults=faults, executor=executor, out=args.out,
+                   sample_period=args.sample_period, progress=not args.no_progress, **kwargs)  # fmt: skip
+    finally:
+        if client is not None:
+            client.close()
+    wall = time.perf_counter() - wall
+    print(f"robust-ts sweep: {len(df)} samples of {args.scenario!r} (seed {args.seed}) in {wall:.1f} s -> {args.out}/")
+    cols = ["rms_error", "max_error", "final_error", "max_torque", "max_delta_A_over_rho"]
+    print(df[cols].describe().loc[["mean", "50%", "max"]].to_string())
+    counts = {c: int((df[c] > 0).sum()) for c in ("rho_violations", "eigen_violations", "lyapunov_violations")}
+    print(f"diverged: {int(df['diverged'].sum())}; samples with violations: {counts}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robust-ts", description="Robust task-space tracking control on Pinocchio.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -158,6 +199,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tuned", action="store_true",
                    help="1 kHz tuned scenario (derived rho, boundary-layer floor) vs the paper's settings")  # fmt: skip
     p.set_defaults(func=cmd_paper)
+
+    p = sub.add_parser("sweep", help="Monte-Carlo sweep over sampled true plants (and faults)")
+    p.add_argument("--scenario", default="paper", choices=("paper", "tuned"), help="scenario (default: paper)")
+    p.add_argument("--n", type=int, default=100, help="number of samples (default: 100)")
+    p.add_argument("--seed", type=int, default=0, help="sweep seed (default: 0)")
+    p.add_argument("--out", default="sweep.parquet", help="output directory of Parquet parts (default: sweep.parquet)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://HOST:PORT")
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores; 1: in-process)")
+    p.add_argument("--faults", default=None, metavar="SPEC",
+                   help="e.g. latency=2,noise=1e-3,task_noise=1e-3,missed=0.05,saturation=80,payload=2@5")  # fmt: skip
+    p.add_argument("--duration", type=float, default=None, help="simulated time per sample [s]")
+    p.add_argument("--sample-period", type=float, default=0.01, help="recorded sample spacing [s] (default: 0.01)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 
-from robust_ts.errors import SimulationDiverged
 from robust_ts.metrics import lyapunov_violations
 from robust_ts.result import Result
 from robust_ts.uncertainty import UncertaintySet
@@ -28,26 +27,6 @@ def coverage(result: Result) -> dict[str, Any]:
         "eigen_violations": int(np.count_nonzero(~(upper & lower))),
         "lyapunov_violations": lyapunov_violations(result),
     }
-
-
-def _one_sample(
-    factory: Callable[..., Any], uncertainty: UncertaintySet, seed: int, sample_period: float, k: int
-) -> dict[str, Any]:
-    rng = np.random.default_rng([seed, k])
-    nominal = factory()
-    plant, params = uncertainty.sample(nominal.split.known, rng)
-    scenario = factory(plant=plant)
-    row: dict[str, Any] = {"sample": k, **{f"{n}_{i}": float(x) for n, v in params.items() for i, x in enumerate(v)}}
-    try:
-        result = scenario.run(sample_period=sample_period)
-        row["diverged"] = False
-    except SimulationDiverged as exc:
-        result = exc.result
-        row["diverged"] = True
-    row.update(coverage(result))
-    row["rms_error"] = float(np.sqrt(np.mean(result.error_norm**2)))
-    row["final_error"] = float(result.error_norm[-1])
-    return row
 
 
 def check_coverage(
@@ -74,9 +53,13 @@ def check_coverage(
 
     Returns:
         One row per plant: its parameters, ``max_delta_A_over_rho``, the
-        numbers of ρ, eigenvalue and Lyapunov violations, RMS and final error.
+        numbers of ρ, eigenvalue and Lyapunov violations, RMS and final error
+        (the rows of :func:`robust_ts.sweep.run_sample`; :func:`robust_ts.sweep.sweep`
+        is the same study as a table, resumable and on Dask).
     """
-    job = partial(_one_sample, factory, uncertainty, seed, sample_period)
+    from robust_ts.sweep import SweepJob, run_sample
+
+    job = partial(run_sample, SweepJob(factory, uncertainty, (), seed, sample_period))
     if workers <= 1:
         return [job(k) for k in range(n)]
     with ProcessPoolExecutor(max_workers=workers) as pool:
