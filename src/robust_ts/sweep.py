@@ -37,6 +37,7 @@ Columns of the table (one row per sample, sorted by ``sample``):
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -140,15 +141,26 @@ def run_sample(job: SweepJob, k: int, nominal: Any = None) -> dict[str, Any]:
     row.update({f"{name}_{i}": float(x) for name, v in params.items() for i, x in enumerate(np.atleast_1d(v))})
     row["faults"] = describe_faults(job.faults)
     wall = time.perf_counter()
-    try:
-        result = scenario.run(sample_period=job.sample_period)
-        row["diverged"], row["message"] = False, ""
-    except SimulationDiverged as exc:
-        result = exc.result
-        row["diverged"], row["message"] = True, str(exc)
-    row.update(_metrics(result, job.faults))
+    with _one_blas_thread():
+        try:
+            result = scenario.run(sample_period=job.sample_period)
+            row["diverged"], row["message"] = False, ""
+        except SimulationDiverged as exc:
+            result = exc.result
+            row["diverged"], row["message"] = True, str(exc)
+        row.update(_metrics(result, job.faults))
     row["wall_time"] = time.perf_counter() - wall
     return row
+
+
+def _one_blas_thread() -> Any:
+    """BLAS on one thread: its threaded kernels sum in another order, so rows would differ in the last digits
+    between processes with different thread settings (Dask workers run single-threaded BLAS)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # rows then match only between executors with the same BLAS threading
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _metrics(result: Any, faults: Sequence[Fault]) -> dict[str, Any]:
@@ -358,6 +370,7 @@ def sweep(
     """
     pd = _require("pandas")
     tqdm = _require("tqdm").tqdm
+    _require("threadpoolctl")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidArgument(f"`n` must be a positive integer, got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
