@@ -195,3 +195,28 @@ def test_paper_derived_rho_holds_over_200_sampled_plants():
     assert int(df["lyapunov_violations"].sum()) == 0
     assert 0.2 < df["max_delta_A_over_rho"].max() <= 1.0  # the bound is used, not vacuous
     assert df["mass_scale_0"].std() > 0.2
+
+
+def test_report_figures_draw_the_table(serial6):
+    import matplotlib.pyplot as plt
+
+    from robust_ts.viz import sweep_report as rep
+
+    df = serial6.copy()
+    df.loc[5, "diverged"] = True
+    ax = rep.plot_distribution({"clean": df, "other": df.assign(rms_error=df["rms_error"] * 2)}, "rms_error")
+    assert len(ax.patches) > 0 and ax.get_xscale() == "log"
+    ax = rep.plot_coverage(df)
+    assert "100.0% with" in ax.get_legend().get_texts()[0].get_text()
+    worst = rep.worst_samples(df, "rms_error", 3)
+    assert int(worst.iloc[0]["sample"]) == 5  # diverged first
+    assert list(worst["rms_error"].iloc[1:]) == sorted(df["rms_error"].iloc[:5], reverse=True)[:2]
+    ax = rep.plot_worst(df, k=3)
+    assert len(ax.patches) == 3
+    ax = rep.plot_error_vs_torque(df)
+    assert len(ax.collections) == 2
+    _fig, axes = rep.sweep_report(df)
+    assert axes.shape == (2, 2)
+    with pytest.raises(rts.InvalidArgument, match="no 'nope'"):
+        rep.plot_distribution(df, "nope")
+    plt.close("all")
