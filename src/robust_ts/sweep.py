@@ -416,7 +416,9 @@ def sweep(
         workers = _n_workers(executor)
         size = chunk_size or max(1, min(25, math.ceil(len(todo) / (4 * workers))))
         chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
-        bar = tqdm(total=int(n), initial=int(n) - len(todo), unit="sample", desc="sweep", disable=not progress)
+        bar = _no_monitor(tqdm)(
+            total=int(n), initial=int(n) - len(todo), unit="sample", desc="sweep", disable=not progress
+        )
 
         def handle(chunk_rows: list[dict[str, Any]]) -> None:
             if out_dir is not None:
@@ -443,12 +445,21 @@ def sweep(
     return df
 
 
+def _no_monitor(tqdm: type) -> type:
+    """tqdm without its monitor thread (a thread would make the process pool spawn, not fork)."""
+    return type("SweepBar", (tqdm,), {"monitor_interval": 0})
+
+
 def _run_pool(workers: int, job: SweepJob, chunks: list[list[int]], handle: Callable[[list[dict]], None]) -> None:
     import multiprocessing
+    import threading
     from concurrent.futures import ProcessPoolExecutor
 
-    # spawn: safe even if this process runs threads (a Dask client, a GUI).
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=multiprocessing.get_context("spawn"))
+    # fork when this process is single-threaded (works from scripts without a __main__ guard); spawn
+    # otherwise (forking a process that runs threads, e.g. a Dask client, can deadlock the children).
+    fork = "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+    context = multiprocessing.get_context("fork" if fork else "spawn")
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=context)
     try:
         _run_futures(pool, job, chunks, handle)
     finally:
