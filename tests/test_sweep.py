@@ -167,6 +167,11 @@ def test_sweep_checks_its_arguments(tmp_path):
         rts.sweep("paper", n=1, faults=["latency"])
     with pytest.raises(rts.InvalidArgument, match="Latency need a control period"):
         rts.sweep("paper", n=1, executor="serial", faults=[rts.Latency(1)], **FAST)
+    sc = rts.scenarios.paper_two_link(rho="derived", duration=0.3)
+    with pytest.raises(rts.InvalidArgument, match="pass its factory"):
+        rts.sweep(sc, n=1, **FAST)
+    df = rts.sweep(sc, n=1, seed=3, executor="serial", **FAST)  # a Scenario instance works in-process
+    assert df["mass_scale_0"].iloc[0] == rts.sweep("paper", n=1, seed=3, executor="serial", **FAST)["mass_scale_0"][0]
     (tmp_path / "file").write_text("x")
     with pytest.raises(rts.InvalidArgument, match="`out` must be a directory"):
         rts.sweep("paper", n=1, out=tmp_path / "file", **FAST)

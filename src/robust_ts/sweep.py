@@ -400,6 +400,16 @@ def sweep(
     if not isinstance(job.uncertainty, UncertaintySet):
         raise InvalidArgument(f"`uncertainty` must be an UncertaintySet, got {type(job.uncertainty).__name__}")
 
+    if executor != "serial" and not callable(factory):
+        import pickle
+
+        try:
+            pickle.dumps(job)
+        except Exception as exc:
+            raise InvalidArgument(
+                f"`scenario`: this Scenario cannot be sent to worker processes ({exc}); pass its factory instead, "
+                "e.g. functools.partial(rts.scenarios.paper_two_link, rho='derived'), or executor='serial'"
+            ) from exc
     out_dir = Path(out) if out is not None else None
     done: pd.DataFrame | None = None
     finished: set[int] = set()
