@@ -262,7 +262,8 @@ class SwitchedPlant:
 
 def _with_payload(plant: Plant, change: PayloadChange) -> Plant:
     """A copy of ``plant`` holding the payload (same friction and disturbance)."""
-    robot = Perturbation(payload=Payload(change.mass, tuple(change.offset))).apply(plant.robot)
+    offset = (float(change.offset[0]), float(change.offset[1]), float(change.offset[2]))
+    robot = Perturbation(payload=Payload(change.mass, offset)).apply(plant.robot)
     out = Plant(robot, plant.friction, None)
     out._disturbance_fn, out._disturbance_const = plant._disturbance_fn, plant._disturbance_const
     return out
@@ -296,7 +297,7 @@ class FaultyController:
 
     def __init__(
         self,
-        controller: Callable[..., np.ndarray],
+        controller: Any,
         period: float,
         duration: float,
         *,
@@ -317,7 +318,9 @@ class FaultyController:
         model = getattr(controller, "model", None)
         nv = model.nv if model is not None else None
         n_periods = int(np.ceil(duration / self.period + 1e-9)) + 2
-        self._q_noise = self._v_noise = self._x_noise = None
+        self._q_noise: np.ndarray | None = None
+        self._v_noise: np.ndarray | None = None
+        self._x_noise: np.ndarray | None = None
         if encoder_std > 0 or velocity_std > 0:
             if nv is None:
                 raise InvalidArgument("encoder noise needs the controller's `model` (for nv)")
@@ -353,7 +356,10 @@ class FaultyController:
         model, task = self.controller.model, self.controller.task
         terms = model._terms(q, v, self._fid)
         J = task.state(terms, v, self.controller.reference(k * self.period)).J
-        return np.linalg.pinv(J) @ self._x_noise[min(k, len(self._x_noise) - 1)]
+        noise = self._x_noise
+        if noise is None:  # only called with task noise on
+            return np.zeros_like(q)
+        return np.linalg.pinv(J) @ noise[min(k, len(noise) - 1)]
 
     def measure(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The state the controller sees at ``t`` (latency, then noise)."""
@@ -361,7 +367,7 @@ class FaultyController:
         if not self._buffer or self._buffer[-1][0] != k:
             self._buffer.append((k, np.array(q, dtype=float), np.array(v, dtype=float)))
         _, qm, vm = self._buffer[0]
-        if self._q_noise is not None:
+        if self._q_noise is not None and self._v_noise is not None:
             i = min(k, len(self._q_noise) - 1)
             qm, vm = qm + self._q_noise[i], vm + self._v_noise[i]
         if self._x_noise is not None:
@@ -378,7 +384,7 @@ class FaultyController:
         if not self._held:  # (several calls in one period only happen in continuous time)
             self._tau = np.asarray(self._compute(t, qm, vm), dtype=float)
             self.measured = (t, qm, vm)
-        tau = self._tau
+        tau: np.ndarray = self._tau  # type: ignore[assignment]  # set on the first call
         if self.torque_limit is not None:
             tau = np.clip(tau, -self.torque_limit, self.torque_limit)
         return tau
@@ -422,7 +428,7 @@ def apply_faults(
         kinds[type(f)] = f
     plant = scenario.plant
     change = kinds.get(PayloadChange)
-    if change is not None:
+    if isinstance(change, PayloadChange):
         plant = SwitchedPlant(plant, _with_payload(plant, change), change.time)
     ctrl_kinds = [k for k in kinds if k is not PayloadChange]
     controller = scenario.controller

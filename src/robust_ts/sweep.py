@@ -411,7 +411,7 @@ def sweep(
                 "e.g. functools.partial(rts.scenarios.paper_two_link, rho='derived'), or executor='serial'"
             ) from exc
     out_dir = Path(out) if out is not None else None
-    done: pd.DataFrame | None = None
+    done: Any = None
     finished: set[int] = set()
     if out_dir is not None:
         if out_dir.exists() and not out_dir.is_dir():

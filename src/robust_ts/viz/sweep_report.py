@@ -83,7 +83,7 @@ def plot_distribution(
         tag = name or "samples"
         ax.hist(
             v[np.isfinite(v)],
-            bins=edges,
+            bins=list(edges),
             alpha=0.6,
             label=f"{tag} (n = {v.size})" + (f", {n_div} NaN" if n_div else ""),
         )
