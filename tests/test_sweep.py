@@ -189,6 +189,15 @@ def test_cli_sweep(tmp_path, capsys):
     assert Path(out, "_sweep.json").exists()
 
 
+def test_cli_sweep_on_a_dask_scheduler(client, tmp_path, capsys):
+    out = tmp_path / "s.parquet"
+    code = main(["sweep", "--n", "3", "--seed", "3", "--out", str(out), "--scheduler", client.scheduler.address,
+                 "--duration", "0.3", "--no-progress"])  # fmt: skip
+    assert code == 0 and "3 samples" in capsys.readouterr().out
+    local = rts.sweep("paper", n=3, seed=3, executor="serial", **FAST)
+    same_table(read_sweep(out), local)
+
+
 @pytest.mark.slow
 def test_paper_derived_rho_holds_over_200_sampled_plants():
     """The paper's case, continuous time, derived ρ: no bound violation, no divergence (~1–2 s a plant)."""
