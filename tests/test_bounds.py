@@ -65,20 +65,16 @@ def test_derived_rho_needs_a_square_task(two_link):
         DerivedRho(two_link, rts.scenarios.paper_uncertainty(), margin=0.5)
 
 
-@pytest.mark.slow
-def test_derived_bounds_cover_200_sampled_plants():
+def test_check_coverage_reports_every_sampled_plant():
+    """``check_coverage`` on a few plants (the 200-plant study is ``tests/test_sweep.py``, through ``rts.sweep``)."""
     rows = check_coverage(
-        partial(rts.scenarios.paper_two_link, rho="derived"), rts.scenarios.paper_uncertainty(), 200, seed=7, workers=2
-    )
-    assert len(rows) == 200
-    assert sum(r["diverged"] for r in rows) == 0
-    assert sum(r["rho_violations"] for r in rows) == 0
-    assert sum(r["eigen_violations"] for r in rows) == 0
-    assert sum(r["lyapunov_violations"] for r in rows) == 0
-    worst = max(r["max_delta_A_over_rho"] for r in rows)
-    assert 0.2 < worst <= 1.0  # the bound is used, not vacuous
-    # The samples really differ.
-    assert np.std([r["mass_scale_0"] for r in rows]) > 0.2
+        partial(rts.scenarios.paper_two_link, rho="derived", duration=3.0), rts.scenarios.paper_uncertainty(), 4,
+        seed=7,
+    )  # fmt: skip
+    assert [r["sample"] for r in rows] == [0, 1, 2, 3]
+    assert sum(r["rho_violations"] + r["eigen_violations"] + r["lyapunov_violations"] for r in rows) == 0
+    assert len({r["mass_scale_0"] for r in rows}) == 4  # different plants
+    assert all(0.0 < r["max_delta_A_over_rho"] <= 1.0 for r in rows)
 
 
 @pytest.fixture(scope="module")

@@ -32,6 +32,18 @@ from robust_ts.control import (
 )
 from robust_ts.coverage import check_coverage, coverage
 from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
+from robust_ts.faults import (
+    EncoderNoise,
+    Fault,
+    FaultyController,
+    Latency,
+    MissedCycles,
+    PayloadChange,
+    SwitchedPlant,
+    TaskNoise,
+    TorqueSaturation,
+    apply_faults,
+)
 from robust_ts.metrics import (
     high_frequency_share,
     limit_report,
@@ -51,6 +63,7 @@ from robust_ts.sampling import (
 )
 from robust_ts.scenarios import Scenario
 from robust_ts.simulate import simulate
+from robust_ts.sweep import read_sweep, sweep
 from robust_ts.tasks import PoseTask, PositionTask, Task, TaskState
 from robust_ts.trajectories import Circle, MinimumJerk, PoseFigureEight, PoseWaypoints
 from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel, UncertaintySet
@@ -64,17 +77,23 @@ __all__ = [
     "Circle",
     "ControllerDiagnostics",
     "DerivedRho",
+    "EncoderNoise",
     "ExponentialDecay",
+    "Fault",
+    "FaultyController",
     "FixedBounds",
     "Friction",
     "IKJointTrajectory",
     "InvalidArgument",
     "JointPDGravity",
+    "Latency",
     "MassIntervalBounds",
     "MinimumJerk",
+    "MissedCycles",
     "OperationalSpaceController",
     "Payload",
     "PayloadBounds",
+    "PayloadChange",
     "Perturbation",
     "Plant",
     "PolynomialBound",
@@ -92,11 +111,15 @@ __all__ = [
     "SingularityWarning",
     "SplitModel",
     "StateDependentBound",
+    "SwitchedPlant",
     "Task",
+    "TaskNoise",
     "TaskState",
     "Terms",
+    "TorqueSaturation",
     "UncertaintySet",
     "UnknownFrame",
+    "apply_faults",
     "bundled_urdf",
     "check_coverage",
     "computed_torque",
@@ -106,10 +129,12 @@ __all__ = [
     "lyapunov_violations",
     "predict_chattering",
     "predicted_ultimate_bound",
+    "read_sweep",
     "scenarios",
     "settling_time",
     "simulate",
     "summary",
+    "sweep",
     "task_errors",
     "torque_total_variation",
     "trajectories",
