@@ -153,3 +153,16 @@ def test_pose_derivatives_near_zero_orientation_error(ur5, angle):
     np.testing.assert_allclose(ts.e[3:], angle * axis, atol=1e-12)
     np.testing.assert_allclose(ts.de, (tp.e - tm.e) / (2 * h), atol=1e-7)
     np.testing.assert_allclose(ts.drift - ts.J @ a, (tp.de - tm.de) / (2 * h), atol=1e-5)
+
+
+def test_figure_eight_fill_pose_matches_call():
+    ref = rts.PoseFigureEight(pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.3])), np.array([0.4, 0.1, 0.5])), 0.12,
+                              1.5, rotation_amplitude=0.35, axis=(0.3, 0.3, 1.0), ramp=0.5, phase=0.2)  # fmt: skip
+    p, R, nu, acc = np.zeros(3), np.zeros((3, 3)), np.zeros(6), np.zeros(6)
+    for t in (0.0, 0.2, 0.5, 1.7, 4.0):
+        X, nu_ref, acc_ref = ref(t)
+        ref.fill_pose(t, p, R, nu, acc)
+        np.testing.assert_allclose(p, X.translation, atol=1e-15)
+        np.testing.assert_allclose(R, X.rotation, atol=1e-14)
+        np.testing.assert_allclose(nu, nu_ref, atol=1e-14)
+        np.testing.assert_allclose(acc, acc_ref, atol=1e-13)

@@ -313,8 +313,61 @@ class PoseFigureEight:
         R = pin.exp3(beta * self.axis) @ self.center.rotation
         return pin.SE3(R, p), np.concatenate((dp, dbeta * self.axis)), np.concatenate((ddp, ddbeta * self.axis))
 
+    def fill_pose(self, t: float, p: np.ndarray, R: np.ndarray, nu: np.ndarray, acc: np.ndarray) -> None:
+        """:meth:`__call__` into buffers, compiled, with no allocation (hot path)."""
+        _figure_eight_fill(
+            float(t), self.ramp, self.omega, self.phase, self.amplitude, self.lobe, self.center.translation,
+            self.center.rotation, self.u, self.w, self.axis, self.rotation_amplitude, p, R, nu, acc,
+        )  # fmt: skip
+
     def __repr__(self) -> str:
         return (
             f"PoseFigureEight(amplitude={self.amplitude}, omega={self.omega}, "
             f"rotation_amplitude={self.rotation_amplitude}, ramp={self.ramp})"
         )
+
+
+@njit(cache=True)
+def _figure_eight_fill(
+    t: float,
+    ramp: float,
+    omega: float,
+    phase: float,
+    a: float,
+    b: float,
+    c: np.ndarray,
+    R0: np.ndarray,
+    u: np.ndarray,
+    w: np.ndarray,
+    k: np.ndarray,
+    bm: float,
+    p: np.ndarray,
+    R: np.ndarray,
+    nu: np.ndarray,
+    acc: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:class:`PoseFigureEight` at ``t`` (same formulas, :func:`smooth_start` and Rodrigues' ``exp3``)."""
+    if ramp <= 0.0 or t >= ramp:
+        s, ds, dds = t - 0.5 * ramp, 1.0, 0.0
+    elif t <= 0.0:
+        s, ds, dds = 0.0, 0.0, 0.0
+    else:
+        x = t / ramp
+        s = ramp * x**4 * (2.5 - 3.0 * x + x * x)
+        ds = x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+        dds = 30.0 * x * x * (1.0 - x) ** 2 / ramp
+    th, dth, ddth = omega * s + phase, omega * ds, omega * dds
+    s1, c1, s2, c2 = np.sin(th), np.cos(th), np.sin(2.0 * th), np.cos(2.0 * th)
+    beta, dbeta, ddbeta = bm * s1, bm * c1 * dth, bm * (c1 * ddth - s1 * dth**2)
+    for i in range(3):
+        p[i] = c[i] + a * s1 * u[i] + b * s2 * w[i]
+        nu[i] = a * c1 * dth * u[i] + 2.0 * b * c2 * dth * w[i]
+        acc[i] = a * (c1 * ddth - s1 * dth**2) * u[i] + 2.0 * b * (c2 * ddth - 2.0 * s2 * dth**2) * w[i]
+        nu[3 + i] = dbeta * k[i]
+        acc[3 + i] = ddbeta * k[i]
+    # exp3(β k) = I + sin β [k] + (1 − cos β) [k]², then R = exp3(β k) R0.
+    sb, cb = np.sin(beta), 1.0 - np.cos(beta)
+    K = np.zeros((3, 3))
+    K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
+    E = np.eye(3) + sb * K + cb * (K @ K)
+    R[:, :] = E @ R0

@@ -26,6 +26,7 @@ except ImportError as exc:  # pragma: no cover
 PARAMS = (
     "K", "alpha", "epsilon", "phi", "c0", "c1", "c2", "lo", "hi", "known", "sigma0", "max_damping",
     "control_period", "max_loop_gain", "null", "fixed_upper", "fixed_lower", "kp", "kd", "payload_lower",
+    "weighted", "rotation_scale",
 )  # fmt: skip
 
 #: Layout of the scalar diagnostics buffer written by :func:`robust_kernel`.
@@ -323,7 +324,7 @@ class CompiledController:
         from robust_ts._validate import vector
         from robust_ts.bounds import FixedBounds, MassIntervalBounds, PayloadBounds, PolynomialBound
         from robust_ts.errors import InvalidArgument
-        from robust_ts.tasks import PositionTask
+        from robust_ts.tasks import PoseTask, PositionTask
 
         c: Any = reference_controller
         self._pin, self._vector = pin, vector
@@ -360,13 +361,18 @@ class CompiledController:
         weighted = c.posture is not None and getattr(c.posture, "inertia_weighted", False)
         # Position tasks run wholly in the kernel; a task metric, an inertia-weighted posture or
         # another task take the generic branch (task state and τ₀ in Python, the algebra compiled).
-        self._position = (
-            isinstance(self.task, PositionTask)
-            and self.task_metric is None
-            and not weighted
-            and not self._payload_bounds
-        )
-        self._rows = np.asarray(self.task.rows, dtype=np.int64) if self._position else np.zeros(0, np.int64)
+        generic = self.task_metric is not None or weighted or self._payload_bounds
+        self._position = isinstance(self.task, PositionTask) and not generic
+        # Pose tasks run wholly in pose_kernel (metric, weighted posture and payload bounds included);
+        # the configuration is Euclidean here (checked above), so the posture difference is q_rest − q.
+        self._pose = isinstance(self.task, PoseTask)
+        self._metric = np.zeros((0, 0)) if self.task_metric is None else np.ascontiguousarray(self.task_metric)
+        upper: Any = self.bounds
+        self._upper = (upper._model, upper._data) if self._payload_bounds else None
+        self._no_upper = np.zeros((0, 0))
+        self._fill_pose = getattr(self.reference, "fill_pose", None)
+        self._pose_ref = (np.zeros(3), np.zeros((3, 3)), np.zeros(6), np.zeros(6))
+        self._rows = np.asarray(getattr(self.task, "rows", ()), dtype=np.int64)
         n, m = robot.nv, self.task.m
         bounds: Any = self.bounds
         fixed = isinstance(bounds, FixedBounds)
@@ -380,6 +386,7 @@ class CompiledController:
             fixed_upper=bounds.upper if fixed else 0.0, fixed_lower=bounds.lower if fixed else 0.0,
             kp=c.posture.stiffness if c.posture is not None else 0.0,
             kd=c.posture.damping if c.posture is not None else 0.0,
+            weighted=float(weighted), rotation_scale=getattr(self.task, "rotation_scale", 1.0),
         )  # fmt: skip
         self._params = np.array([params[k] for k in PARAMS])
         self._q_rest = np.asarray(c.posture.q_rest, float) if c.posture is not None else np.zeros(robot.nq)
@@ -431,6 +438,21 @@ class CompiledController:
             position_kernel(self._M, self._h, J6, a6, self._p, self._rows, ref, q, v, self._q_rest, params,
                             self._tau, self._vec, self._scal)  # fmt: skip
             return self._tau
+        if self._pose:
+            fill = self._fill_pose
+            if fill is not None:
+                p_d, R_d, nu_d, acc_d = self._pose_ref
+                fill(t, p_d, R_d, nu_d, acc_d)
+            else:
+                X_d, nu_d, acc_d = self.reference(t)
+                p_d, R_d = X_d.translation, X_d.rotation
+            M_up = self._no_upper
+            if self._upper is not None:  # PayloadBounds: the heaviest model's inertia, one CRBA
+                M_up = pin.crba(self._upper[0], self._upper[1], q)
+            oMf = data.oMf[fid]
+            pose_kernel(self._M, self._h, J6, a6, self._p, oMf.rotation, self._rows, p_d, R_d, nu_d, acc_d,
+                        self._metric, M_up, q, v, self._q_rest, params, self._tau, self._vec, self._scal)  # fmt: skip
+            return self._tau
         from robust_ts.model import Terms
 
         terms = Terms(M=self._M, h=self._h, J=J6, dJv=a6, pose=data.oMf[fid])
@@ -467,3 +489,168 @@ class CompiledController:
 
     def __repr__(self) -> str:
         return f"CompiledController({self.source!r})"
+
+
+# ---------------------------------------------------------------------------------------------- SE(3) tasks
+@njit(cache=True)
+def _skew(a: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    S = np.zeros((3, 3))
+    S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -a[2], a[1], a[2], -a[0], -a[1], a[0]
+    return S
+
+
+@njit(cache=True)
+def _log3(R: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``log3(R)``, the rotation vector (also near 0 and π), as ``pin.log3``."""
+    c = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5, -1.0), 1.0)
+    th = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-6:
+        return 0.5 * (1.0 + th * th / 6.0) * w
+    if np.pi - th < 1e-4:  # axis from the symmetric part, sign from the skew part
+        B = 0.5 * (R + R.T) - c * np.eye(3)
+        i = 0
+        for k in range(1, 3):
+            if B[k, k] > B[i, i]:
+                i = k
+        a = B[:, i] / np.sqrt(max(B[i, i], 1e-300))
+        if a[0] * w[0] + a[1] * w[1] + a[2] * w[2] < 0.0:
+            a = -a
+        return th * a
+    return (th / (2.0 * np.sin(th))) * w
+
+
+@njit(cache=True)
+def _jlog3(theta: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    r"""``J_log = I + ½[θ] + (1/θ² − (1 + cos θ)/(2θ sin θ)) [θ]²`` (``pin.Jlog3``)."""
+    t2 = theta @ theta
+    t = np.sqrt(t2)
+    c = 1.0 / 12.0 + t2 / 720.0 if t < 1e-4 else 1.0 / t2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t))
+    S = _skew(theta)
+    return np.eye(3) + 0.5 * S + c * (S @ S)
+
+
+@njit(cache=True)
+def _hlog3(theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    r"""``d/dt J_log(θ(t))``: ``½[θ̇] + ċ[θ]² + c([θ̇][θ] + [θ][θ̇])`` with ``ċ = c'(‖θ‖) θ·θ̇/‖θ‖``.
+
+    Below 1e-3 rad the series of :func:`robust_ts.tasks._hlog3` (``c = 1/12``, no ``ċ``), as the
+    reference path.
+    """
+    t2 = theta @ theta
+    S, Sd = _skew(theta), _skew(dtheta)
+    if t2 <= 1e-6:
+        return 0.5 * Sd + (Sd @ S + S @ Sd) / 12.0
+    t = np.sqrt(t2)
+    c = 1.0 / t2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t))
+    half = 0.5 * t
+    dc = -2.0 / (t2 * t) + (t / np.sin(half) ** 2 + 2.0 / np.tan(half)) / (4.0 * t2)
+    cdot = dc / t * (theta @ dtheta)
+    return 0.5 * Sd + cdot * (S @ S) + c * (Sd @ S + S @ Sd)
+
+
+@njit(cache=True)
+def _lambda_min_upper(M_up: np.ndarray, J: np.ndarray) -> float:  # pragma: no cover - compiled
+    """``λmin(J M_up⁻¹ Jᵀ)`` (the payload bound's ``A̲``)."""
+    n = M_up.shape[0]
+    m = J.shape[0]
+    L = _cholesky(M_up)
+    X = J.T.copy()
+    for c in range(m):
+        for i in range(n):
+            acc = X[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc / L[i, i]
+    # J M⁻¹ Jᵀ = (L⁻¹Jᵀ)ᵀ (L⁻¹Jᵀ)
+    P = X.T @ X
+    lam, _ = _jacobi_eigh(P)
+    return lam[0]
+
+
+@njit(cache=True)
+def pose_kernel(
+    M: np.ndarray,
+    h: np.ndarray,
+    J6: np.ndarray,
+    a6: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    rows: np.ndarray,
+    p_d: np.ndarray,
+    R_d: np.ndarray,
+    nu_d: np.ndarray,
+    acc_d: np.ndarray,
+    metric: np.ndarray,
+    M_up: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_rest: np.ndarray,
+    params: np.ndarray,
+    tau: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """A :class:`~robust_ts.tasks.PoseTask` step (its ``state`` math, compiled), then :func:`robust_kernel`.
+
+    ``metric`` is the task metric S (an empty array for none); ``M_up`` the heaviest
+    model's inertia of :class:`~robust_ts.bounds.PayloadBounds` (empty for other bounds).
+    """
+    n = v.shape[0]
+    m = rows.shape[0]
+    L_rot = params[21]
+    e6 = np.empty(6)
+    de6 = np.empty(6)
+    dr6 = np.empty(6)
+    Jt = np.empty((6, n))
+    for i in range(3):
+        e6[i] = p_d[i] - p[i]
+        acc = 0.0
+        for k in range(n):
+            Jt[i, k] = J6[i, k]
+            acc += J6[i, k] * v[k]
+        de6[i] = nu_d[i] - acc
+        dr6[i] = acc_d[i] - a6[i]
+    R_e = R_d @ R.T
+    theta = _log3(R_e)
+    Jl = _jlog3(theta)
+    Jw = J6[3:].copy()
+    Rt_wd = R_e.T @ nu_d[3:].copy()
+    w_e = Rt_wd - Jw @ v
+    cr = np.empty(3)  # w_e × (R_eᵀ ω_d)
+    cr[0] = w_e[1] * Rt_wd[2] - w_e[2] * Rt_wd[1]
+    cr[1] = w_e[2] * Rt_wd[0] - w_e[0] * Rt_wd[2]
+    cr[2] = w_e[0] * Rt_wd[1] - w_e[1] * Rt_wd[0]
+    dw_free = R_e.T @ acc_d[3:].copy() - cr - a6[3:]
+    dtheta = Jl @ w_e
+    JlJw = Jl @ Jw
+    drift_rot = _hlog3(theta, dtheta) @ w_e + Jl @ dw_free
+    for i in range(3):
+        e6[3 + i] = L_rot * theta[i]
+        de6[3 + i] = L_rot * dtheta[i]
+        dr6[3 + i] = L_rot * drift_rot[i]
+        for k in range(n):
+            Jt[3 + i, k] = L_rot * JlJw[i, k]
+    e = np.empty(m)
+    de = np.empty(m)
+    drift = np.empty(m)
+    J = np.empty((m, n))
+    for a in range(m):
+        r = rows[a]
+        e[a], de[a], drift[a] = e6[r], de6[r], dr6[r]
+        J[a] = Jt[r]
+    if metric.shape[0] == m:
+        e, de, drift, J = metric @ e, metric @ de, metric @ drift, metric @ J
+    tau0 = np.zeros(n)
+    if params[14] > 0.5:
+        for k in range(n):
+            tau0[k] = params[17] * (q_rest[k] - q[k]) - params[18] * v[k]
+        if params[20] > 0.5:  # inertia-weighted posture: M_k (K_p Δq − K_d q̇)
+            tau0 = M @ tau0
+    if M_up.shape[0] == n:
+        params[19] = _lambda_min_upper(M_up, J)
+    out = np.empty(3 * m)
+    robust_kernel(M, h, J, drift, e, de, tau0, params, tau, out, scal)
+    vec[:m] = e
+    vec[m : 2 * m] = de
+    vec[2 * m :] = out
