@@ -81,3 +81,20 @@ def test_pose_scenarios_compiled_equal_reference(name, rng):
     nq, nv = ctrl.model.nq, ctrl.model.nv
     states = [(float(rng.uniform(0, 1)), sc.q0 + rng.normal(0, 0.05, nq), rng.normal(0, 0.3, nv)) for _ in range(8)]
     _assert_same(ctrl, states)
+
+
+def test_compiled_log3_near_pi_and_zero():
+    from robust_ts.control.compiled import _hlog3, _jlog3, _log3
+
+    rng = np.random.default_rng(5)
+    for angle in (1e-9, 1e-5, 1e-3, 0.7, 2.5, np.pi - 1e-3, np.pi - 1e-5, np.pi - 1e-8):
+        axis = rng.normal(size=3)
+        R = pin.exp3(angle * axis / np.linalg.norm(axis))
+        theta = _log3(R)
+        np.testing.assert_allclose(pin.exp3(theta), R, atol=1e-10)
+        np.testing.assert_allclose(theta, pin.log3(R), atol=1e-6 if np.pi - angle < 1e-4 else 1e-12)
+        if angle < 3.0:
+            np.testing.assert_allclose(_jlog3(theta), pin.Jlog3(R), atol=1e-9)
+        if 1e-3 < angle < 3.0:
+            w = rng.normal(size=3)
+            np.testing.assert_allclose(_hlog3(theta, _jlog3(theta) @ w), pin.Hlog3(R, w), atol=1e-9)

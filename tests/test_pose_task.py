@@ -166,3 +166,19 @@ def test_figure_eight_fill_pose_matches_call():
         np.testing.assert_allclose(R, X.rotation, atol=1e-14)
         np.testing.assert_allclose(nu, nu_ref, atol=1e-14)
         np.testing.assert_allclose(acc, acc_ref, atol=1e-13)
+
+
+@pytest.mark.parametrize("axes", ["full", "position", "position+yaw"])
+def test_compiled_pose_state_equals_the_reference(axes):
+    """``PoseTask.state_compiled`` (used to analyse long runs) returns what ``state`` computes."""
+    sc = rts.scenarios.pose_scenario("panda", duration=1.0)
+    robot, ref = sc.controller.model, sc.controller.reference
+    task = rts.PoseTask(axes, rotation_scale=0.2)
+    rng = np.random.default_rng(3)
+    for k in range(6):
+        q = sc.q0 + rng.normal(0, 0.2 if k else 1e-9, robot.nq)  # k = 0: error near zero (series branch)
+        v = rng.normal(0, 0.5, robot.nv)
+        terms = robot.terms(q, v)
+        a, b = task.state(terms, v, ref(0.3 * k)), task.state_compiled(terms, v, ref(0.3 * k))
+        for name in ("x", "e", "de", "J", "drift", "x_des"):
+            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-9, atol=1e-12, err_msg=name)

@@ -169,10 +169,12 @@ class Result:
         opt = {name: np.full(n, np.nan) for name in _OPTIONAL if name != "u_r"}
         S = getattr(controller, "task_metric", None)
         u_r = np.zeros((n, m))
+        # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
+        state = getattr(task, "state_compiled", task.state)
         for i in range(n):
             ref = reference(float(t[i]))
             terms = robot._terms(q[i], v[i], fid)
-            ts = task.state(terms, v[i], ref)
+            ts = state(terms, v[i], ref)
             x[i], e[i], de[i] = ts.x, ts.e, ts.de
             x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
             d = diagnostics[i] if i < len(diagnostics) else None

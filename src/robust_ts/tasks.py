@@ -221,6 +221,7 @@ class PoseTask(Task):
         self.frame = frame
         self.rotation_scale = positive(rotation_scale, "rotation_scale")
         self.rows = np.array([_POSE_ROWS[a] for a in self.axes])
+        self._rows_int = self.rows.astype(np.int64)
         self._has_rotation = bool(np.any(self.rows >= 3))
 
     @property
@@ -287,6 +288,19 @@ class PoseTask(Task):
             J6[3:] = 0.0
         rows = self.rows
         return TaskState(x=x6[rows], e=e6[rows], de=de6[rows], J=J6[rows], drift=drift6[rows], x_des=xd6[rows])
+
+    def state_compiled(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
+        """:meth:`state` by the compiled kernel (same values to round-off; used to analyse long runs)."""
+        from robust_ts.control.compiled import pose_state
+
+        X_d, nu_d, a_d = reference
+        pose = terms.pose
+        rows = self._rows_int
+        e, de, J, drift, x, x_des = pose_state(
+            np.ascontiguousarray(terms.J), np.ascontiguousarray(terms.dJv), pose.translation, pose.rotation, rows,
+            X_d.translation, X_d.rotation, np.asarray(nu_d, float), np.asarray(a_d, float), v, self.rotation_scale,
+        )  # fmt: skip
+        return TaskState(x=x, e=e, de=de, J=J, drift=drift, x_des=x_des)
 
     def __repr__(self) -> str:
         return f"PoseTask(axes={self.axes!r}, frame={self.frame!r}, rotation_scale={self.rotation_scale})"

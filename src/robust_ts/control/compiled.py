@@ -502,22 +502,23 @@ def _skew(a: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 @njit(cache=True)
 def _log3(R: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """``log3(R)``, the rotation vector (also near 0 and π), as ``pin.log3``."""
-    c = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5, -1.0), 1.0)
-    th = np.arccos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    c = (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # 2 sin θ · axis
+    sn = 0.5 * np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    th = np.arctan2(sn, c)  # accurate at every angle, unlike arccos near 0 and π
     if th < 1e-6:
         return 0.5 * (1.0 + th * th / 6.0) * w
-    if np.pi - th < 1e-4:  # axis from the symmetric part, sign from the skew part
+    if np.pi - th < 1e-4:  # axis from the symmetric part (1 − cos θ) a aᵀ, sign from the skew part
         B = 0.5 * (R + R.T) - c * np.eye(3)
         i = 0
         for k in range(1, 3):
             if B[k, k] > B[i, i]:
                 i = k
-        a = B[:, i] / np.sqrt(max(B[i, i], 1e-300))
+        a = B[:, i] / np.sqrt(max((1.0 - c) * B[i, i], 1e-300))
         if a[0] * w[0] + a[1] * w[1] + a[2] * w[2] < 0.0:
             a = -a
         return th * a
-    return (th / (2.0 * np.sin(th))) * w
+    return (th / (2.0 * sn)) * w
 
 
 @njit(cache=True)
@@ -569,9 +570,7 @@ def _lambda_min_upper(M_up: np.ndarray, J: np.ndarray) -> float:  # pragma: no c
 
 
 @njit(cache=True)
-def pose_kernel(
-    M: np.ndarray,
-    h: np.ndarray,
+def pose_state(
     J6: np.ndarray,
     a6: np.ndarray,
     p: np.ndarray,
@@ -581,24 +580,12 @@ def pose_kernel(
     R_d: np.ndarray,
     nu_d: np.ndarray,
     acc_d: np.ndarray,
-    metric: np.ndarray,
-    M_up: np.ndarray,
-    q: np.ndarray,
     v: np.ndarray,
-    q_rest: np.ndarray,
-    params: np.ndarray,
-    tau: np.ndarray,
-    vec: np.ndarray,
-    scal: np.ndarray,
-) -> None:  # pragma: no cover - compiled
-    """A :class:`~robust_ts.tasks.PoseTask` step (its ``state`` math, compiled), then :func:`robust_kernel`.
-
-    ``metric`` is the task metric S (an empty array for none); ``M_up`` the heaviest
-    model's inertia of :class:`~robust_ts.bounds.PayloadBounds` (empty for other bounds).
-    """
+    L_rot: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """:meth:`robust_ts.tasks.PoseTask.state`, compiled: ``(e, ė, J, drift, x, x_d)`` on ``rows``."""
     n = v.shape[0]
     m = rows.shape[0]
-    L_rot = params[21]
     e6 = np.empty(6)
     de6 = np.empty(6)
     dr6 = np.empty(6)
@@ -639,6 +626,48 @@ def pose_kernel(
         r = rows[a]
         e[a], de[a], drift[a] = e6[r], de6[r], dr6[r]
         J[a] = Jt[r]
+    x = np.empty(m)
+    x_des = np.empty(m)
+    th_R = _log3(R)
+    th_d = _log3(R_d)
+    for a in range(m):
+        r = rows[a]
+        x[a] = p[r] if r < 3 else L_rot * th_R[r - 3]
+        x_des[a] = p_d[r] if r < 3 else L_rot * th_d[r - 3]
+    return e, de, J, drift, x, x_des
+
+
+@njit(cache=True)
+def pose_kernel(
+    M: np.ndarray,
+    h: np.ndarray,
+    J6: np.ndarray,
+    a6: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    rows: np.ndarray,
+    p_d: np.ndarray,
+    R_d: np.ndarray,
+    nu_d: np.ndarray,
+    acc_d: np.ndarray,
+    metric: np.ndarray,
+    M_up: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_rest: np.ndarray,
+    params: np.ndarray,
+    tau: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """A :class:`~robust_ts.tasks.PoseTask` step (its ``state`` math, compiled), then :func:`robust_kernel`.
+
+    ``metric`` is the task metric S (an empty array for none); ``M_up`` the heaviest
+    model's inertia of :class:`~robust_ts.bounds.PayloadBounds` (empty for other bounds).
+    """
+    n = v.shape[0]
+    m = rows.shape[0]
+    e, de, J, drift, _, _ = pose_state(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, params[21])
     if metric.shape[0] == m:
         e, de, drift, J = metric @ e, metric @ de, metric @ drift, metric @ J
     tau0 = np.zeros(n)
