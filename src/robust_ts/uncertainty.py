@@ -224,6 +224,7 @@ class Plant:
             self._disturbance_fn, self._disturbance_const = None, np.zeros(nv)
         elif callable(disturbance):
             self._disturbance_fn, self._disturbance_const = disturbance, np.zeros(nv)
+            vector(disturbance(0.0), nv, "disturbance(t)")  # checked once; the hot path trusts it
         else:
             self._disturbance_fn, self._disturbance_const = None, per_joint(disturbance, nv, "disturbance")
         self._viscous = np.zeros(nv) if friction is None else per_joint(friction.viscous, nv, "viscous")
@@ -256,7 +257,8 @@ class Plant:
     def acceleration(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``q̈`` of the plant under torque ``tau`` (no input checks: hot path)."""
         rob = self.robot
-        td = self._disturbance_const if self._disturbance_fn is None else self.disturbance(t)
+        fn = self._disturbance_fn  # called unchecked here (hot path); `disturbance(t)` validates
+        td = self._disturbance_const if fn is None else np.asarray(fn(t), dtype=float)
         net = friction_input(tau, v, self._viscous, self._coulomb, self._width, td, self._net)
         return pin.aba(rob.model, rob.data, q, v, net)
 
