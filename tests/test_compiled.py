@@ -98,3 +98,13 @@ def test_compiled_log3_near_pi_and_zero():
         if 1e-3 < angle < 3.0:
             w = rng.normal(size=3)
             np.testing.assert_allclose(_hlog3(theta, _jlog3(theta) @ w), pin.Hlog3(R, w), atol=1e-9)
+
+
+def test_generic_branch_equals_reference(rng):
+    """A position task with a task metric and an inertia-weighted posture takes the generic branch."""
+    sc = rts.scenarios.any_arm("ur5", duration=1.0)
+    ctrl = sc.controller
+    assert ctrl.task_metric is not None and not ctrl.compiled()._position and not ctrl.compiled()._pose
+    nq, nv = ctrl.model.nq, ctrl.model.nv
+    states = [(float(rng.uniform(0, 1)), sc.q0 + rng.normal(0, 0.05, nq), rng.normal(0, 0.3, nv)) for _ in range(6)]
+    _assert_same(ctrl, states)

@@ -165,12 +165,8 @@ def robust_kernel(
             S[i, j] = J[j, i]
         S[i, m] = h[i]
         S[i, m + 1] = tau0[i]
+    _forward_substitute(L, S)
     for c in range(m + 2):
-        for i in range(n):
-            acc = S[i, c]
-            for k in range(i):
-                acc -= L[i, k] * S[k, c]
-            S[i, c] = acc / L[i, i]
         for i in range(n - 1, -1, -1):
             acc = S[i, c]
             for k in range(i + 1, n):
@@ -256,6 +252,54 @@ def robust_kernel(
 
 
 @njit(cache=True)
+def _forward_substitute(L: np.ndarray, X: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``X ← L⁻¹ X`` in place, ``L`` lower triangular."""
+    n = L.shape[0]
+    for c in range(X.shape[1]):
+        for i in range(n):
+            acc = X[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc / L[i, i]
+
+
+@njit(cache=True)
+def _posture_torque(params: np.ndarray, M: np.ndarray, q_rest: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``τ₀ = k_p (q_rest − q) − k_d q̇`` (times ``M_k`` when inertia weighted); zeros without null space."""
+    n = v.shape[0]
+    tau0 = np.zeros(n)
+    if params[14] > 0.5:
+        for k in range(n):
+            tau0[k] = params[17] * (q_rest[k] - q[k]) - params[18] * v[k]
+        if params[20] > 0.5:
+            tau0 = M @ tau0
+    return tau0
+
+
+@njit(cache=True)
+def _robust_step(
+    M: np.ndarray,
+    h: np.ndarray,
+    J: np.ndarray,
+    drift: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    tau0: np.ndarray,
+    params: np.ndarray,
+    tau: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`robust_kernel`, with ``vec`` receiving ``[e, ė, r, u_r, f]`` (5m)."""
+    m = e.shape[0]
+    out = np.empty(3 * m)
+    robust_kernel(M, h, J, drift, e, de, tau0, params, tau, out, scal)
+    vec[:m] = e
+    vec[m : 2 * m] = de
+    vec[2 * m :] = out
+
+
+@njit(cache=True)
 def position_kernel(
     M: np.ndarray,
     h: np.ndarray,
@@ -293,15 +337,7 @@ def position_kernel(
         e[a] = ref[0, a] - p[row]
         de[a] = ref[1, a] - acc
         drift[a] = ref[2, a] - a6[row]
-    tau0 = np.zeros(n)
-    if params[14] > 0.5:
-        for k in range(n):
-            tau0[k] = params[17] * (q_rest[k] - q[k]) - params[18] * v[k]
-    out = np.empty(3 * m)
-    robust_kernel(M, h, J, drift, e, de, tau0, params, tau, out, scal)
-    vec[:m] = e
-    vec[m : 2 * m] = de
-    vec[2 * m :] = out
+    _robust_step(M, h, J, drift, e, de, _posture_torque(params, M, q_rest, q, v), params, tau, vec, scal)
 
 
 class CompiledController:
@@ -466,10 +502,8 @@ class CompiledController:
         tau0 = self._tau0
         if params[14] > 0.5:
             tau0 = self.posture.torque(model, q, v, self._M)  # type: ignore[union-attr]
-        m = self.task.m
-        out = np.empty(3 * m)
-        robust_kernel(self._M, self._h, J, drift, e, de, tau0, params, self._tau, out, self._scal)
-        self._vec[:m], self._vec[m : 2 * m], self._vec[2 * m :] = e, de, out
+        e, de, J, drift = (np.ascontiguousarray(a, dtype=float) for a in (e, de, J, drift))
+        _robust_step(self._M, self._h, J, drift, e, de, tau0, params, self._tau, self._vec, self._scal)
         return self._tau
 
     @property
@@ -553,16 +587,9 @@ def _hlog3(theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:  # pragma: no c
 @njit(cache=True)
 def _lambda_min_upper(M_up: np.ndarray, J: np.ndarray) -> float:  # pragma: no cover - compiled
     """``λmin(J M_up⁻¹ Jᵀ)`` (the payload bound's ``A̲``)."""
-    n = M_up.shape[0]
-    m = J.shape[0]
     L = _cholesky(M_up)
     X = J.T.copy()
-    for c in range(m):
-        for i in range(n):
-            acc = X[i, c]
-            for k in range(i):
-                acc -= L[i, k] * X[k, c]
-            X[i, c] = acc / L[i, i]
+    _forward_substitute(L, X)
     # J M⁻¹ Jᵀ = (L⁻¹Jᵀ)ᵀ (L⁻¹Jᵀ)
     P = X.T @ X
     lam, _ = _jacobi_eigh(P)
@@ -670,16 +697,6 @@ def pose_kernel(
     e, de, J, drift, _, _ = pose_state(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, params[21])
     if metric.shape[0] == m:
         e, de, drift, J = metric @ e, metric @ de, metric @ drift, metric @ J
-    tau0 = np.zeros(n)
-    if params[14] > 0.5:
-        for k in range(n):
-            tau0[k] = params[17] * (q_rest[k] - q[k]) - params[18] * v[k]
-        if params[20] > 0.5:  # inertia-weighted posture: M_k (K_p Δq − K_d q̇)
-            tau0 = M @ tau0
     if M_up.shape[0] == n:
         params[19] = _lambda_min_upper(M_up, J)
-    out = np.empty(3 * m)
-    robust_kernel(M, h, J, drift, e, de, tau0, params, tau, out, scal)
-    vec[:m] = e
-    vec[m : 2 * m] = de
-    vec[2 * m :] = out
+    _robust_step(M, h, J, drift, e, de, _posture_torque(params, M, q_rest, q, v), params, tau, vec, scal)
