@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robust_ts.errors import InvalidArgument
+from robust_ts.viz import plots
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -29,12 +30,7 @@ _METRICS = {
 
 
 def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 3.2)) -> Axes:
-    if ax is not None:
-        return ax
-    import matplotlib.pyplot as plt
-
-    _, new = plt.subplots(figsize=figsize, layout="constrained")
-    return new
+    return plots._axes(ax, figsize)
 
 
 def _tables(df: pd.DataFrame | Mapping[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
