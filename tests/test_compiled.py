@@ -30,8 +30,10 @@ def _assert_same(ctrl, states):
         a, b = ctrl.last, fast.last
         for name in ("e", "de", "r", "u_r", "f"):
             np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-10, atol=1e-11, err_msg=name)
-        for name in ("rho", "phi", "A_upper", "A_lower", "V", "gain", "sigma", "damping"):
+        for name in ("rho", "phi", "A_upper", "A_lower", "V", "gain", "damping"):
             assert getattr(b, name) == pytest.approx(getattr(a, name), rel=1e-9, abs=1e-12), name
+        # σ = √(λmin/λmax): at an exact singularity λmin is round-off (~1e-17 λmax), so σ agrees to ~1e-8
+        assert b.sigma == pytest.approx(a.sigma, rel=1e-9, abs=1e-7)
 
 
 @pytest.mark.parametrize("variant", ["paper", "rho0", "no_model", "fixed_bounds", "floored"])
@@ -84,7 +86,24 @@ def test_pose_scenarios_compiled_equal_reference(name, rng):
 
 
 def test_compiled_log3_near_pi_and_zero():
-    from robust_ts.control.compiled import _hlog3, _jlog3, _log3
+    from robust_ts.control.kernels import hlog3_apply, jlog3_apply, jlog3_coefficient, log3_into
+
+    def _log3(R):
+        out = np.empty(3)
+        log3_into(R, out)
+        return out
+
+    def _jlog3(theta):  # J_log column by column
+        out = np.empty((3, 3))
+        for k in range(3):
+            jlog3_apply(theta, jlog3_coefficient(theta @ theta), np.eye(3)[k], out[:, k])
+        return out
+
+    def _hlog3(theta, dtheta):
+        out = np.empty((3, 3))
+        for k in range(3):
+            hlog3_apply(theta, dtheta, np.eye(3)[k].copy(), out[:, k])
+        return out
 
     rng = np.random.default_rng(5)
     for angle in (1e-9, 1e-5, 1e-3, 0.7, 2.5, np.pi - 1e-3, np.pi - 1e-5, np.pi - 1e-8):
@@ -100,11 +119,116 @@ def test_compiled_log3_near_pi_and_zero():
             np.testing.assert_allclose(_hlog3(theta, _jlog3(theta) @ w), pin.Hlog3(R, w), atol=1e-9)
 
 
-def test_generic_branch_equals_reference(rng):
-    """A position task with a task metric and an inertia-weighted posture takes the generic branch."""
+def test_metric_and_weighted_posture_compiled_equal_reference(rng):
+    """A position task with a task metric and an inertia-weighted posture (UR5 ``any_arm``)."""
     sc = rts.scenarios.any_arm("ur5", duration=1.0)
     ctrl = sc.controller
-    assert ctrl.task_metric is not None and not ctrl.compiled()._position and not ctrl.compiled()._pose
+    assert ctrl.task_metric is not None and ctrl.compiled()._fused
     nq, nv = ctrl.model.nq, ctrl.model.nv
     states = [(float(rng.uniform(0, 1)), sc.q0 + rng.normal(0, 0.05, nq), rng.normal(0, 0.3, nv)) for _ in range(6)]
     _assert_same(ctrl, states)
+
+
+class _DoubledPosition(rts.tasks.Task):
+    """A user-defined task (twice the position error): not one the fused kernel knows."""
+
+    def __init__(self):
+        self.inner = rts.PositionTask("xyz")
+        self.rows = self.inner.rows
+
+    @property
+    def m(self):
+        return 3
+
+    def coordinates(self, terms):
+        return 2.0 * self.inner.coordinates(terms)
+
+    def state(self, terms, v, reference):
+        s = self.inner.state(terms, v, tuple(np.asarray(x) / 2.0 for x in reference))
+        return rts.tasks.TaskState(x=2 * s.x, e=2 * s.e, de=2 * s.de, J=2 * s.J, drift=2 * s.drift)
+
+
+def test_generic_branch_equals_reference(rng):
+    """A user-defined task takes the generic branch (task state in Python, law compiled)."""
+    ctrl, q = _panda_controller()
+    ctrl = rts.RobustTaskSpaceController(ctrl.model, _DoubledPosition(), ctrl.reference, K=100.0, alpha=20.0,
+                                         rho=rts.PolynomialBound(10.0, 1.0, 1.0), posture=ctrl.posture)  # fmt: skip
+    assert not ctrl.compiled()._fused
+    states = [(float(rng.uniform(0, 5)), q + rng.normal(0, 0.2, 9), rng.normal(0, 0.5, 9)) for _ in range(6)]
+    _assert_same(ctrl, states)
+
+
+def test_references_and_phi_without_compiled_form_equal_reference(rng):
+    """A minimum-jerk position reference, pose waypoints and a custom φ(t) are evaluated in Python."""
+    ctrl, q = _panda_controller()
+    p0 = ctrl.model.frame_pose(q).translation
+    ctrl = rts.RobustTaskSpaceController(ctrl.model, ctrl.task, rts.MinimumJerk(p0, p0 + 0.05, 2.0), K=100.0,
+                                         alpha=20.0, rho=rts.PolynomialBound(10.0, 1.0, 1.0), posture=ctrl.posture,
+                                         phi=lambda t: 1.0 / (1.0 + t))  # fmt: skip
+    assert ctrl.compiled()._ref_in_python and ctrl.compiled()._phi_in_python
+    states = [(float(rng.uniform(0, 3)), q + rng.normal(0, 0.2, 9), rng.normal(0, 0.5, 9)) for _ in range(6)]
+    _assert_same(ctrl, states)
+    sc = rts.scenarios.pose_scenario("ur5", duration=1.0)
+    X0 = sc.controller.model.frame_pose(sc.q0)
+    X1 = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.4])) @ X0.rotation, X0.translation + 0.05)
+    c = sc.controller
+    waypoints = rts.PoseWaypoints([X0, X1], 1.0)
+    pose = rts.RobustTaskSpaceController(c.model, c.task, waypoints, K=c.K, alpha=c.alpha, rho=c.rho,
+                                         bounds=c.bounds, task_metric=c.task_metric)  # fmt: skip
+    assert pose.compiled()._ref_in_python
+    nv = c.model.nv
+    _assert_same(pose, [(float(rng.uniform(0, 1)), sc.q0 + rng.normal(0, 0.05, nv), rng.normal(0, 0.3, nv))
+                        for _ in range(6)])  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "two_link"])
+def test_frame_terms_equal_pinocchio(name, rng):
+    """Placement, LOCAL_WORLD_ALIGNED Jacobian and classical J̇q̇ from the parent joint's crba/nle buffers."""
+    from robust_ts.control.kernels import frame_terms
+
+    robot = rts.scenarios.paper_two_link().controller.model if name == "two_link" else (
+        rts.RobotModel.from_example_robot_data(name))  # fmt: skip
+    model, data = robot.model, robot.model.createData()
+    fid = robot.ee_frame_id
+    frame = model.frames[fid]
+    joint = frame.parentJoint
+    mask = np.zeros(model.nv, dtype=np.int64)
+    for j in model.supports[joint]:
+        mask[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = 1
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    for _ in range(5):
+        q, v = pin.randomConfiguration(model), rng.normal(0, 1, model.nv)
+        pin.crba(model, data, q, pin.Convention.WORLD)
+        pin.nonLinearEffects(model, data, q, v)
+        R, p, J6, a6 = np.empty((3, 3)), np.empty(3), np.empty((6, model.nv)), np.empty(6)
+        frame_terms(data.oMi[joint].rotation, data.oMi[joint].translation, data.v[joint].vector,
+                    data.a_gf[joint].vector, data.J, mask, frame.placement.rotation, frame.placement.translation,
+                    model.gravity.linear, R, p, J6, a6)  # fmt: skip
+        ref = model.createData()
+        pin.forwardKinematics(model, ref, q, v, np.zeros(model.nv))
+        pin.computeJointJacobians(model, ref, q)
+        pin.updateFramePlacements(model, ref)
+        np.testing.assert_allclose(R, ref.oMf[fid].rotation, atol=1e-12)
+        np.testing.assert_allclose(p, ref.oMf[fid].translation, atol=1e-12)
+        np.testing.assert_allclose(J6, pin.getFrameJacobian(model, ref, fid, lwa), atol=1e-12)
+        np.testing.assert_allclose(a6, pin.getFrameClassicalAcceleration(model, ref, fid, lwa).vector, atol=1e-10)
+
+
+def test_extreme_eigvals_equal_lapack(rng):
+    """Householder + Laguerre extreme eigenvalues against LAPACK, with repeated, clustered and zero ones."""
+    from robust_ts.control.kernels import extreme_eigvals
+
+    cases = []
+    for m in range(1, 7):
+        A = rng.normal(size=(m, m))
+        cases += [A + A.T, A @ A.T, np.diag(rng.normal(size=m)), np.eye(m), np.zeros((m, m))]
+        U = np.linalg.qr(rng.normal(size=(m, m)))[0]
+        cases.append(U @ np.diag(np.repeat([1e-9, 3.0], m)[:m]) @ U.T)  # repeated, near-singular
+        cases.append(U @ np.diag(1.0 + 1e-7 * rng.normal(size=m)) @ U.T)  # a tight cluster
+        cases.append(U @ np.diag(np.geomspace(1e-6, 1e3, m)) @ U.T)  # badly conditioned
+    for A in cases:
+        m = A.shape[0]
+        lam = np.linalg.eigvalsh(A)
+        lo, hi = extreme_eigvals(A, np.empty((m, m)), np.empty(m), np.empty(m))
+        tol = 1e-12 * max(1.0, np.abs(A).max())
+        assert abs(lo - lam[0]) <= tol and abs(hi - lam[-1]) <= tol, (A, lo, hi, lam)

@@ -291,7 +291,7 @@ class PoseTask(Task):
 
     def state_compiled(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
         """:meth:`state` by the compiled kernel (same values to round-off; used to analyse long runs)."""
-        from robust_ts.control.compiled import pose_state
+        from robust_ts.control.kernels import pose_state
 
         X_d, nu_d, a_d = reference
         pose = terms.pose

@@ -80,22 +80,37 @@ class Circle:
 
     def fill(self, t: float, out: np.ndarray) -> None:
         """Write ``[x_d; ẋ_d; ẍ_d]`` into ``out`` (3, m) with no allocation (hot path)."""
-        _circle_fill(float(t), self.center, self.u, self.w, self.radius, self.omega, self.phase, out)
+        kind, packed = self.packed()
+        evaluate_packed_position(kind, packed, float(t), out)
+
+    def packed(self) -> tuple[int, np.ndarray]:
+        """``(kind, constants)`` for compiled code: :func:`evaluate_packed_position` evaluates it."""
+        if getattr(self, "_packed", None) is None:
+            self._packed = np.concatenate(([self.radius, self.omega, self.phase], self.center, self.u, self.w))
+        return CIRCLE, self._packed
 
     def __repr__(self) -> str:
         return f"Circle(center={self.center.tolist()}, radius={self.radius}, omega={self.omega})"
 
 
+#: Kinds of packed references understood by compiled code (0: the caller fills the buffer).
+CIRCLE, FIGURE_EIGHT = 1, 2
+
+
 @njit(cache=True)
-def _circle_fill(
-    t: float, c: np.ndarray, u: np.ndarray, w: np.ndarray, radius: float, omega: float, phase: float, out: np.ndarray
-) -> None:  # pragma: no cover - compiled
+def evaluate_packed_position(kind: int, packed: np.ndarray, t: float, out: np.ndarray) -> None:  # pragma: no cover
+    """A packed position reference at ``t`` into ``out`` = ``[x_d; ẋ_d; ẍ_d]`` (3, m); kind 1: :class:`Circle`."""
+    if kind != CIRCLE:
+        return
+    m = out.shape[1]
+    radius, omega, phase = packed[0], packed[1], packed[2]
     th = omega * t + phase
     cs, sn = np.cos(th), np.sin(th)
-    for i in range(c.shape[0]):
-        radial = radius * (cs * u[i] + sn * w[i])
-        out[0, i] = c[i] + radial
-        out[1, i] = radius * omega * (-sn * u[i] + cs * w[i])
+    for i in range(m):
+        u, w = packed[3 + m + i], packed[3 + 2 * m + i]
+        radial = radius * (cs * u + sn * w)
+        out[0, i] = packed[3 + i] + radial
+        out[1, i] = radius * omega * (-sn * u + cs * w)
         out[2, i] = -(omega**2) * radial
 
 
@@ -315,10 +330,16 @@ class PoseFigureEight:
 
     def fill_pose(self, t: float, p: np.ndarray, R: np.ndarray, nu: np.ndarray, acc: np.ndarray) -> None:
         """:meth:`__call__` into buffers, compiled, with no allocation (hot path)."""
-        _figure_eight_fill(
-            float(t), self.ramp, self.omega, self.phase, self.amplitude, self.lobe, self.center.translation,
-            self.center.rotation, self.u, self.w, self.axis, self.rotation_amplitude, p, R, nu, acc,
-        )  # fmt: skip
+        kind, packed = self.packed()
+        evaluate_packed_pose(kind, packed, float(t), p, R, nu, acc)
+
+    def packed(self) -> tuple[int, np.ndarray]:
+        """``(kind, constants)`` for compiled code: :func:`evaluate_packed_pose` evaluates it."""
+        if getattr(self, "_packed", None) is None:
+            head = [self.ramp, self.omega, self.phase, self.amplitude, self.lobe, self.rotation_amplitude]
+            self._packed = np.concatenate((head, self.center.translation, self.center.rotation.ravel(), self.u,
+                                           self.w, self.axis))  # fmt: skip
+        return FIGURE_EIGHT, self._packed
 
     def __repr__(self) -> str:
         return (
@@ -328,25 +349,18 @@ class PoseFigureEight:
 
 
 @njit(cache=True)
-def _figure_eight_fill(
-    t: float,
-    ramp: float,
-    omega: float,
-    phase: float,
-    a: float,
-    b: float,
-    c: np.ndarray,
-    R0: np.ndarray,
-    u: np.ndarray,
-    w: np.ndarray,
-    k: np.ndarray,
-    bm: float,
-    p: np.ndarray,
-    R: np.ndarray,
-    nu: np.ndarray,
-    acc: np.ndarray,
+def evaluate_packed_pose(
+    kind: int, packed: np.ndarray, t: float, p: np.ndarray, R: np.ndarray, nu: np.ndarray, acc: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """:class:`PoseFigureEight` at ``t`` (same formulas, :func:`smooth_start` and Rodrigues' ``exp3``)."""
+    """A packed pose reference at ``t`` into ``(p, R, ν, a)``; kind 2: :class:`PoseFigureEight`.
+
+    Same formulas as :meth:`PoseFigureEight.__call__`, with :func:`smooth_start` and
+    Rodrigues' ``exp3(β k) = I + sin β [k] + (1 − cos β)(k kᵀ − I)``.
+    """
+    if kind != FIGURE_EIGHT:
+        return
+    ramp, omega, phase, a, b, bm = packed[0], packed[1], packed[2], packed[3], packed[4], packed[5]
+    c, R0, u, w, k = packed[6:9], packed[9:18].reshape((3, 3)), packed[18:21], packed[21:24], packed[24:27]
     if ramp <= 0.0 or t >= ramp:
         s, ds, dds = t - 0.5 * ramp, 1.0, 0.0
     elif t <= 0.0:
@@ -365,9 +379,24 @@ def _figure_eight_fill(
         acc[i] = a * (c1 * ddth - s1 * dth**2) * u[i] + 2.0 * b * (c2 * ddth - 2.0 * s2 * dth**2) * w[i]
         nu[3 + i] = dbeta * k[i]
         acc[3 + i] = ddbeta * k[i]
-    # exp3(β k) = I + sin β [k] + (1 − cos β) [k]², then R = exp3(β k) R0.
     sb, cb = np.sin(beta), 1.0 - np.cos(beta)
-    K = np.zeros((3, 3))
-    K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
-    E = np.eye(3) + sb * K + cb * (K @ K)
-    R[:, :] = E @ R0
+    for i in range(3):
+        for j in range(3):
+            acc_ij = 0.0
+            for m in range(3):
+                # E[i, m] = δ_im + sin β [k]_im + (1 − cos β)(k_i k_m − δ_im)
+                E = (1.0 - cb if i == m else 0.0) + cb * k[i] * k[m]
+                if i == 0 and m == 1:
+                    E -= sb * k[2]
+                elif i == 0 and m == 2:
+                    E += sb * k[1]
+                elif i == 1 and m == 0:
+                    E += sb * k[2]
+                elif i == 1 and m == 2:
+                    E -= sb * k[0]
+                elif i == 2 and m == 0:
+                    E -= sb * k[1]
+                elif i == 2 and m == 1:
+                    E += sb * k[0]
+                acc_ij += E * R0[m, j]
+            R[i, j] = acc_ij
