@@ -51,3 +51,45 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
         if not np.isfinite(v[i]) or abs(v[i]) >= max_velocity:
             return True
     return False
+
+
+#: Rows of :class:`~robust_ts.simulate.SampledLoop`'s state block used by :func:`rk4_stage`.
+RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", "viscous", "coulomb",
+            "td_start", "td_mid", "td_end")  # fmt: skip
+
+
+@njit(cache=True)
+def rk4_stage(k: int, h: float, width: float, X: np.ndarray, a: np.ndarray) -> None:  # pragma: no cover
+    r"""Finish RK4 stage ``k`` with its acceleration ``a`` and prepare stage ``k + 1``.
+
+    Stages ``k = 0..3`` of ``(δ̇, v̇) = (v, q̈)`` with the stage states
+    ``(δ, v)``, ``(δ + h/2 v₁, v + h/2 a₁)``, ``(δ + h/2 v₂, v + h/2 a₂)``,
+    ``(δ + h v₃, v + h a₃)``; after the last, ``δ += h/6 (v₁ + 2v₂ + 2v₃ + v₄)``
+    and ``v += h/6 (a₁ + 2a₂ + 2a₃ + a₄)``. ``k = −1`` only prepares stage 0 (call it
+    first, after τ and the disturbance rows are set). Each prepared stage gets its net
+    torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``. ``X`` holds the rows of :data:`RK4_ROWS`.
+    """
+    n = X.shape[1]
+    if k >= 0:
+        wk = 1.0 if (k == 0 or k == 3) else 2.0
+        step = 0.5 * h if k < 2 else h
+        for i in range(n):
+            X[6, i] = (0.0 if k == 0 else X[6, i]) + wk * X[3, i]
+            X[7, i] = (0.0 if k == 0 else X[7, i]) + wk * a[i]
+            if k < 3:
+                X[2, i] = X[0, i] + step * X[3, i]
+                X[3, i] = X[1, i] + step * a[i]
+            else:
+                X[0, i] += h / 6.0 * X[6, i]
+                X[1, i] += h / 6.0 * X[7, i]
+        if k == 3:
+            return
+    else:
+        for i in range(n):
+            X[2, i] = X[0, i]
+            X[3, i] = X[1, i]
+    nxt = k + 1
+    row = 10 if nxt == 0 else (12 if nxt == 3 else 11)
+    for i in range(n):
+        vi = X[3, i]
+        X[4, i] = X[5, i] - (X[8, i] * vi + X[9, i] * np.tanh(vi / width) + X[row, i])

@@ -30,7 +30,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from robust_ts._kernels import axpy, bad_state, rk4_combine
+from robust_ts._kernels import RK4_ROWS, axpy, bad_state, rk4_combine, rk4_stage
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.result import Result
@@ -287,10 +287,23 @@ class SampledLoop:
         self.dt = control_period
         nv = plant.nv
         self.t = 0.0
-        # Position state: q itself when nq = nv (q̇ = v exactly), else δ with q = q₀ ⊕ δ.
-        self.delta = self.q0.copy() if self.euclidean else np.zeros(nv)
-        self.v = np.array(v0, dtype=float)
-        self.tau = np.zeros(nv)
+        # One block of rows (RK4_ROWS) so that a substep is 4 `aba` calls and 5 compiled calls.
+        self._X = X = np.zeros((len(RK4_ROWS), nv))
+        self.delta = X[0]  # position state: q itself when nq = nv (q̇ = v exactly), else δ with q = q₀ ⊕ δ
+        if self.euclidean:
+            self.delta[:] = self.q0
+        self.v = X[1]
+        self.v[:] = v0
+        self.tau = X[5]
+        # The fast substep needs a plain Plant (its friction and disturbance known here) and nq = nv.
+        self._fast = self.euclidean and type(plant) is Plant
+        if self._fast:
+            X[8], X[9] = plant._viscous, plant._coulomb
+            X[10] = X[11] = X[12] = plant._disturbance_const
+            self._width = float(plant._width)
+            self._disturbance_fn = plant._disturbance_fn
+            self._stage_views = (plant.robot.model, plant.robot.data, X[2], X[3], X[4])
+        self._zero = np.zeros(nv)
         self._d = [np.zeros(nv) for _ in range(3)]
         self._w = [np.zeros(nv) for _ in range(3)]
 
@@ -310,6 +323,24 @@ class SampledLoop:
 
     def plant_step(self) -> None:
         """One RK4 substep of ``(δ̇, v̇) = (v, q̈)`` with τ held."""
+        if not self._fast:
+            return self._plant_step_generic()
+        X, h, t = self._X, self.h, self.t
+        fn = self._disturbance_fn
+        if fn is not None:  # T_d at the stage times t, t + h/2, t + h
+            X[10], X[11], X[12] = fn(t), fn(t + 0.5 * h), fn(t + h)
+        model, data, q_stage, v_stage, net = self._stage_views
+        width = self._width
+        aba = pin.aba
+        rk4_stage(-1, h, width, X, self._zero)
+        rk4_stage(0, h, width, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(1, h, width, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(2, h, width, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(3, h, width, X, aba(model, data, q_stage, v_stage, net))
+        self.t = t + h
+
+    def _plant_step_generic(self) -> None:
+        """:meth:`plant_step` through ``plant.acceleration`` (any plant, any configuration space)."""
         h, t, tau, acc = self.h, self.t, self.tau, self.plant.acceleration
         delta, v = self.delta, self.v
         d2, d3, d4 = self._d
