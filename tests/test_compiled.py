@@ -229,6 +229,38 @@ def test_extreme_eigvals_equal_lapack(rng):
     for A in cases:
         m = A.shape[0]
         lam = np.linalg.eigvalsh(A)
-        lo, hi = extreme_eigvals(A, np.empty((m, m)), np.empty(m), np.empty(m))
         tol = 1e-12 * max(1.0, np.abs(A).max())
-        assert abs(lo - lam[0]) <= tol and abs(hi - lam[-1]) <= tol, (A, lo, hi, lam)
+        for psd in (False, True) if lam[0] >= -tol else (False,):
+            lo, hi = extreme_eigvals(A, np.empty((m, m)), np.empty(m), np.empty(m), psd)
+            assert abs(lo - lam[0]) <= tol and abs(hi - lam[-1]) <= tol, (A, psd, lo, hi, lam)
+
+
+def test_payload_bound_with_armature_equals_reference(rng):
+    """With rotor armature the payload bound forms M_up = hi(M_k − A) + A + m J_cᵀJ_c (not Woodbury)."""
+    sc = rts.scenarios.pose_scenario("ur5", duration=1.0)
+    ctrl = sc.controller
+    ctrl.model.model.armature = np.full(ctrl.model.nv, 0.05)
+    b = ctrl.bounds
+    ctrl.bounds = rts.PayloadBounds(ctrl.model, b.lo, b.hi, b.payload)
+    assert ctrl.compiled()._ic[5] == 2
+    nv = ctrl.model.nv
+    states = [(float(rng.uniform(0, 1)), sc.q0 + rng.normal(0, 0.05, nv), rng.normal(0, 0.3, nv)) for _ in range(6)]
+    _assert_same(ctrl, states)
+
+
+def test_compiled_copy_gets_its_own_buffers(rng):
+    """The kernel reads Pinocchio's buffers by address: a copy or an unpickled controller must use its own."""
+    import copy
+    import pickle
+
+    sc = rts.scenarios.pose_scenario("ur5", duration=1.0)
+    fast = sc.controller.compiled()
+    q, v = sc.q0 + rng.normal(0, 0.05, 6), rng.normal(0, 0.3, 6)
+    tau = fast(0.2, q, v).copy()
+    addresses = [b.ctypes.data for b in fast._buffers]
+    for other in (copy.deepcopy(fast), pickle.loads(pickle.dumps(fast))):
+        assert not set(addresses) & {b.ctypes.data for b in other._buffers}
+        np.testing.assert_array_equal(other(0.2, q, v), tau)
+    fast(0.4, q + 0.1, v)  # Pinocchio updates its buffers in place: the addresses hold
+    assert [b.ctypes.data for b in fast._buffers] == addresses
+    assert [b.ctypes.data for b in (fast._data.M, fast._data.nle, fast._data.J)] == addresses[:3]

@@ -66,7 +66,15 @@ from robust_ts.simulate import simulate
 from robust_ts.sweep import read_sweep, sweep
 from robust_ts.tasks import PoseTask, PositionTask, Task, TaskState
 from robust_ts.trajectories import Circle, MinimumJerk, PoseFigureEight, PoseWaypoints
-from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel, UncertaintySet
+from robust_ts.uncertainty import (
+    Friction,
+    Payload,
+    Perturbation,
+    Plant,
+    SinusoidalDisturbance,
+    SplitModel,
+    UncertaintySet,
+)
 
 __version__ = "0.1.0"
 
@@ -109,6 +117,7 @@ __all__ = [
     "Scenario",
     "SimulationDiverged",
     "SingularityWarning",
+    "SinusoidalDisturbance",
     "SplitModel",
     "StateDependentBound",
     "SwitchedPlant",

@@ -55,11 +55,13 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
 
 #: Rows of :class:`~robust_ts.simulate.SampledLoop`'s state block used by :func:`rk4_stage`.
 RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", "viscous", "coulomb",
-            "td_start", "td_mid", "td_end")  # fmt: skip
+            "td_start", "td_mid", "td_end", "td_offset", "td_amplitude", "td_omega", "td_phase")  # fmt: skip
 
 
 @njit(cache=True)
-def rk4_stage(k: int, h: float, width: float, X: np.ndarray, a: np.ndarray) -> None:  # pragma: no cover
+def rk4_stage(
+    k: int, t: float, h: float, width: float, sinusoid: bool, X: np.ndarray, a: np.ndarray
+) -> None:  # pragma: no cover
     r"""Finish RK4 stage ``k`` with its acceleration ``a`` and prepare stage ``k + 1``.
 
     Stages ``k = 0..3`` of ``(δ̇, v̇) = (v, q̈)`` with the stage states
@@ -67,7 +69,10 @@ def rk4_stage(k: int, h: float, width: float, X: np.ndarray, a: np.ndarray) -> N
     ``(δ + h v₃, v + h a₃)``; after the last, ``δ += h/6 (v₁ + 2v₂ + 2v₃ + v₄)``
     and ``v += h/6 (a₁ + 2a₂ + 2a₃ + a₄)``. ``k = −1`` only prepares stage 0 (call it
     first, after τ and the disturbance rows are set). Each prepared stage gets its net
-    torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``. ``X`` holds the rows of :data:`RK4_ROWS`.
+    torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``, with ``T_d`` at the stage time from the
+    rows ``td_start/mid/end`` or, if ``sinusoid``, ``c + a sin(ω t + ψ)`` from the rows
+    ``td_offset, …`` (:class:`~robust_ts.uncertainty.SinusoidalDisturbance`).
+    ``X`` holds the rows of :data:`RK4_ROWS`; ``t`` is the time at the substep's start.
     """
     n = X.shape[1]
     if k >= 0:
@@ -90,6 +95,8 @@ def rk4_stage(k: int, h: float, width: float, X: np.ndarray, a: np.ndarray) -> N
             X[3, i] = X[1, i]
     nxt = k + 1
     row = 10 if nxt == 0 else (12 if nxt == 3 else 11)
+    ts = t + (0.0 if nxt == 0 else (h if nxt == 3 else 0.5 * h))
     for i in range(n):
         vi = X[3, i]
-        X[4, i] = X[5, i] - (X[8, i] * vi + X[9, i] * np.tanh(vi / width) + X[row, i])
+        td = X[13, i] + X[14, i] * np.sin(X[15, i] * ts + X[16, i]) if sinusoid else X[row, i]
+        X[4, i] = X[5, i] - (X[8, i] * vi + X[9, i] * np.tanh(vi / width) + td)

@@ -23,7 +23,15 @@ from robust_ts.model import RobotModel, bundled_urdf
 from robust_ts.simulate import Controller, simulate
 from robust_ts.tasks import PoseTask, PositionTask, Task
 from robust_ts.trajectories import Circle, PoseFigureEight
-from robust_ts.uncertainty import Friction, Payload, Perturbation, Plant, SplitModel, UncertaintySet
+from robust_ts.uncertainty import (
+    Friction,
+    Payload,
+    Perturbation,
+    Plant,
+    SinusoidalDisturbance,
+    SplitModel,
+    UncertaintySet,
+)
 
 
 @dataclass
@@ -269,9 +277,7 @@ def _uncertainty(
     viscous = np.minimum(friction * effort, cap)
     coulomb = np.minimum(friction * effort, cap * width)
 
-    def T_d(t: float) -> np.ndarray:
-        return td0 * (1.0 + 0.5 * np.sin(3.0 * t + phase))
-
+    T_d = SinusoidalDisturbance(td0, 0.5 * td0, 3.0, phase, nv=robot.nv)  # td0 (1 + ½ sin(3t + ψ))
     true = Perturbation(mass_scale=factors, payload=Payload(payload, (0.0, 0.0, 0.02)) if payload > 0 else None)
     return SplitModel(
         robot,

@@ -35,7 +35,7 @@ from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.result import Result
 from robust_ts.sampling import ChatteringMonitor
-from robust_ts.uncertainty import Plant
+from robust_ts.uncertainty import Plant, SinusoidalDisturbance
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -301,7 +301,12 @@ class SampledLoop:
             X[8], X[9] = plant._viscous, plant._coulomb
             X[10] = X[11] = X[12] = plant._disturbance_const
             self._width = float(plant._width)
-            self._disturbance_fn = plant._disturbance_fn
+            fn = plant._disturbance_fn
+            self._sinusoid = isinstance(fn, SinusoidalDisturbance)
+            if isinstance(fn, SinusoidalDisturbance):  # evaluated in the compiled stage
+                X[13], X[14], X[15], X[16] = fn.offset, fn.amplitude, fn.omega, fn.phase
+                fn = None
+            self._disturbance_fn = fn
             self._stage_views = (plant.robot.model, plant.robot.data, X[2], X[3], X[4])
         self._zero = np.zeros(nv)
         self._d = [np.zeros(nv) for _ in range(3)]
@@ -330,13 +335,13 @@ class SampledLoop:
         if fn is not None:  # T_d at the stage times t, t + h/2, t + h
             X[10], X[11], X[12] = fn(t), fn(t + 0.5 * h), fn(t + h)
         model, data, q_stage, v_stage, net = self._stage_views
-        width = self._width
+        w, sin = self._width, self._sinusoid
         aba = pin.aba
-        rk4_stage(-1, h, width, X, self._zero)
-        rk4_stage(0, h, width, X, aba(model, data, q_stage, v_stage, net))
-        rk4_stage(1, h, width, X, aba(model, data, q_stage, v_stage, net))
-        rk4_stage(2, h, width, X, aba(model, data, q_stage, v_stage, net))
-        rk4_stage(3, h, width, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(-1, t, h, w, sin, X, self._zero)
+        rk4_stage(0, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(1, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(2, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(3, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
         self.t = t + h
 
     def _plant_step_generic(self) -> None:

@@ -197,6 +197,38 @@ class Friction:
 Disturbance = Callable[[float], np.ndarray]
 
 
+class SinusoidalDisturbance:
+    r"""A joint disturbance torque ``T_{d,i}(t) = c_i + a_i \sin(\omega_i t + \psi_i)``.
+
+    A plain callable ``T_d(t)`` works as a plant's disturbance too; this one is
+    also evaluated inside the compiled RK4 substep (no Python call per stage).
+
+    Args:
+        offset: ``c`` in [N·m], scalar or per joint.
+        amplitude: ``a`` in [N·m], scalar or per joint.
+        omega: ``ω`` in [rad/s], scalar or per joint.
+        phase: ``ψ`` in [rad], scalar or per joint.
+        nv: Number of joints.
+    """
+
+    def __init__(self, offset: float | npt.ArrayLike, amplitude: float | npt.ArrayLike,
+                 omega: float | npt.ArrayLike, phase: float | npt.ArrayLike = 0.0, *, nv: int) -> None:  # fmt: skip
+        self.offset = per_joint(offset, nv, "offset")
+        self.amplitude = per_joint(amplitude, nv, "amplitude")
+        self.omega = per_joint(omega, nv, "omega")
+        self.phase = per_joint(phase, nv, "phase")
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.offset + self.amplitude * np.sin(self.omega * t + self.phase)
+
+    def bound(self) -> np.ndarray:
+        """``max_t |T_{d,i}(t)| = |c_i| + |a_i|`` per joint."""
+        return np.abs(self.offset) + np.abs(self.amplitude)
+
+    def __repr__(self) -> str:
+        return f"SinusoidalDisturbance(offset={self.offset.tolist()}, amplitude={self.amplitude.tolist()})"
+
+
 class Plant:
     r"""The simulated robot: a (true) model plus friction and a disturbance.
 

@@ -25,7 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from robust_ts.control.kernels import DIAG_SCALARS, IC_HEAD, PARAMS, robust_law, task_step, work_size
+from robust_ts.control.kernels import (
+    BUFFERS,
+    DIAG_SCALARS,
+    IC_HEAD,
+    PACKED_HEAD,
+    PARAMS,
+    robust_law,
+    task_step_packed,
+    work_size,
+)
 from robust_ts.trajectories import CIRCLE, FIGURE_EIGHT
 
 __all__ = ["DIAG_SCALARS", "PARAMS", "CompiledController"]
@@ -129,30 +138,44 @@ class CompiledController:
             model.gravity.linear, offset, armature if armature.size == n else np.zeros(n),
             q_rest if q_rest.size == n else np.zeros(n), metric.ravel(), packed,
         ))  # fmt: skip
-        self._params = self._fc[: len(PARAMS)]
         rows = np.asarray(getattr(self.task, "rows", range(m)), dtype=np.int64)
-        head = [n, m, int(self._pose), kind, int(self.task_metric is not None), int(payload is not None)]
-        self._ic = np.concatenate((np.array(head, dtype=np.int64), rows, mask))
-        assert self._ic.size == IC_HEAD + m + n
-        ref_size = 24 if self._pose else 3 * m
-        self._out = np.zeros(n + 5 * m + len(DIAG_SCALARS) + ref_size)
+        # Payload bound: 1 = Woodbury inside the law (no armature), 2 = M_up formed and factorised.
+        payload_mode = 0 if payload is None else (2 if np.any(armature != 0.0) else 1)
+        head = [n, m, int(self._pose), kind, int(self.task_metric is not None), payload_mode]
+        ic = np.concatenate((np.array(head, dtype=np.int64), rows, mask))
+        assert ic.size == IC_HEAD + m + n
+        # One float block [fc | out | work]; out = [τ | e, ė, r, u_r, f | diagnostics | reference].
+        nf, no = self._fc.size, n + 5 * m + len(DIAG_SCALARS) + (24 if self._pose else 3 * m)
+        self._block = np.concatenate((self._fc, np.zeros(no + work_size(n, m))))
+        self._fc = self._block[:nf]
+        self._params = self._fc[: len(PARAMS)]
+        self._out = self._block[nf : nf + no]
+        self._work = self._block[nf + no :]
         self._tau = self._out[:n]
         self._vec = self._out[n : n + 5 * m]
         self._scal = self._out[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
         ref = self._out[n + 5 * m + len(DIAG_SCALARS) :]
         self._ref = ref.reshape(3, m) if not self._pose else None
         self._pose_ref = (ref[0:3], ref[3:12].reshape(3, 3), ref[12:18], ref[18:24]) if self._pose else None
-        self._work = np.zeros(work_size(n, m))
         data = self._data
         self._world = pin.Convention.WORLD
-        # Views into Data that Pinocchio updates in place (checked by tests/test_compiled.py).
+        # Views into Data that Pinocchio updates in place (checked by tests/test_compiled.py): the kernel
+        # reads them through their addresses, which hold while `self._data` lives (it never reallocates).
         self._M, self._h = data.M, data.nle
         oMi = data.oMi[joint]
-        self._args = (data.M, data.nle, data.J, oMi.rotation, oMi.translation, data.v[joint].vector,
-                      data.a_gf[joint].vector, self._fc, self._ic, self._out, self._work)  # fmt: skip
+        self._buffers = (data.M, data.nle, data.J, oMi.rotation, oMi.translation, data.v[joint].vector,
+                         data.a_gf[joint].vector)  # fmt: skip
+        layouts = ("F", "C", "F", "F", "C", "C", "C")
+        for name, buf, order in zip(BUFFERS, self._buffers, layouts, strict=True):
+            if not buf.flags[order + "_CONTIGUOUS"] or buf.dtype != np.float64:
+                raise InvalidArgument(f"the compiled path expects data.{name} {order}-contiguous float64")
+        addresses = [buf.ctypes.data for buf in self._buffers]
+        self._ints = np.concatenate((np.array([*addresses, nf, no], dtype=np.int64), ic))
+        self._ic = self._ints[PACKED_HEAD:]
         self._zero = np.zeros(n)
-        self._t = 0.0
-        self._called = False
+        self._no_jc = np.zeros((3, n))
+        self._t: float | None = None
+        self.compute = self._fused_compute() if self._fused else self._generic_compute
 
     @property
     def m(self) -> int:
@@ -164,22 +187,31 @@ class CompiledController:
         v = self._vector(v, self.model.nv, "v")
         return self.compute(float(t), q, v)
 
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """One step, no input checks (hot path)."""
-        if not (q.flags.c_contiguous and v.flags.c_contiguous):  # e.g. a column of an ODE solution
-            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
-        self._t, self._called = t, True
-        if self._phi_in_python:
-            self._params[3] = self.phi(t)
-        if not self._fused:
-            return self._generic(t, q, v)
-        pin, model, data = self._pin, self._model, self._data
-        pin.crba(model, data, q, self._world)
-        pin.nonLinearEffects(model, data, q, v)
-        if self._ref_in_python:
-            self._fill_reference(t)
-        task_step(t, q, v, *self._args)
-        return self._tau
+    def _fused_compute(self) -> Any:
+        """The hot path as a closure (no attribute lookups): ``crba``, ``nonLinearEffects``, one kernel call."""
+        crba, nle, kernel = self._pin.crba, self._pin.nonLinearEffects, task_step_packed
+        model, data, world, block, ints, tau, params = (self._model, self._data, self._world, self._block,
+                                                        self._ints, self._tau, self._params)  # fmt: skip
+        phi = self.phi if self._phi_in_python else None
+        fill = self._fill_reference if self._ref_in_python else None
+        contiguous = np.ascontiguousarray
+        me = self
+
+        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            """One step, no input checks (hot path); returns the reused τ buffer."""
+            if not (q.flags.c_contiguous and v.flags.c_contiguous):  # e.g. a column of an ODE solution
+                q, v = contiguous(q), contiguous(v)
+            me._t = t
+            if phi is not None:
+                params[3] = phi(t)
+            crba(model, data, q, world)
+            nle(model, data, q, v)
+            if fill is not None:
+                fill(t)
+            kernel(t, q, v, block, ints)
+            return tau
+
+        return compute
 
     def _fill_reference(self, t: float) -> None:
         """Evaluate a reference with no compiled form into the kernel's reference buffer."""
@@ -191,9 +223,15 @@ class CompiledController:
             ref: Any = self._ref
             ref[0], ref[1], ref[2] = self.reference(t)
 
-    def _generic(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _generic_compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Any other task: its ``state`` in Python, then the compiled law."""
         from robust_ts.model import Terms
+
+        if not (q.flags.c_contiguous and v.flags.c_contiguous):
+            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
+        self._t = t
+        if self._phi_in_python:
+            self._params[3] = self.phi(t)
 
         pin, model, data, fid = self._pin, self._model, self._data, self._fid
         frame = pin.LOCAL_WORLD_ALIGNED
@@ -220,24 +258,28 @@ class CompiledController:
         e, de, J, drift, tau0 = (np.ascontiguousarray(a, dtype=float) for a in (e, de, J, drift, tau0))
         m = e.shape[0]
         self._vec[:m], self._vec[m : 2 * m] = e, de
-        robust_law(self._M, self._h, J, drift, e, de, tau0, params, phi, A_lower, self._tau, self._vec[2 * m :],
-                   self._scal, self._work)  # fmt: skip
+        robust_law(self._M, self._h, J, drift, e, de, tau0, params, phi, A_lower, self._no_jc, 0.0, self._tau,
+                   self._vec[2 * m :], self._scal, self._work)  # fmt: skip
         return self._tau
 
     @property
     def last(self) -> object:
         """Diagnostics of the last call (a fresh :class:`ControllerDiagnostics`)."""
-        if not self._called:
+        if self._t is None:
             return None
         from robust_ts.control.robust import ControllerDiagnostics
 
         m, vec, s = self.task.m, self._vec, self._scal
         return ControllerDiagnostics(
-            t=self._t, e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
+            t=float(self._t), e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
             u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), rho=float(s[0]), phi=float(s[1]),
             A_upper=float(s[2]), A_lower=float(s[3]), V=float(s[4]), gain=float(s[5]), sigma=float(s[6]),
             damping=float(s[7]), tau=self._tau.copy(),
         )  # fmt: skip
+
+    def __reduce__(self) -> tuple[Any, tuple[Any]]:
+        """Pickle and copy by rebuilding from the reference controller (new buffers, new addresses)."""
+        return CompiledController, (self.source,)
 
     def __repr__(self) -> str:
         return f"CompiledController({self.source!r})"

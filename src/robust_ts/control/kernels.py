@@ -23,8 +23,11 @@ reference is :class:`~robust_ts.control.robust.RobustTaskSpaceController`;
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-from numba import njit
+from numba import carray, farray, njit, types
+from numba.extending import intrinsic
 
 from robust_ts.trajectories import evaluate_packed_pose, evaluate_packed_position
 
@@ -46,7 +49,10 @@ IC_HEAD = 6
 # ------------------------------------------------------------------------------------------ small dense algebra
 @njit(cache=True)
 def cholesky(A: np.ndarray, L: np.ndarray) -> bool:  # pragma: no cover - compiled
-    """Lower ``L`` with ``L Lᵀ = A`` (lower triangle written); ``False`` if ``A`` is not positive definite."""
+    """``L Lᵀ = A`` into the lower triangle of ``L``, **with the diagonal stored inverted** (``1/L_jj``).
+
+    The solves below then multiply instead of divide. ``False`` if ``A`` is not positive definite.
+    """
     n = A.shape[0]
     for j in range(n):
         acc = A[j, j]
@@ -54,42 +60,45 @@ def cholesky(A: np.ndarray, L: np.ndarray) -> bool:  # pragma: no cover - compil
             acc -= L[j, k] * L[j, k]
         if acc <= 0.0:
             return False
-        d = np.sqrt(acc)
-        L[j, j] = d
+        inv = 1.0 / np.sqrt(acc)
+        L[j, j] = inv
         for i in range(j + 1, n):
             acc = A[i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / d
+            L[i, j] = acc * inv
     return True
 
 
 @njit(cache=True)
 def forward_substitute(L: np.ndarray, X: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``X ← L⁻¹ X`` in place, ``L`` lower triangular."""
+    """``X ← L⁻¹ X`` in place for a factor of :func:`cholesky` (row by row, all columns at once)."""
     n = L.shape[0]
-    for c in range(X.shape[1]):
-        for i in range(n):
-            acc = X[i, c]
-            for k in range(i):
-                acc -= L[i, k] * X[k, c]
-            X[i, c] = acc / L[i, i]
+    c = X.shape[1]
+    for i in range(n):
+        for k in range(i):
+            lik = L[i, k]
+            for j in range(c):
+                X[i, j] -= lik * X[k, j]
+        inv = L[i, i]
+        for j in range(c):
+            X[i, j] *= inv
 
 
 @njit(cache=True)
 def cholesky_solve(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``out = (L Lᵀ)⁻¹ b`` for a vector ``b`` (``out`` may be ``b``)."""
+    """``out = (L Lᵀ)⁻¹ b`` for a vector ``b`` and a factor of :func:`cholesky` (``out`` may be ``b``)."""
     n = L.shape[0]
     for i in range(n):
         acc = b[i]
         for k in range(i):
             acc -= L[i, k] * out[k]
-        out[i] = acc / L[i, i]
+        out[i] = acc * L[i, i]
     for i in range(n - 1, -1, -1):
         acc = out[i]
         for k in range(i + 1, n):
             acc -= L[k, i] * out[k]
-        out[i] = acc / L[i, i]
+        out[i] = acc * L[i, i]
 
 
 @njit(cache=True)
@@ -150,15 +159,17 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
 
 
 @njit(cache=True)
-def _laguerre_extreme(d: np.ndarray, e: np.ndarray, x: float) -> float:  # pragma: no cover - compiled
+def _laguerre_extreme(d: np.ndarray, e: np.ndarray, x: float, scale: float) -> float:  # pragma: no cover
     r"""The eigenvalue of the tridiagonal ``(d, e)`` nearest a start ``x`` outside the spectrum.
 
     Laguerre's iteration on ``p(x) = det(xI − T)`` (``p_k = (x − d_k) p_{k−1} − e_{k−1}² p_{k−2}``,
     with ``p'`` and ``p''`` by the same recurrence). For a polynomial with real roots it moves
-    monotonically from outside to the extreme root, cubically once close.
+    monotonically from outside to the extreme root, cubically once close; it stops when the
+    step falls to round-off of the spectrum's ``scale`` or turns back (round-off of ``p``).
     """
     m = d.shape[0]
-    for _ in range(100):
+    direction = 0.0
+    for _ in range(60):
         p0, p1, q1, r1 = 0.0, 1.0, 0.0, 0.0  # p_{k−2}, p_{k−1} and p', p'' of p_{k−1}
         q0, r0 = 0.0, 0.0
         b2 = 0.0
@@ -178,17 +189,24 @@ def _laguerre_extreme(d: np.ndarray, e: np.ndarray, x: float) -> float:  # pragm
         if den == 0.0:
             return x
         step = m / den
+        if direction == 0.0:
+            direction = -step
+        elif step * direction > 0.0:  # turned back: x is at the root to round-off
+            return x
         x -= step
-        if abs(step) <= 1e-15 * abs(x) + 1e-300:
+        if abs(step) <= 4e-16 * scale:
             return x
     return x
 
 
 @njit(cache=True)
 def extreme_eigvals(
-    A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray
+    A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray, psd: bool = False
 ) -> tuple[float, float]:  # pragma: no cover
-    """``(λ_min, λ_max)`` of a small symmetric ``A``: :func:`tridiagonalize`, then Laguerre from Gershgorin's bounds."""
+    """``(λ_min, λ_max)`` of a small symmetric ``A``: :func:`tridiagonalize`, then Laguerre from Gershgorin's bounds.
+
+    ``psd``: ``A`` is known to be positive semi-definite (a Gram matrix), so λ_min is searched from 0 up.
+    """
     m = A.shape[0]
     tridiagonalize(A, T, d, e)
     lo, hi = np.inf, -np.inf
@@ -198,8 +216,11 @@ def extreme_eigvals(
         hi = max(hi, d[k] + r)
     if m == 1:
         return d[0], d[0]
-    pad = 1e-12 * (hi - lo) + 1e-300
-    return _laguerre_extreme(d, e, lo - pad), _laguerre_extreme(d, e, hi + pad)
+    scale = max(abs(lo), abs(hi), 1e-300)
+    pad = 1e-12 * scale
+    if psd:
+        lo = max(lo, 0.0)
+    return _laguerre_extreme(d, e, lo - pad, scale), _laguerre_extreme(d, e, hi + pad, scale)
 
 
 # ---------------------------------------------------------------------------------------------- SO(3) helpers
@@ -368,7 +389,7 @@ def pose_error(
     drift: np.ndarray,
     s: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    r""":meth:`robust_ts.tasks.PoseTask.state` on ``rows`` into ``(e, ė, J, drift)`` (``s``: 40 floats scratch).
+    r""":meth:`robust_ts.tasks.PoseTask.state` on ``rows`` into ``(e, ė, J, drift)`` (``s``: 33 + 3n floats scratch).
 
     ``R_e = R_d Rᵀ``, ``θ = log3(R_e)``, ``w_e = R_eᵀω_d − J_ω q̇``,
     ``e_R = Lθ``, ``ė_R = L J_log w_e``, ``J_R = L J_log J_ω``,
@@ -377,6 +398,7 @@ def pose_error(
     n = v.shape[0]
     Re = s[0:9].reshape((3, 3))
     th, wd, we, dth, dwf, tmp, out, jw = s[9:12], s[12:15], s[15:18], s[18:21], s[21:24], s[24:27], s[27:30], s[30:33]
+    JlJw = s[33 : 33 + 3 * n].reshape((3, n))
     rot = False
     c = 0.0
     for a in range(rows.shape[0]):
@@ -407,6 +429,10 @@ def pose_error(
         jlog3_apply(th, c, dwf, out)
         for i in range(3):
             out[i] += tmp[i]  # drift_R / L
+        for k in range(n):  # J_log J_ω, column by column
+            jw[0], jw[1], jw[2] = J6[3, k], J6[4, k], J6[5, k]
+            jlog3_apply(th, c, jw, tmp)
+            JlJw[0, k], JlJw[1, k], JlJw[2, k] = tmp[0], tmp[1], tmp[2]
     for a in range(rows.shape[0]):
         r = rows[a]
         if r < 3:
@@ -423,9 +449,7 @@ def pose_error(
             de[a] = L_rot * dth[i]
             drift[a] = L_rot * out[i]
             for k in range(n):
-                jw[0], jw[1], jw[2] = J6[3, k], J6[4, k], J6[5, k]
-                jlog3_apply(th, c, jw, tmp)
-                J[a, k] = L_rot * tmp[i]
+                J[a, k] = L_rot * JlJw[i, k]
 
 
 @njit(cache=True)
@@ -494,6 +518,8 @@ def robust_law(
     params: np.ndarray,
     phi: float,
     A_lower: float,
+    Jc: np.ndarray,
+    mu: float,
     tau: np.ndarray,
     vec: np.ndarray,
     scal: np.ndarray,
@@ -504,9 +530,12 @@ def robust_law(
     With ``L Lᵀ = M_k`` and ``X = L⁻¹ Jᵀ``: ``Φ = J M_k⁻¹ Jᵀ = XᵀX``,
     ``J M_k⁻¹ h = Xᵀ L⁻¹ h``, ``J M_k⁻¹ τ₀ = Xᵀ L⁻¹ τ₀``;
     ``Λ_k w = (Φ + δ λ_max I)⁻¹ w`` (``δ > 0`` only near rank loss, σ = √(λmin/λmax) < σ₀);
-    ``Ā = λ_max/lo`` and ``A̲ = (λ_min + δ λ_max)/hi`` unless fixed (``params``) or given
-    (``A_lower > 0``, the payload bound). ``τ = Jᵀ(f − Λ_k J M_k⁻¹ τ₀) + τ₀``.
-    ``work`` needs ``n² + n(m+2) + 3m² + 8m`` floats.
+    ``Ā = λ_max/lo`` and ``A̲ = (λ_min + δ λ_max)/hi`` unless fixed (``params``), given
+    (``A_lower > 0``) or the payload bound (``mu = m_max/hi > 0``, point-mass Jacobian ``Jc``):
+    by Woodbury, with ``M_up = hi (M_k + μ J_cᵀJ_c)``, ``Y = L⁻¹J_cᵀ``, ``B = XᵀY``,
+    ``W = I/μ + YᵀY = L_W L_Wᵀ`` and ``Z = L_W⁻¹ Bᵀ``:
+    ``J M_up⁻¹ Jᵀ = (Φ − ZᵀZ)/hi`` and ``A̲`` is its λ_min.
+    ``τ = Jᵀ(f − Λ_k J M_k⁻¹ τ₀) + τ₀``. ``work``: :func:`law_work_size` floats.
     """
     n = M.shape[0]
     m = J.shape[0]
@@ -514,11 +543,12 @@ def robust_law(
     c0, c1, c2, lo, hi = params[4], params[5], params[6], params[7], params[8]
     known, sig0, dmax, dt, cmargin, use_null = params[9], params[10], params[11], params[12], params[13], params[14]
     fixed_up, fixed_lo = params[15], params[16]
+    nc = m + 5 if mu > 0.0 else m + 2
     o = 0
     L = work[o : o + n * n].reshape((n, n))
     o += n * n
-    X = work[o : o + n * (m + 2)].reshape((n, m + 2))
-    o += n * (m + 2)
+    X = work[o : o + n * nc].reshape((n, nc))
+    o += n * nc
     Phi = work[o : o + m * m].reshape((m, m))
     o += m * m
     T = work[o : o + m * m].reshape((m, m))
@@ -527,6 +557,7 @@ def robust_law(
     o += m * m
     lam, sub, r, w = work[o : o + m], work[o + m : o + 2 * m], work[o + 2 * m : o + 3 * m], work[o + 3 * m : o + 4 * m]
     wn, u_r, f = work[o + 4 * m : o + 5 * m], work[o + 5 * m : o + 6 * m], work[o + 6 * m : o + 7 * m]
+    o += 7 * m
     if not cholesky(M, L):
         raise ValueError("the known model's M is not positive definite")
     for i in range(n):
@@ -534,6 +565,8 @@ def robust_law(
             X[i, j] = J[j, i]
         X[i, m] = h[i]
         X[i, m + 1] = tau0[i]
+        if mu > 0.0:
+            X[i, m + 2], X[i, m + 3], X[i, m + 4] = Jc[0, i], Jc[1, i], Jc[2, i]
     forward_substitute(L, X)
     for a in range(m):
         for b in range(a + 1):
@@ -542,8 +575,30 @@ def robust_law(
                 acc += X[k, a] * X[k, b]
             Phi[a, b] = acc
             Phi[b, a] = acc
-    lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub)
+    lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True)
     lam_min = max(lam_min, 0.0)
+    if mu > 0.0:  # the payload bound, by Woodbury
+        W = work[o : o + 9].reshape((3, 3))
+        Zt = work[o + 9 : o + 9 + 3 * m].reshape((3, m))
+        for a in range(3):
+            for b in range(a + 1):
+                acc = 0.0
+                for k in range(n):
+                    acc += X[k, m + 2 + a] * X[k, m + 2 + b]
+                W[a, b] = acc + (1.0 / mu if a == b else 0.0)
+            for c in range(m):  # Bᵀ = YᵀX
+                acc = 0.0
+                for k in range(n):
+                    acc += X[k, m + 2 + a] * X[k, c]
+                Zt[a, c] = acc
+        cholesky(W, W)  # in place: reads only entries it has not overwritten yet
+        forward_substitute(W, Zt)
+        for a in range(m):
+            for b in range(a + 1):
+                x = (Phi[a, b] - (Zt[0, a] * Zt[0, b] + Zt[1, a] * Zt[1, b] + Zt[2, a] * Zt[2, b])) / hi
+                Lp[a, b] = x
+                Lp[b, a] = x
+        A_lower = extreme_eigvals(Lp, T, lam, sub, True)[0]
     sigma = np.sqrt(lam_min / lam_max)
     damping = 0.0
     if sigma < sig0:
@@ -618,6 +673,19 @@ def robust_law(
 
 
 @njit(cache=True)
+def point_jacobian(J6: np.ndarray, R: np.ndarray, offset: np.ndarray, Jc: np.ndarray) -> None:  # pragma: no cover
+    """World-aligned Jacobian of the point at ``offset`` in the frame: ``J_c = J_lin − [R o]_× J_ω`` (v + ω × r)."""
+    rx = R[0, 0] * offset[0] + R[0, 1] * offset[1] + R[0, 2] * offset[2]
+    ry = R[1, 0] * offset[0] + R[1, 1] * offset[1] + R[1, 2] * offset[2]
+    rz = R[2, 0] * offset[0] + R[2, 1] * offset[1] + R[2, 2] * offset[2]
+    for k in range(J6.shape[1]):
+        wx, wy, wz = J6[3, k], J6[4, k], J6[5, k]
+        Jc[0, k] = J6[0, k] + wy * rz - wz * ry
+        Jc[1, k] = J6[1, k] + wz * rx - wx * rz
+        Jc[2, k] = J6[2, k] + wx * ry - wy * rx
+
+
+@njit(cache=True)
 def payload_lower_bound(
     M: np.ndarray,
     J: np.ndarray,
@@ -629,7 +697,7 @@ def payload_lower_bound(
     offset: np.ndarray,
     work: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    r""":class:`~robust_ts.bounds.PayloadBounds`' ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` with no second CRBA.
+    r""":class:`~robust_ts.bounds.PayloadBounds`' ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` with no second CRBA (any armature).
 
     CRBA is linear in the inertias, so the heaviest model's inertia is
     ``M_up = hi (M_k − diag(armature)) + diag(armature) + m J_cᵀ J_c`` with
@@ -652,14 +720,7 @@ def payload_lower_bound(
     T = work[o : o + m * m].reshape((m, m))
     o += m * m
     lam, sub = work[o : o + m], work[o + m : o + 2 * m]
-    rx = R[0, 0] * offset[0] + R[0, 1] * offset[1] + R[0, 2] * offset[2]
-    ry = R[1, 0] * offset[0] + R[1, 1] * offset[1] + R[1, 2] * offset[2]
-    rz = R[2, 0] * offset[0] + R[2, 1] * offset[1] + R[2, 2] * offset[2]
-    for k in range(n):  # v_c = v + ω × r
-        wx, wy, wz = J6[3, k], J6[4, k], J6[5, k]
-        Jc[0, k] = J6[0, k] + wy * rz - wz * ry
-        Jc[1, k] = J6[1, k] + wz * rx - wx * rz
-        Jc[2, k] = J6[2, k] + wx * ry - wy * rx
+    point_jacobian(J6, R, offset, Jc)
     for i in range(n):
         for j in range(i + 1):
             x = hi * M[i, j] + mass * (Jc[0, i] * Jc[0, j] + Jc[1, i] * Jc[1, j] + Jc[2, i] * Jc[2, j])
@@ -674,15 +735,20 @@ def payload_lower_bound(
             X[i, a] = J[a, i]
     forward_substitute(L, X)
     gram(X, P)
-    return extreme_eigvals(P, T, lam, sub)[0]
+    return extreme_eigvals(P, T, lam, sub, True)[0]
+
+
+@njit(cache=True)
+def law_work_size(n: int, m: int) -> int:  # pragma: no cover - compiled
+    """Floats of scratch :func:`robust_law` needs."""
+    return n * n + n * (m + 5) + 3 * m * m + 7 * m + 9 + 3 * m
 
 
 @njit(cache=True)
 def work_size(n: int, m: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`task_step` needs."""
-    law = n * n + n * (m + 2) + 3 * m * m + 7 * m
     bound = 2 * n * n + 3 * n + n * m + 2 * m * m + 2 * m
-    return 6 * n + m * n + 4 * m + 40 + 12 + 6 + n + max(law, bound)
+    return 6 * n + m * n + 4 * m + 33 + 3 * n + 12 + 6 + n + 3 * n + max(law_work_size(n, m), bound)
 
 
 @njit(cache=True)
@@ -750,8 +816,8 @@ def task_step(
         work[w + 3 * m : w + 4 * m],
     )
     w += 4 * m
-    s = work[w : w + 40]
-    w += 40
+    s = work[w : w + 33 + 3 * n]
+    w += 33 + 3 * n
     R = work[w : w + 9].reshape((3, 3))
     p = work[w + 9 : w + 12]
     w += 12
@@ -759,6 +825,8 @@ def task_step(
     w += 6
     tau0 = work[w : w + n]
     w += n
+    Jc = work[w : w + 3 * n].reshape((3, n))
+    w += 3 * n
     rest = work[w:]
 
     frame_terms(Ri, pi, vi, agf, Jw, mask, Rif, pif, g, R, p, J6, a6)
@@ -777,8 +845,11 @@ def task_step(
         apply_metric(S, de, tmp)
         apply_metric(S, drift, tmp)
         apply_metric_rows(S, J, tmp)
-    A_lower = 0.0
-    if use_payload:
+    A_lower, mu = 0.0, 0.0
+    if use_payload == 1:  # no armature: Woodbury inside the law
+        point_jacobian(J6, R, offset, Jc)
+        mu = params[19] / params[8]
+    elif use_payload == 2:
         A_lower = payload_lower_bound(M, J, J6, R, params[8], armature, params[19], offset, rest)
     for k in range(n):
         tau0[k] = 0.0
@@ -800,7 +871,7 @@ def task_step(
     for a in range(m):
         vec[a] = e[a]
         vec[m + a] = de[a]
-    robust_law(M, h, J, drift, e, de, tau0, params, phi, A_lower, tau, vec[2 * m :], scal, rest)
+    robust_law(M, h, J, drift, e, de, tau0, params, phi, A_lower, Jc, mu, tau, vec[2 * m :], scal, rest)
 
 
 @njit(cache=True)
@@ -825,7 +896,7 @@ def pose_state(
     m = rows.shape[0]
     e, de, drift, x, x_des = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     J = np.empty((m, n))
-    pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, np.empty(40))
+    pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, np.empty(33 + 3 * n))
     th_R, th_d = np.empty(3), np.empty(3)
     log3_into(R, th_R)
     log3_into(R_d, th_d)
@@ -834,3 +905,47 @@ def pose_state(
         x[a] = p[r] if r < 3 else L_rot * th_R[r - 3]
         x_des[a] = p_d[r] if r < 3 else L_rot * th_d[r - 3]
     return e, de, J, drift, x, x_des
+
+
+# ------------------------------------------------------------------------------------ the packed entry point
+#: Pinocchio buffers :func:`task_step_packed` reads through their addresses, in this order.
+BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
+#: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, then the sizes of ``fc`` and ``out``.
+PACKED_HEAD = len(BUFFERS) + 2
+
+
+@intrinsic
+def _pointer_intrinsic(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """An int64 address as a ``float64*`` (for ``numba.carray``)."""
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+
+    return sig, codegen
+
+
+_as_pointer: Any = _pointer_intrinsic  # called with the address only (numba supplies typingctx)
+
+
+@njit(cache=True)
+def task_step_packed(
+    t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, ints: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`task_step` with its arguments packed into two arrays, so that a call unboxes 5 arguments, not 14.
+
+    ``ints`` = the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
+    ``J`` and ``R_i``; they live as long as the ``Data`` the caller holds and never move),
+    ``len(fc)``, ``len(out)``, then ``ic``; ``block`` = ``[fc | out | work]``.
+    """
+    n = ints[PACKED_HEAD]
+    M = farray(_as_pointer(ints[0]), (n, n))
+    h = carray(_as_pointer(ints[1]), (n,))
+    Jw = farray(_as_pointer(ints[2]), (6, n))
+    Ri = farray(_as_pointer(ints[3]), (3, 3))
+    pi = carray(_as_pointer(ints[4]), (3,))
+    vi = carray(_as_pointer(ints[5]), (6,))
+    agf = carray(_as_pointer(ints[6]), (6,))
+    nf, no = ints[len(BUFFERS)], ints[len(BUFFERS) + 1]
+    fc, out, work = block[:nf], block[nf : nf + no], block[nf + no :]
+    task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work)
