@@ -226,6 +226,7 @@ def test_extreme_eigvals_equal_lapack(rng):
         cases.append(U @ np.diag(np.repeat([1e-9, 3.0], m)[:m]) @ U.T)  # repeated, near-singular
         cases.append(U @ np.diag(1.0 + 1e-7 * rng.normal(size=m)) @ U.T)  # a tight cluster
         cases.append(U @ np.diag(np.geomspace(1e-6, 1e3, m)) @ U.T)  # badly conditioned
+        cases.append(U @ np.diag(np.r_[1.0, 1.0, 1.0, 2.0, 3.0, 3.0][:m]) @ U.T)  # exact multiple extremes
     for A in cases:
         m = A.shape[0]
         lam = np.linalg.eigvalsh(A)
@@ -264,3 +265,21 @@ def test_compiled_copy_gets_its_own_buffers(rng):
     fast(0.4, q + 0.1, v)  # Pinocchio updates its buffers in place: the addresses hold
     assert [b.ctypes.data for b in fast._buffers] == addresses
     assert [b.ctypes.data for b in (fast._data.M, fast._data.nle, fast._data.J)] == addresses[:3]
+
+
+@pytest.mark.parametrize("name", ["panda", "two_link"])
+def test_logged_task_coordinates_equal_recomputed(name):
+    """A compiled run's result takes x, x_d, e, ė from the controller's log: the same as recomputing them."""
+    sc = rts.scenarios.paper_two_link(duration=0.3) if name == "two_link" else rts.scenarios.pose_scenario(
+        name, duration=0.3)  # fmt: skip
+    ctrl = sc.controller
+    fast = ctrl.compiled()
+    logged = rts.simulate(sc.plant, fast, sc.q0, np.zeros(ctrl.model.nv), 0.3, control_period=1e-3, analyse=False)
+    recomputed = rts.simulate(sc.plant, ctrl, sc.q0, np.zeros(ctrl.model.nv), 0.3, control_period=1e-3,
+                              analyse=False)  # fmt: skip
+    for field in ("x", "x_des", "e", "de", "sigma"):
+        np.testing.assert_allclose(getattr(logged, field), getattr(recomputed, field), rtol=1e-9, atol=1e-11)
+    slow = rts.simulate(
+        sc.plant, fast, sc.q0, np.zeros(ctrl.model.nv), 0.3, control_period=2e-3, sample_period=1e-3, analyse=False
+    )  # samples between control instants: recomputed
+    assert np.all(np.isfinite(slow.e))

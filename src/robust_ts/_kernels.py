@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 
 @njit(cache=True)
@@ -55,14 +58,27 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
 
 #: Rows of :class:`~robust_ts.simulate.SampledLoop`'s state block used by :func:`rk4_stage`.
 RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", "viscous", "coulomb",
-            "td_start", "td_mid", "td_end", "td_offset", "td_amplitude", "td_omega", "td_phase")  # fmt: skip
+            "td_start", "td_mid", "td_end", "td_offset", "td_amplitude", "td_omega", "td_phase",
+            "constants")  # fmt: skip
+
+
+@intrinsic
+def _as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """An int64 address as a ``float64*`` (for ``numba.carray``)."""
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+
+    return sig, codegen
+
+
+_pointer: Any = _as_pointer  # called with the address only (numba supplies typingctx)
 
 
 @njit(cache=True)
-def rk4_stage(
-    k: int, t: float, h: float, width: float, sinusoid: bool, X: np.ndarray, a: np.ndarray
-) -> None:  # pragma: no cover
-    r"""Finish RK4 stage ``k`` with its acceleration ``a`` and prepare stage ``k + 1``.
+def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover
+    r"""Finish RK4 stage ``k`` with its acceleration ``a`` (the plant's ``data.ddq``) and prepare stage ``k + 1``.
 
     Stages ``k = 0..3`` of ``(δ̇, v̇) = (v, q̈)`` with the stage states
     ``(δ, v)``, ``(δ + h/2 v₁, v + h/2 a₁)``, ``(δ + h/2 v₂, v + h/2 a₂)``,
@@ -72,9 +88,13 @@ def rk4_stage(
     torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``, with ``T_d`` at the stage time from the
     rows ``td_start/mid/end`` or, if ``sinusoid``, ``c + a sin(ω t + ψ)`` from the rows
     ``td_offset, …`` (:class:`~robust_ts.uncertainty.SinusoidalDisturbance`).
-    ``X`` holds the rows of :data:`RK4_ROWS`; ``t`` is the time at the substep's start.
+    ``X`` holds the rows of :data:`RK4_ROWS` (``X.shape[1] ≥ max(n, 4)``), the last one
+    ``[t, h, w, sinusoid]`` with ``t`` the time at the substep's start; ``sizes = [n, address
+    of data.ddq]`` (few arguments: each costs a call ~60 ns).
     """
-    n = X.shape[1]
+    n = sizes[0]
+    a = carray(_pointer(sizes[1]), (n,))
+    t, h, width, sinusoid = X[17, 0], X[17, 1], X[17, 2], X[17, 3] > 0.5
     if k >= 0:
         wk = 1.0 if (k == 0 or k == 3) else 2.0
         step = 0.5 * h if k < 2 else h

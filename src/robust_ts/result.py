@@ -30,6 +30,8 @@ _OPTIONAL = (
     "V", "dV", "dV_bound", "u_r", "rho", "phi", "delta_A", "A_upper", "A_lower",
     "eig_min", "eig_max",
 )  # fmt: skip
+#: Scalars a result takes from the controller's diagnostics.
+_LOGGED = ("rho", "phi", "A_upper", "A_lower")
 
 
 @dataclass
@@ -134,7 +136,7 @@ class Result:
         q: np.ndarray,
         v: np.ndarray,
         tau: np.ndarray,
-        diagnostics: list,
+        diagnostics: Any,
         plant: Any,
         controller: Any,
         analyse: bool = True,
@@ -146,8 +148,15 @@ class Result:
         task = getattr(controller, "task", None)
         reference = getattr(controller, "reference", None)
         n = len(t)
-        sig = [getattr(d, "sigma", None) for d in diagnostics[:n]]
-        sigma = np.array([np.nan if s is None else s for s in sig], float) if any(s is not None for s in sig) else None
+        # A compiled controller's run comes as a DiagnosticsLog: columns instead of one object per sample.
+        log: Any = diagnostics if hasattr(diagnostics, "column") else None
+        sigma: np.ndarray | None
+        if log is not None:
+            sigma = np.array(log.column("sigma")[:n], float)
+        else:
+            sig = [getattr(d, "sigma", None) for d in diagnostics[:n]]
+            has_sigma = any(s is not None for s in sig)
+            sigma = np.array([np.nan if s is None else s for s in sig], float) if has_sigma else None
         if task is None or reference is None:
             empty = np.zeros((n, 0))
             return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta,
@@ -171,13 +180,20 @@ class Result:
         u_r = np.zeros((n, m))
         # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
         state = getattr(task, "state_compiled", task.state)
-        for i in range(n):
+        if not full and log is not None and log.has_task_coordinates and len(log) >= n:
+            # every sample is a control instant: the controller computed x, x_d, e, ė at this very state
+            x, x_des, e, de = (np.array(log.column(name)[:n]) for name in ("x", "x_des", "task_e", "task_de"))
+            n_loop = 0
+        else:
+            n_loop = n
+        columns = {name: log.column(name) for name in ("u_r", *_LOGGED)} if log is not None else None
+        for i in range(n_loop):
             ref = reference(float(t[i]))
             terms = robot._terms(q[i], v[i], fid)
             ts = state(terms, v[i], ref)
             x[i], e[i], de[i] = ts.x, ts.e, ts.de
             x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
-            d = diagnostics[i] if i < len(diagnostics) else None
+            d = None if columns is not None or i >= len(diagnostics) else diagnostics[i]
             if not full:
                 continue
             qdd = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
@@ -188,14 +204,19 @@ class Result:
             dr = alpha * dei + dde
             Phi = Ji @ np.linalg.solve(terms.M, Ji.T)  # true J M⁻¹ Jᵀ = A⁻¹
             lam = np.linalg.eigvalsh(Phi)
-            ur = getattr(d, "u_r", None)
+            ur = getattr(d, "u_r", None) if columns is None else columns["u_r"][i]
             if ur is not None:
                 u_r[i] = ur
             opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ei + alpha * r) + u_r[i])
             opt["V"][i] = 0.5 * K * (ei @ ei) + 0.5 * (r @ r)
             opt["dV"][i] = K * (ei @ dei) + r @ dr
             opt["eig_min"][i], opt["eig_max"][i] = lam[0], lam[-1]
-            if d is not None:
+            if columns is not None:
+                for name in _LOGGED:
+                    opt[name][i] = columns[name][i]
+                if epsilon is not None:
+                    opt["dV_bound"][i] = -alpha * (K * (ei @ ei) + r @ r) + epsilon * columns["phi"][i]
+            elif d is not None:
                 opt["rho"][i], opt["phi"][i] = d.rho, d.phi
                 opt["A_upper"][i], opt["A_lower"][i] = d.A_upper, d.A_lower
                 if epsilon is not None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -64,7 +65,7 @@ class ChatteringPrediction:
         return self.onset is not None
 
 
-def chattering_index(control_period: float, A_upper: float, gain: float) -> float:
+def chattering_index(control_period: float, A_upper: Any, gain: Any) -> Any:
     """``dt · Ā · κ``: the boundary layer's worst discrete-time loop gain."""
     return control_period * A_upper * gain
 
@@ -104,20 +105,29 @@ class ChatteringMonitor:
         self.control_period = control_period
         self.warned_at: float | None = None
 
+    def check_columns(self, t: np.ndarray, A_upper: np.ndarray, gain: np.ndarray) -> None:
+        """:meth:`check` for many steps at once (a run's :class:`~robust_ts.control.compiled.DiagnosticsLog`)."""
+        over = np.flatnonzero((gain != 0) & (chattering_index(self.control_period, A_upper, gain) > CHATTER_LIMIT))
+        if self.warned_at is None and over.size:
+            self._warn(float(t[over[0]]), float(chattering_index(self.control_period, A_upper[over[0]], gain[over[0]])))
+
     def check(self, diagnostics: object) -> None:
         gain = getattr(diagnostics, "gain", 0.0)
         if self.warned_at is not None or not gain:
             return
         index = chattering_index(self.control_period, diagnostics.A_upper, gain)  # type: ignore[attr-defined]
         if index > CHATTER_LIMIT:
-            self.warned_at = float(diagnostics.t)  # type: ignore[attr-defined]
-            warnings.warn(
-                f"robust term chatters from t = {self.warned_at:.3f} s: dt·Ā·κ = {index:.3g} > {CHATTER_LIMIT} "
-                f"at control period {self.control_period} s; build the controller with "
-                f"control_period={self.control_period} to floor φ, or raise ε",
-                ChatteringWarning,
-                stacklevel=4,
-            )
+            self._warn(float(diagnostics.t), index)  # type: ignore[attr-defined]
+
+    def _warn(self, t: float, index: float) -> None:
+        self.warned_at = t
+        warnings.warn(
+            f"robust term chatters from t = {self.warned_at:.3f} s: dt·Ā·κ = {index:.3g} > {CHATTER_LIMIT} "
+            f"at control period {self.control_period} s; build the controller with "
+            f"control_period={self.control_period} to floor φ, or raise ε",
+            ChatteringWarning,
+            stacklevel=5,
+        )
 
 
 def ultimate_error_bound(epsilon: float, phi_bar: float, alpha: float, K: float) -> float:

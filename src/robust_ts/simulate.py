@@ -24,6 +24,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from functools import partial
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -112,7 +113,7 @@ def simulate(
     Q = np.full((n_samples, nq), np.nan)
     V = np.full((n_samples, nv), np.nan)
     TAU = np.full((n_samples, nv), np.nan)
-    diags: list = []
+    diags: _LoggedSamples = _LoggedSamples()
     wall = time.perf_counter()
     message = ""
     k_done = 0
@@ -288,26 +289,29 @@ class SampledLoop:
         nv = plant.nv
         self.t = 0.0
         # One block of rows (RK4_ROWS) so that a substep is 4 `aba` calls and 5 compiled calls.
-        self._X = X = np.zeros((len(RK4_ROWS), nv))
-        self.delta = X[0]  # position state: q itself when nq = nv (q̇ = v exactly), else δ with q = q₀ ⊕ δ
+        self._X = X = np.zeros((len(RK4_ROWS), max(nv, 4)))
+        self.delta = X[0, :nv]  # position state: q itself when nq = nv (q̇ = v exactly), else δ with q = q₀ ⊕ δ
         if self.euclidean:
             self.delta[:] = self.q0
-        self.v = X[1]
+        self.v = X[1, :nv]
         self.v[:] = v0
-        self.tau = X[5]
+        self.tau = X[5, :nv]
         # The fast substep needs a plain Plant (its friction and disturbance known here) and nq = nv.
         self._fast = self.euclidean and type(plant) is Plant
         if self._fast:
-            X[8], X[9] = plant._viscous, plant._coulomb
-            X[10] = X[11] = X[12] = plant._disturbance_const
-            self._width = float(plant._width)
+            X[8, :nv], X[9, :nv] = plant._viscous, plant._coulomb
+            X[10, :nv] = X[11, :nv] = X[12, :nv] = plant._disturbance_const
             fn = plant._disturbance_fn
-            self._sinusoid = isinstance(fn, SinusoidalDisturbance)
+            sinusoid = isinstance(fn, SinusoidalDisturbance)
             if isinstance(fn, SinusoidalDisturbance):  # evaluated in the compiled stage
-                X[13], X[14], X[15], X[16] = fn.offset, fn.amplitude, fn.omega, fn.phase
+                X[13, :nv], X[14, :nv], X[15, :nv], X[16, :nv] = fn.offset, fn.amplitude, fn.omega, fn.phase
                 fn = None
             self._disturbance_fn = fn
-            self._stage_views = (plant.robot.model, plant.robot.data, X[2], X[3], X[4])
+            X[17, :4] = 0.0, self.h, float(plant._width), float(sinusoid)
+            data = plant.robot.data
+            self._ddq = data.ddq  # rk4_stage reads aba's result here, by address (Data never reallocates it)
+            self._sizes = np.array([nv, self._ddq.ctypes.data], dtype=np.int64)
+            self._stage_views = (plant.robot.model, data, X[2, :nv], X[3, :nv], X[4, :nv])
         self._zero = np.zeros(nv)
         self._d = [np.zeros(nv) for _ in range(3)]
         self._w = [np.zeros(nv) for _ in range(3)]
@@ -323,8 +327,9 @@ class SampledLoop:
 
     def control(self) -> np.ndarray:
         """τ at the current state, held until the next call."""
-        self.tau[:] = self.compute(self.t, self.q, self.v)
-        return self.tau
+        tau = self.tau
+        tau[:] = self.compute(self.t, self.delta if self.euclidean else self.q, self.v)
+        return tau
 
     def plant_step(self) -> None:
         """One RK4 substep of ``(δ̇, v̇) = (v, q̈)`` with τ held."""
@@ -333,15 +338,21 @@ class SampledLoop:
         X, h, t = self._X, self.h, self.t
         fn = self._disturbance_fn
         if fn is not None:  # T_d at the stage times t, t + h/2, t + h
-            X[10], X[11], X[12] = fn(t), fn(t + 0.5 * h), fn(t + h)
+            nv = self.plant.nv
+            X[10, :nv], X[11, :nv], X[12, :nv] = fn(t), fn(t + 0.5 * h), fn(t + h)
         model, data, q_stage, v_stage, net = self._stage_views
-        w, sin = self._width, self._sinusoid
+        sizes = self._sizes
+        X[17, 0] = t
         aba = pin.aba
-        rk4_stage(-1, t, h, w, sin, X, self._zero)
-        rk4_stage(0, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
-        rk4_stage(1, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
-        rk4_stage(2, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
-        rk4_stage(3, t, h, w, sin, X, aba(model, data, q_stage, v_stage, net))
+        rk4_stage(-1, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(0, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(1, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(2, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(3, X, sizes)
         self.t = t + h
 
     def _plant_step_generic(self) -> None:
@@ -367,6 +378,9 @@ class SampledLoop:
     def tick(self) -> None:
         """One control period: a controller call, then ``n_sub`` plant substeps."""
         self.control()
+        if self.n_sub == 1:
+            self.plant_step()
+            return
         for _ in range(self.n_sub):
             self.plant_step()
 
@@ -385,24 +399,62 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
     loop = SampledLoop(plant, compute, config(np.zeros(nv)), v0, dt, per_control)
     monitor = ChatteringMonitor(dt)
     n_steps = (len(t_grid) - 1) * per_sample
+    log: Any = None
+    if record and hasattr(controller, "new_log") and isinstance(diags, _LoggedSamples):
+        log = diags.start(controller.new_log(n_steps // per_control + 1), per_sample % per_control == 0)
     diag = None
     k = 0
-    for step in range(n_steps + 1):
-        if step % per_control == 0 or step % per_sample == 0:
-            q, v = loop.q, loop.v
-            if diverged(q, v):
-                raise _Diverged(f"state is NaN or |v| too large at t = {loop.t:.4f} s", k)
-            if step % per_control == 0:
-                loop.t = step * h  # no drift of the clock over long runs
-                loop.control()
-                if record:
-                    diag = _record(controller)
-                    monitor.check(diag)
-            if step % per_sample == 0:
-                Q[k], V[k], TAU[k] = q, v, loop.tau
-                diags.append(diag)
-                k += 1
-        if step == n_steps:
-            break
-        loop.plant_step()
+    try:
+        for step in range(n_steps + 1):
+            if step % per_control == 0 or step % per_sample == 0:
+                q, v = loop.q, loop.v
+                if diverged(q, v):
+                    raise _Diverged(f"state is NaN or |v| too large at t = {loop.t:.4f} s", k)
+                if step % per_control == 0:
+                    loop.t = step * h  # no drift of the clock over long runs
+                    loop.control()
+                    if log is not None:
+                        log.append(loop.t)
+                    elif record:
+                        diag = _record(controller)
+                        monitor.check(diag)
+                if step % per_sample == 0:
+                    Q[k], V[k], TAU[k] = q, v, loop.tau
+                    diags.append(len(log) - 1 if log is not None else diag)
+                    k += 1
+            if step == n_steps:
+                break
+            loop.plant_step()
+    finally:
+        if log is not None and len(log):
+            monitor.check_columns(log.column("t"), log.column("A_upper"), log.column("gain"))
     return k
+
+
+class _LoggedSamples:
+    """The samples' diagnostics as rows of a controller's :class:`~robust_ts.control.compiled.DiagnosticsLog`.
+
+    Until :meth:`start` it is a plain list (controllers without a log, continuous runs).
+    """
+
+    def __init__(self) -> None:
+        self.log: Any = None
+        self.items: list = []
+        self.at_control_instants = False
+
+    def start(self, log: Any, at_control_instants: bool) -> Any:
+        self.log, self.at_control_instants = log, at_control_instants
+        return log
+
+    def append(self, item: object) -> None:
+        self.items.append(item)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: slice) -> Any:
+        if self.log is None:
+            return self.items[index]
+        rows = self.log.take(np.asarray(self.items[index], dtype=np.int64))
+        rows.has_task_coordinates = rows.has_task_coordinates and self.at_control_instants
+        return rows

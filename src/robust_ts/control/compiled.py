@@ -145,7 +145,7 @@ class CompiledController:
         ic = np.concatenate((np.array(head, dtype=np.int64), rows, mask))
         assert ic.size == IC_HEAD + m + n
         # One float block [fc | out | work]; out = [τ | e, ė, r, u_r, f | diagnostics | reference].
-        nf, no = self._fc.size, n + 5 * m + len(DIAG_SCALARS) + (24 if self._pose else 3 * m)
+        nf, no = self._fc.size, n + 9 * m + len(DIAG_SCALARS) + (24 if self._pose else 3 * m)
         self._block = np.concatenate((self._fc, np.zeros(no + work_size(n, m))))
         self._fc = self._block[:nf]
         self._params = self._fc[: len(PARAMS)]
@@ -154,7 +154,7 @@ class CompiledController:
         self._tau = self._out[:n]
         self._vec = self._out[n : n + 5 * m]
         self._scal = self._out[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
-        ref = self._out[n + 5 * m + len(DIAG_SCALARS) :]
+        ref = self._out[n + 9 * m + len(DIAG_SCALARS) :]
         self._ref = ref.reshape(3, m) if not self._pose else None
         self._pose_ref = (ref[0:3], ref[3:12].reshape(3, 3), ref[12:18], ref[18:24]) if self._pose else None
         data = self._data
@@ -277,9 +277,86 @@ class CompiledController:
             damping=float(s[7]), tau=self._tau.copy(),
         )  # fmt: skip
 
+    def new_log(self, capacity: int) -> DiagnosticsLog:
+        """An empty :class:`DiagnosticsLog` of this controller's steps (``capacity`` rows)."""
+        return DiagnosticsLog(self, capacity)
+
     def __reduce__(self) -> tuple[Any, tuple[Any]]:
         """Pickle and copy by rebuilding from the reference controller (new buffers, new addresses)."""
         return CompiledController, (self.source,)
 
     def __repr__(self) -> str:
         return f"CompiledController({self.source!r})"
+
+
+class DiagnosticsLog:
+    """The diagnostics of many steps of a :class:`CompiledController`, as rows of one array.
+
+    :func:`~robust_ts.simulate.simulate` appends one row per control step
+    (τ, ``e, ė, r, u_r, f``, the scalars of :data:`DIAG_SCALARS` and, for position
+    and pose tasks, the task coordinates ``x, x_d, e, ė``) instead of building a
+    :class:`~robust_ts.control.robust.ControllerDiagnostics` per step. Indexing
+    gives those objects on demand; :meth:`column` gives one quantity for all rows.
+    """
+
+    def __init__(self, controller: CompiledController, capacity: int) -> None:
+        self.n, self.m = controller.model.nv, controller.task.m
+        self._width = self.n + 9 * self.m + len(DIAG_SCALARS)
+        self._row = controller._out[: self._width]
+        self._data = np.empty((int(capacity), self._width))
+        self._t = np.empty(int(capacity))
+        self._count = 0
+        self.has_task_coordinates = controller._fused
+
+    def append(self, t: float) -> None:
+        """Copy the controller's last step as row ``len(self)`` (time ``t``)."""
+        k = self._count
+        self._data[k] = self._row
+        self._t[k] = t
+        self._count = k + 1
+
+    def take(self, index: Any) -> DiagnosticsLog:
+        """The rows ``index`` (an integer array or slice) as a new log."""
+        out = object.__new__(DiagnosticsLog)
+        out.n, out.m, out._width, out._row = self.n, self.m, self._width, self._row
+        out.has_task_coordinates = self.has_task_coordinates
+        out._data = self._data[: self._count][index]
+        out._t = self._t[: self._count][index]
+        out._count = out._data.shape[0]
+        return out
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, i: Any) -> Any:
+        if isinstance(i, slice):
+            return self.take(i)
+        from robust_ts.control.robust import ControllerDiagnostics
+
+        if not -self._count <= i < self._count:
+            raise IndexError(f"row {i} of a log of {self._count}")
+        row, n, m = self._data[i], self.n, self.m
+        vec, s = row[n : n + 5 * m], row[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
+        return ControllerDiagnostics(
+            t=float(self._t[i]), e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
+            u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), rho=float(s[0]), phi=float(s[1]),
+            A_upper=float(s[2]), A_lower=float(s[3]), V=float(s[4]), gain=float(s[5]), sigma=float(s[6]),
+            damping=float(s[7]), tau=row[:n].copy(),
+        )  # fmt: skip
+
+    def column(self, name: str) -> np.ndarray:
+        """One quantity for every row: ``"t"``, ``"tau"``, ``"e"``, ``"de"``, ``"r"``, ``"u_r"``, ``"f"``, a name
+        of :data:`DIAG_SCALARS`, or the task coordinates ``"x"``, ``"x_des"``, ``"task_e"``, ``"task_de"``."""
+        n, m, d = self.n, self.m, self._data[: self._count]
+        if name == "t":
+            return self._t[: self._count]
+        if name == "tau":
+            return d[:, :n]
+        vectors = ("e", "de", "r", "u_r", "f", "x", "x_des", "task_e", "task_de")
+        if name in vectors:
+            k = vectors.index(name)
+            start = n + k * m if k < 5 else n + 5 * m + len(DIAG_SCALARS) + (k - 5) * m
+            return d[:, start : start + m]
+        if name in DIAG_SCALARS:
+            return d[:, n + 5 * m + DIAG_SCALARS.index(name)]
+        raise KeyError(f"no column {name!r}")

@@ -159,21 +159,26 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
 
 
 @njit(cache=True)
-def _laguerre_extreme(d: np.ndarray, e: np.ndarray, x: float, scale: float) -> float:  # pragma: no cover
-    r"""The eigenvalue of the tridiagonal ``(d, e)`` nearest a start ``x`` outside the spectrum.
+def _laguerre_extreme(
+    d: np.ndarray, e: np.ndarray, first: int, last: int, x: float, scale: float
+) -> float:  # pragma: no cover - compiled
+    r"""The eigenvalue of the tridiagonal block ``first..last`` of ``(d, e)`` nearest a start ``x`` outside it.
 
     Laguerre's iteration on ``p(x) = det(xI − T)`` (``p_k = (x − d_k) p_{k−1} − e_{k−1}² p_{k−2}``,
     with ``p'`` and ``p''`` by the same recurrence). For a polynomial with real roots it moves
-    monotonically from outside to the extreme root, cubically once close; it stops when the
-    step falls to round-off of the spectrum's ``scale`` or turns back (round-off of ``p``).
+    monotonically from outside to the extreme root, cubically once close (an unreduced block has
+    simple eigenvalues); it stops when the step falls to round-off of the spectrum's ``scale`` or
+    turns back (round-off of ``p``).
     """
-    m = d.shape[0]
+    m = last - first + 1
+    if m == 1:
+        return d[first]
     direction = 0.0
     for _ in range(60):
         p0, p1, q1, r1 = 0.0, 1.0, 0.0, 0.0  # p_{k−2}, p_{k−1} and p', p'' of p_{k−1}
         q0, r0 = 0.0, 0.0
         b2 = 0.0
-        for k in range(m):
+        for k in range(first, last + 1):
             t = x - d[k]
             p2 = t * p1 - b2 * p0
             q2 = p1 + t * q1 - b2 * q0
@@ -182,8 +187,9 @@ def _laguerre_extreme(d: np.ndarray, e: np.ndarray, x: float, scale: float) -> f
             b2 = e[k] * e[k]
         if p1 == 0.0:
             return x
-        G = q1 / p1
-        H = G * G - r1 / p1
+        inv = 1.0 / p1
+        G = q1 * inv
+        H = G * G - r1 * inv
         disc = np.sqrt(max((m - 1) * (m * H - G * G), 0.0))
         den = G + disc if G >= 0.0 else G - disc
         if den == 0.0:
@@ -201,26 +207,39 @@ def _laguerre_extreme(d: np.ndarray, e: np.ndarray, x: float, scale: float) -> f
 
 @njit(cache=True)
 def extreme_eigvals(
-    A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray, psd: bool = False
+    A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray, psd: bool = False, want_max: bool = True
 ) -> tuple[float, float]:  # pragma: no cover
     """``(λ_min, λ_max)`` of a small symmetric ``A``: :func:`tridiagonalize`, then Laguerre from Gershgorin's bounds.
 
-    ``psd``: ``A`` is known to be positive semi-definite (a Gram matrix), so λ_min is searched from 0 up.
+    The tridiagonal matrix is split where an off-diagonal entry is below ``1e-13`` of the
+    spectrum's scale (moving an eigenvalue by at most that much), so that each block has
+    well-separated eigenvalues: a multiple one (round-off leaves ``e_k ~ 1e-14``) would slow
+    Laguerre to linear convergence. ``psd``: ``A`` is known to be positive semi-definite (a Gram matrix),
+    so λ_min is searched from 0 up. ``want_max = False`` skips λ_max (returned as NaN).
     """
     m = A.shape[0]
     tridiagonalize(A, T, d, e)
-    lo, hi = np.inf, -np.inf
+    scale = 1e-300
     for k in range(m):
-        r = abs(e[k]) + (abs(e[k - 1]) if k > 0 else 0.0)
-        lo = min(lo, d[k] - r)
-        hi = max(hi, d[k] + r)
-    if m == 1:
-        return d[0], d[0]
-    scale = max(abs(lo), abs(hi), 1e-300)
-    pad = 1e-12 * scale
-    if psd:
-        lo = max(lo, 0.0)
-    return _laguerre_extreme(d, e, lo - pad, scale), _laguerre_extreme(d, e, hi + pad, scale)
+        scale = max(scale, abs(d[k]) + abs(e[k]) + (abs(e[k - 1]) if k > 0 else 0.0))
+    lam_min, lam_max = np.inf, -np.inf
+    first = 0
+    for k in range(m):
+        if k < m - 1 and abs(e[k]) > 1e-13 * scale:
+            continue
+        lo, hi = np.inf, -np.inf  # Gershgorin bounds of the block first..k
+        for i in range(first, k + 1):
+            r = (abs(e[i]) if i < k else 0.0) + (abs(e[i - 1]) if i > first else 0.0)
+            lo = min(lo, d[i] - r)
+            hi = max(hi, d[i] + r)
+        pad = 1e-12 * scale
+        if psd:
+            lo = max(lo, 0.0)
+        lam_min = min(lam_min, _laguerre_extreme(d, e, first, k, lo - pad, scale))
+        if want_max:
+            lam_max = max(lam_max, _laguerre_extreme(d, e, first, k, hi + pad, scale))
+        first = k + 1
+    return lam_min, lam_max if want_max else np.nan
 
 
 # ---------------------------------------------------------------------------------------------- SO(3) helpers
@@ -598,7 +617,7 @@ def robust_law(
                 x = (Phi[a, b] - (Zt[0, a] * Zt[0, b] + Zt[1, a] * Zt[1, b] + Zt[2, a] * Zt[2, b])) / hi
                 Lp[a, b] = x
                 Lp[b, a] = x
-        A_lower = extreme_eigvals(Lp, T, lam, sub, True)[0]
+        A_lower = extreme_eigvals(Lp, T, lam, sub, True, False)[0]
     sigma = np.sqrt(lam_min / lam_max)
     damping = 0.0
     if sigma < sig0:
@@ -735,7 +754,7 @@ def payload_lower_bound(
             X[i, a] = J[a, i]
     forward_substitute(L, X)
     gram(X, P)
-    return extreme_eigvals(P, T, lam, sub, True)[0]
+    return extreme_eigvals(P, T, lam, sub, True, False)[0]
 
 
 @njit(cache=True)
@@ -779,8 +798,10 @@ def task_step(
             payload offset (3), armature (n), ``q_rest`` (n), the task metric (m², row-major)
             and the packed reference (see :func:`robust_ts.trajectories.evaluate_packed_position`).
         ic: ``[n, m, pose, reference kind, metric, payload bound]``, task rows (m), support mask (n).
-        out: ``[τ (n) | e, ė, r, u_r, f (5m) | diagnostics (8) | reference buffer (24 or 3m)]``;
-            with reference kind 0 the caller writes the reference buffer first.
+        out: ``[τ (n) | e, ė, r, u_r, f (5m) | diagnostics (8) | x, x_d, e, ė of the task (4m) |
+            reference buffer (24 or 3m)]`` (``e``, ``ė`` first in the controller's coordinates,
+            after the task metric, then in the task's); with reference kind 0 the caller writes
+            the reference buffer first.
         work: Scratch of :func:`work_size` floats.
     """
     n, m, pose, kind, use_metric, use_payload = ic[0], ic[1], ic[2], ic[3], ic[4], ic[5]
@@ -802,7 +823,8 @@ def task_step(
     tau = out[:n]
     vec = out[n : n + 5 * m]
     scal = out[n + 5 * m : n + 5 * m + 8]
-    refbuf = out[n + 5 * m + 8 :]
+    task = out[n + 5 * m + 8 : n + 9 * m + 8].reshape((4, m))
+    refbuf = out[n + 9 * m + 8 :]
     # scratch
     w = 0
     J6 = work[w : w + 6 * n].reshape((6, n))
@@ -835,11 +857,23 @@ def task_step(
         if kind > 0:
             evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
         pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, params[21], e, de, J, drift, s)
+        log3_into(R, s[0:3])
+        log3_into(R_d, s[3:6])
+        for a in range(m):
+            r = rows[a]
+            task[0, a] = p[r] if r < 3 else params[21] * s[r - 3]
+            task[1, a] = p_d[r] if r < 3 else params[21] * s[r]
     else:
         ref = refbuf[: 3 * m].reshape((3, m))
         if kind > 0:
             evaluate_packed_position(kind, packed, t, ref)
         position_error(J6, a6, p, rows, ref, v, e, de, J, drift)
+        for a in range(m):
+            task[0, a] = p[rows[a]]
+            task[1, a] = ref[0, a]
+    for a in range(m):  # the task coordinates of the sample, before the task metric
+        task[2, a] = e[a]
+        task[3, a] = de[a]
     if use_metric:
         apply_metric(S, e, tmp)
         apply_metric(S, de, tmp)
@@ -914,18 +948,23 @@ BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
 PACKED_HEAD = len(BUFFERS) + 2
 
 
-@intrinsic
-def _pointer_intrinsic(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """An int64 address as a ``float64*`` (for ``numba.carray``)."""
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_intrinsic(dtype: Any) -> Any:
+    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+    @intrinsic
+    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        sig = types.CPointer(dtype)(types.int64)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
+
+        return sig, codegen
+
+    return as_pointer
 
 
-_as_pointer: Any = _pointer_intrinsic  # called with the address only (numba supplies typingctx)
+_as_pointer: Any = _pointer_intrinsic(types.float64)  # called with the address only (numba supplies typingctx)
+_as_int_pointer: Any = _pointer_intrinsic(types.int64)
 
 
 @njit(cache=True)
@@ -936,8 +975,11 @@ def task_step_packed(
 
     ``ints`` = the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
     ``J`` and ``R_i``; they live as long as the ``Data`` the caller holds and never move),
-    ``len(fc)``, ``len(out)``, then ``ic``; ``block`` = ``[fc | out | work]``.
+    ``len(fc)``, ``len(out)``, then ``ic``; ``block`` = ``[fc | out | work]``. Every array
+    is rebuilt from its address: views of such arrays carry no reference count, so the
+    kernel's many small views cost no atomic increments (about 40 cycles each otherwise).
     """
+    ints = carray(_as_int_pointer(ints.ctypes.data), ints.shape)
     n = ints[PACKED_HEAD]
     M = farray(_as_pointer(ints[0]), (n, n))
     h = carray(_as_pointer(ints[1]), (n,))
@@ -947,5 +989,6 @@ def task_step_packed(
     vi = carray(_as_pointer(ints[5]), (6,))
     agf = carray(_as_pointer(ints[6]), (6,))
     nf, no = ints[len(BUFFERS)], ints[len(BUFFERS) + 1]
-    fc, out, work = block[:nf], block[nf : nf + no], block[nf + no :]
+    whole = carray(_as_pointer(block.ctypes.data), block.shape)
+    fc, out, work = whole[:nf], whole[nf : nf + no], whole[nf + no :]
     task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work)
