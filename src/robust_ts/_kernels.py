@@ -120,3 +120,11 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
         vi = X[3, i]
         td = X[13, i] + X[14, i] * np.sin(X[15, i] * ts + X[16, i]) if sinusoid else X[row, i]
         X[4, i] = X[5, i] - (X[8, i] * vi + X[9, i] * np.tanh(vi / width) + td)
+
+
+@njit(cache=True)
+def rk4_begin(X: np.ndarray, sizes: np.ndarray, tau: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Hold ``tau`` (row ``tau`` of ``X``) and prepare RK4 stage 0: :func:`rk4_stage` ``(−1, …)`` after the copy."""
+    for i in range(sizes[0]):
+        X[5, i] = tau[i]
+    rk4_stage(-1, X, sizes)

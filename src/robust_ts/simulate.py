@@ -31,7 +31,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from robust_ts._kernels import RK4_ROWS, axpy, bad_state, rk4_combine, rk4_stage
+from robust_ts._kernels import RK4_ROWS, axpy, bad_state, rk4_begin, rk4_combine, rk4_stage
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.result import Result
@@ -312,6 +312,7 @@ class SampledLoop:
             self._ddq = data.ddq  # rk4_stage reads aba's result here, by address (Data never reallocates it)
             self._sizes = np.array([nv, self._ddq.ctypes.data], dtype=np.int64)
             self._stage_views = (plant.robot.model, data, X[2, :nv], X[3, :nv], X[4, :nv])
+        self._prepared = False
         self._zero = np.zeros(nv)
         self._d = [np.zeros(nv) for _ in range(3)]
         self._w = [np.zeros(nv) for _ in range(3)]
@@ -328,7 +329,13 @@ class SampledLoop:
     def control(self) -> np.ndarray:
         """τ at the current state, held until the next call."""
         tau = self.tau
-        tau[:] = self.compute(self.t, self.delta if self.euclidean else self.q, self.v)
+        if self._fast:  # hold τ and prepare the first RK4 stage in one compiled call
+            X = self._X
+            X[17, 0] = self.t
+            rk4_begin(X, self._sizes, self.compute(self.t, self.delta, self.v))
+            self._prepared = True
+        else:
+            tau[:] = self.compute(self.t, self.q, self.v)
         return tau
 
     def plant_step(self) -> None:
@@ -344,7 +351,9 @@ class SampledLoop:
         sizes = self._sizes
         X[17, 0] = t
         aba = pin.aba
-        rk4_stage(-1, X, sizes)
+        if not (self._prepared and fn is None):  # else control() held τ and prepared stage 0 from this state
+            rk4_stage(-1, X, sizes)
+        self._prepared = False
         aba(model, data, q_stage, v_stage, net)
         rk4_stage(0, X, sizes)
         aba(model, data, q_stage, v_stage, net)

@@ -360,7 +360,7 @@ def evaluate_packed_pose(
     if kind != FIGURE_EIGHT:
         return
     ramp, omega, phase, a, b, bm = packed[0], packed[1], packed[2], packed[3], packed[4], packed[5]
-    c, R0, u, w, k = packed[6:9], packed[9:18].reshape((3, 3)), packed[18:21], packed[21:24], packed[24:27]
+    c, u, w, k = packed[6:9], packed[18:21], packed[21:24], packed[24:27]
     if ramp <= 0.0 or t >= ramp:
         s, ds, dds = t - 0.5 * ramp, 1.0, 0.0
     elif t <= 0.0:
@@ -398,5 +398,5 @@ def evaluate_packed_pose(
                     E -= sb * k[1]
                 elif i == 2 and m == 1:
                     E += sb * k[0]
-                acc_ij += E * R0[m, j]
+                acc_ij += E * packed[9 + 3 * m + j]  # R0[m, j], row-major
             R[i, j] = acc_ij

@@ -46,6 +46,35 @@ DIAG_SCALARS = ("rho", "phi", "A_upper", "A_lower", "V", "gain", "sigma", "dampi
 IC_HEAD = 6
 
 
+def _pointer_intrinsic(dtype: Any) -> Any:
+    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
+
+    @intrinsic
+    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        sig = types.CPointer(dtype)(types.int64)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
+
+        return sig, codegen
+
+    return as_pointer
+
+
+_as_pointer: Any = _pointer_intrinsic(types.float64)  # called with the address only (numba supplies typingctx)
+_as_int_pointer: Any = _pointer_intrinsic(types.int64)
+
+
+@njit(cache=True, inline="always")
+def _matrix(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarray:  # pragma: no cover - compiled
+    """A C-ordered ``(rows, cols)`` view of the contiguous ``buf[offset : offset + rows·cols]``.
+
+    Built from the address: numba's ``reshape`` validates strides on every call (~70 cycles)
+    and a view made this way carries no reference count. ``buf`` must outlive the view.
+    """
+    return carray(_as_pointer(buf.ctypes.data + 8 * offset), (rows, cols))
+
+
 # ------------------------------------------------------------------------------------------ small dense algebra
 @njit(cache=True)
 def cholesky(A: np.ndarray, L: np.ndarray) -> bool:  # pragma: no cover - compiled
@@ -415,9 +444,9 @@ def pose_error(
     ``drift_R = L(H_log w_e + J_log(R_eᵀω̇_d − w_e×R_eᵀω_d − (J̇q̇)_ω))``.
     """
     n = v.shape[0]
-    Re = s[0:9].reshape((3, 3))
+    Re = _matrix(s, 0, 3, 3)
     th, wd, we, dth, dwf, tmp, out, jw = s[9:12], s[12:15], s[15:18], s[18:21], s[21:24], s[24:27], s[27:30], s[30:33]
-    JlJw = s[33 : 33 + 3 * n].reshape((3, n))
+    JlJw = _matrix(s, 33, 3, n)
     rot = False
     c = 0.0
     for a in range(rows.shape[0]):
@@ -498,30 +527,30 @@ def position_error(
 
 
 @njit(cache=True)
-def apply_metric(S: np.ndarray, x: np.ndarray, tmp: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``x ← S x`` for every column of ``x`` (a vector as one column is a 1-D array here)."""
-    m = S.shape[0]
-    for a in range(m):
-        acc = 0.0
-        for b in range(m):
-            acc += S[a, b] * x[b]
-        tmp[a] = acc
-    for a in range(m):
-        x[a] = tmp[a]
+def apply_metric(
+    S: np.ndarray, J: np.ndarray, e: np.ndarray, de: np.ndarray, drift: np.ndarray, tmp: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``J, e, ė, drift ← S J, S e, S ė, S drift`` (the task metric's coordinates ``x' = S x``).
 
-
-@njit(cache=True)
-def apply_metric_rows(S: np.ndarray, J: np.ndarray, tmp: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``J ← S J`` column by column."""
+    Column by column, accumulating ``S[:, b] x_b`` so that the inner loop has no dependency chain.
+    """
     m, n = J.shape
-    for k in range(n):
+    for k in range(n + 3):
         for a in range(m):
-            acc = 0.0
-            for b in range(m):
-                acc += S[a, b] * J[b, k]
-            tmp[a] = acc
+            tmp[a] = 0.0
+        for b in range(m):
+            x = J[b, k] if k < n else (e[b] if k == n else (de[b] if k == n + 1 else drift[b]))
+            for a in range(m):
+                tmp[a] += S[a, b] * x
         for a in range(m):
-            J[a, k] = tmp[a]
+            if k < n:
+                J[a, k] = tmp[a]
+            elif k == n:
+                e[a] = tmp[a]
+            elif k == n + 1:
+                de[a] = tmp[a]
+            else:
+                drift[a] = tmp[a]
 
 
 # ----------------------------------------------------------------------------------------------- the law
@@ -564,15 +593,15 @@ def robust_law(
     fixed_up, fixed_lo = params[15], params[16]
     nc = m + 5 if mu > 0.0 else m + 2
     o = 0
-    L = work[o : o + n * n].reshape((n, n))
+    L = _matrix(work, o, n, n)
     o += n * n
-    X = work[o : o + n * nc].reshape((n, nc))
+    X = _matrix(work, o, n, nc)
     o += n * nc
-    Phi = work[o : o + m * m].reshape((m, m))
+    Phi = _matrix(work, o, m, m)
     o += m * m
-    T = work[o : o + m * m].reshape((m, m))
+    T = _matrix(work, o, m, m)
     o += m * m
-    Lp = work[o : o + m * m].reshape((m, m))
+    Lp = _matrix(work, o, m, m)
     o += m * m
     lam, sub, r, w = work[o : o + m], work[o + m : o + 2 * m], work[o + 2 * m : o + 3 * m], work[o + 3 * m : o + 4 * m]
     wn, u_r, f = work[o + 4 * m : o + 5 * m], work[o + 5 * m : o + 6 * m], work[o + 6 * m : o + 7 * m]
@@ -597,8 +626,8 @@ def robust_law(
     lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True)
     lam_min = max(lam_min, 0.0)
     if mu > 0.0:  # the payload bound, by Woodbury
-        W = work[o : o + 9].reshape((3, 3))
-        Zt = work[o + 9 : o + 9 + 3 * m].reshape((3, m))
+        W = _matrix(work, o, 3, 3)
+        Zt = _matrix(work, o + 9, 3, m)
         for a in range(3):
             for b in range(a + 1):
                 acc = 0.0
@@ -726,17 +755,17 @@ def payload_lower_bound(
     n = M.shape[0]
     m = J.shape[0]
     o = 0
-    Mu = work[o : o + n * n].reshape((n, n))
+    Mu = _matrix(work, o, n, n)
     o += n * n
-    L = work[o : o + n * n].reshape((n, n))
+    L = _matrix(work, o, n, n)
     o += n * n
-    Jc = work[o : o + 3 * n].reshape((3, n))
+    Jc = _matrix(work, o, 3, n)
     o += 3 * n
-    X = work[o : o + n * m].reshape((n, m))
+    X = _matrix(work, o, n, m)
     o += n * m
-    P = work[o : o + m * m].reshape((m, m))
+    P = _matrix(work, o, m, m)
     o += m * m
-    T = work[o : o + m * m].reshape((m, m))
+    T = _matrix(work, o, m, m)
     o += m * m
     lam, sub = work[o : o + m], work[o + m : o + 2 * m]
     point_jacobian(J6, R, offset, Jc)
@@ -809,7 +838,7 @@ def task_step(
     mask = ic[IC_HEAD + m : IC_HEAD + m + n]
     params = fc[:NP]
     o = NP
-    Rif = fc[o : o + 9].reshape((3, 3))
+    Rif = _matrix(fc, o, 3, 3)
     pif = fc[o + 9 : o + 12]
     g = fc[o + 12 : o + 15]
     offset = fc[o + 15 : o + 18]
@@ -817,19 +846,19 @@ def task_step(
     armature = fc[o : o + n]
     q_rest = fc[o + n : o + 2 * n]
     o += 2 * n
-    S = fc[o : o + m * m].reshape((m, m))
+    S = _matrix(fc, o, m, m)
     o += m * m
     packed = fc[o:]
     tau = out[:n]
     vec = out[n : n + 5 * m]
     scal = out[n + 5 * m : n + 5 * m + 8]
-    task = out[n + 5 * m + 8 : n + 9 * m + 8].reshape((4, m))
+    task = _matrix(out, n + 5 * m + 8, 4, m)
     refbuf = out[n + 9 * m + 8 :]
     # scratch
     w = 0
-    J6 = work[w : w + 6 * n].reshape((6, n))
+    J6 = _matrix(work, w, 6, n)
     w += 6 * n
-    J = work[w : w + m * n].reshape((m, n))
+    J = _matrix(work, w, m, n)
     w += m * n
     e, de, drift, tmp = (
         work[w : w + m],
@@ -840,20 +869,20 @@ def task_step(
     w += 4 * m
     s = work[w : w + 33 + 3 * n]
     w += 33 + 3 * n
-    R = work[w : w + 9].reshape((3, 3))
+    R = _matrix(work, w, 3, 3)
     p = work[w + 9 : w + 12]
     w += 12
     a6 = work[w : w + 6]
     w += 6
     tau0 = work[w : w + n]
     w += n
-    Jc = work[w : w + 3 * n].reshape((3, n))
+    Jc = _matrix(work, w, 3, n)
     w += 3 * n
     rest = work[w:]
 
     frame_terms(Ri, pi, vi, agf, Jw, mask, Rif, pif, g, R, p, J6, a6)
     if pose:
-        p_d, R_d, nu_d, acc_d = refbuf[0:3], refbuf[3:12].reshape((3, 3)), refbuf[12:18], refbuf[18:24]
+        p_d, R_d, nu_d, acc_d = refbuf[0:3], _matrix(refbuf, 3, 3, 3), refbuf[12:18], refbuf[18:24]
         if kind > 0:
             evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
         pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, params[21], e, de, J, drift, s)
@@ -864,7 +893,7 @@ def task_step(
             task[0, a] = p[r] if r < 3 else params[21] * s[r - 3]
             task[1, a] = p_d[r] if r < 3 else params[21] * s[r]
     else:
-        ref = refbuf[: 3 * m].reshape((3, m))
+        ref = _matrix(refbuf, 0, 3, m)
         if kind > 0:
             evaluate_packed_position(kind, packed, t, ref)
         position_error(J6, a6, p, rows, ref, v, e, de, J, drift)
@@ -875,10 +904,7 @@ def task_step(
         task[2, a] = e[a]
         task[3, a] = de[a]
     if use_metric:
-        apply_metric(S, e, tmp)
-        apply_metric(S, de, tmp)
-        apply_metric(S, drift, tmp)
-        apply_metric_rows(S, J, tmp)
+        apply_metric(S, J, e, de, drift, tmp)
     A_lower, mu = 0.0, 0.0
     if use_payload == 1:  # no armature: Woodbury inside the law
         point_jacobian(J6, R, offset, Jc)
@@ -946,25 +972,6 @@ def pose_state(
 BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
 #: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, then the sizes of ``fc`` and ``out``.
 PACKED_HEAD = len(BUFFERS) + 2
-
-
-def _pointer_intrinsic(dtype: Any) -> Any:
-    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
-
-    @intrinsic
-    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-        sig = types.CPointer(dtype)(types.int64)
-
-        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
-
-        return sig, codegen
-
-    return as_pointer
-
-
-_as_pointer: Any = _pointer_intrinsic(types.float64)  # called with the address only (numba supplies typingctx)
-_as_int_pointer: Any = _pointer_intrinsic(types.int64)
 
 
 @njit(cache=True)
