@@ -1,9 +1,9 @@
 """Timing cases shared by ``benchmarks/`` (pytest-benchmark) and ``robust-ts bench``.
 
 Every case is measured against *the floor*: the minimal Pinocchio calls a
-task-space step needs (``computeAllTerms``, the frame placement, Jacobian and
-classical acceleration), timed in the same process, so that ratios survive a
-noisy, shared machine.
+task-space step needs (``crba``, ``nonLinearEffects``, ``forwardKinematics`` with
+``v``, the frame placement, Jacobian and classical acceleration), timed in the same
+process, so that ratios survive a noisy, shared machine.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from robust_ts.control.robust import RobustTaskSpaceController
 from robust_ts.model import RobotModel
@@ -109,6 +110,35 @@ def run_10s(arm: Arm) -> float:
     start = time.perf_counter()
     simulate(arm.plant, fast, arm.q, np.zeros(arm.robot.nv), 10.0, control_period=1e-3, analyse=False)
     return time.perf_counter() - start
+
+
+@njit(cache=True)
+def _no_op(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, ints: np.ndarray) -> None:  # pragma: no cover
+    """The compiled step's signature with no work: what calling into numba costs."""
+
+
+def step_breakdown(arm: Arm) -> dict[str, float]:
+    """Where a compiled step's time goes [µs]: the two Pinocchio calls, the kernel, its call, the rest.
+
+    ``kernel`` is the compiled call minus the cost of calling an empty function with the same
+    arguments (``call``); ``python`` is the step minus all of those. Empty for the generic branch.
+    """
+    from robust_ts.control.kernels import task_step_packed
+
+    q, v = arm.q, arm.v
+    fast = arm.controller.compiled()
+    if not fast._fused:
+        return {}
+    fast.compute(0.3, q, v)
+    model, data, world = fast._model, fast._data, pin.Convention.WORLD
+    block, ints = fast._block, fast._ints
+    _no_op(0.3, q, v, block, ints)
+    step = median_time(lambda: fast.compute(0.3, q, v))
+    pinocchio = median_time(lambda: (pin.crba(model, data, q, world), pin.nonLinearEffects(model, data, q, v)))
+    kernel = median_time(lambda: task_step_packed(0.3, q, v, block, ints))
+    call = median_time(lambda: _no_op(0.3, q, v, block, ints))
+    return {"step": step, "pinocchio (crba + nonLinearEffects)": pinocchio, "kernel": kernel - call,
+            "kernel call (argument dispatch)": call, "python": step - pinocchio - kernel}  # fmt: skip
 
 
 def median_time(fn: Callable[[], Any], number: int = 200, repeat: int = 15) -> float:

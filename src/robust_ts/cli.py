@@ -206,6 +206,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(f"  {r['case'].ljust(width)}  {r['us'] / 1e6:9.3f} s   {r['ratio']:7.1f}x real time")
         else:
             print(f"  {r['case'].ljust(width)}  {r['us']:9.2f} us  {r['ratio']:7.2f}x floor")
+    print("\nwhere the compiled step's time goes [us] (median per call)")
+    for name in arms:
+        parts = bench.step_breakdown(bench.make_arm(name))
+        print(f"  {name:9s} " + ", ".join(f"{k} {x:.2f}" for k, x in parts.items()))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
