@@ -63,8 +63,9 @@ def test_panda_null_space_compiled_equals_reference(rng):
 @pytest.mark.filterwarnings("ignore::robust_ts.ChatteringWarning")
 def test_compiled_simulation_matches_reference():
     sc = rts.scenarios.paper_two_link(duration=1.0)
-    ref = sc.run(control_period=1e-3)
-    fast = sc.with_controller(sc.controller.compiled()).run(control_period=1e-3)
+    ref = sc.run(control_period=1e-3, compiled=False)
+    fast = sc.run(control_period=1e-3)  # Scenario.run takes the compiled path when it can
+    assert ref.meta["controller"] == "RobustTaskSpaceController" and fast.meta["controller"] == "CompiledController"
     np.testing.assert_allclose(fast.e, ref.e, atol=1e-12)
     np.testing.assert_allclose(fast.delta_A, ref.delta_A, rtol=1e-9)
 
@@ -283,3 +284,22 @@ def test_logged_task_coordinates_equal_recomputed(name):
         sc.plant, fast, sc.q0, np.zeros(ctrl.model.nv), 0.3, control_period=2e-3, sample_period=1e-3, analyse=False
     )  # samples between control instants: recomputed
     assert np.all(np.isfinite(slow.e))
+
+
+def test_logged_task_coordinates_not_used_when_kinematics_differ():
+    """With a length error the controller's x is not the plant's: the result recomputes it on the plant."""
+    base = rts.scenarios.paper_two_link(duration=0.2)
+    split = rts.SplitModel(base.split.nominal, known=rts.Perturbation(mass_scale=0.75),
+                           true=rts.Perturbation(length_scale=1.05))  # fmt: skip
+    assert not split.true.robot.same_kinematics(split.known)
+    assert base.split.true.robot.same_kinematics(base.split.known)
+    c = base.controller
+    ctrl = rts.RobustTaskSpaceController(split.known, c.task, c.reference, K=c.K, alpha=c.alpha, rho=c.rho,
+                                         bounds=c.bounds)  # fmt: skip
+    kw = dict(control_period=1e-3, analyse=False)
+    fast = rts.simulate(split.true, ctrl.compiled(), base.q0, np.zeros(2), 0.2, **kw)
+    slow = rts.simulate(split.true, ctrl, base.q0, np.zeros(2), 0.2, **kw)
+    np.testing.assert_allclose(fast.x, slow.x, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(fast.e, slow.e, rtol=1e-9, atol=1e-11)
+    known_x = np.array([ctrl.model.frame_pose(q).translation[[0, 2]] for q in fast.q])
+    assert np.abs(known_x - fast.x).max() > 1e-3  # the kinematics differ, visibly

@@ -300,6 +300,27 @@ class RobotModel:
         tau = vector(tau, self.nv, "tau")
         return np.array(pin.aba(self.model, self.data, q, v, tau))
 
+    def same_kinematics(self, other: RobotModel, frame: str | None = None) -> bool:
+        """Whether ``other`` places ``frame`` (default: the end effector) as this model does at every ``q``.
+
+        Same joints (types, parents, placements to 1e-12) and the same frame placement; the
+        inertias may differ (a split model's known and true parts usually do, their
+        kinematics only under a ``length_scale`` perturbation).
+        """
+        a, b = self.model, other.model
+        name = frame or self.ee_frame
+        if (a.nq, a.nv, a.njoints) != (b.nq, b.nv, b.njoints) or list(a.parents) != list(b.parents):
+            return False
+        if not (a.existFrame(name) and b.existFrame(name)):
+            return False
+        fa, fb = a.frames[a.getFrameId(name)], b.frames[b.getFrameId(name)]
+        if fa.parentJoint != fb.parentJoint or not fa.placement.isApprox(fb.placement, 1e-12):
+            return False
+        for ja, jb, Pa, Pb in zip(a.joints, b.joints, a.jointPlacements, b.jointPlacements, strict=True):
+            if ja.shortname() != jb.shortname() or not Pa.isApprox(Pb, 1e-12):
+                return False
+        return True
+
     def frame_pose(self, q: npt.ArrayLike, frame: str | None = None) -> pin.SE3:
         """World placement of ``frame`` (default: the end effector) at ``q``."""
         q = vector(q, self.nq, "q")

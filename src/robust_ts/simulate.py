@@ -232,7 +232,11 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
         return out
 
     y = np.concatenate((np.zeros(nv), v0))
-    store = partial(_store_continuous, compute, controller, config, nv, Q, V, TAU, diags, diverged)
+    log: Any = None
+    if hasattr(controller, "new_log") and isinstance(diags, _LoggedSamples):  # every sample is a control call
+        same = plant.robot.same_kinematics(controller.model, getattr(controller, "frame", None))
+        log = diags.start(controller.new_log(len(t_grid)), same)
+    store = partial(_store_continuous, compute, controller, config, nv, Q, V, TAU, diags, diverged, log)
     chunk = max(1, int(round(1.0 / (t_grid[1] - t_grid[0])))) if len(t_grid) > 1 else 1  # ~1 s per solve
     k, last = 0, len(t_grid) - 1
     while k < last:
@@ -249,14 +253,18 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
     return last + 1
 
 
-def _store_continuous(compute, controller, config, nv, Q, V, TAU, diags, diverged, ts, ys, k0) -> None:
+def _store_continuous(compute, controller, config, nv, Q, V, TAU, diags, diverged, log, ts, ys, k0) -> None:
     for i in range(len(ts)):
         q, v = config(ys[:nv, i]), ys[nv:, i]
         if diverged(q, v):
             raise _Diverged(f"state is NaN or |v| too large at t = {ts[i]:.4f} s", len(diags))
         tau = compute(float(ts[i]), q, v)
         Q[k0 + i], V[k0 + i], TAU[k0 + i] = q, v, tau
-        diags.append(_record(controller))
+        if log is not None:
+            log.append(float(ts[i]))
+            diags.append(len(log) - 1)
+        else:
+            diags.append(_record(controller))
 
 
 class SampledLoop:
@@ -410,7 +418,10 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
     n_steps = (len(t_grid) - 1) * per_sample
     log: Any = None
     if record and hasattr(controller, "new_log") and isinstance(diags, _LoggedSamples):
-        log = diags.start(controller.new_log(n_steps // per_control + 1), per_sample % per_control == 0)
+        # The log's task coordinates are the result's when every sample is a control instant and
+        # the controller's model has the plant's kinematics (else they are recomputed on the plant).
+        same = plant.robot.same_kinematics(controller.model, getattr(controller, "frame", None))
+        log = diags.start(controller.new_log(n_steps // per_control + 1), same and per_sample % per_control == 0)
     diag = None
     k = 0
     try:
