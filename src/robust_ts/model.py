@@ -313,7 +313,7 @@ class RobotModel:
             return False
         if not (a.existFrame(name) and b.existFrame(name)):
             return False
-        fa, fb = a.frames[a.getFrameId(name)], b.frames[b.getFrameId(name)]
+        fa, fb = a.frames[self.frame_id(name)], b.frames[other.frame_id(name)]
         if fa.parentJoint != fb.parentJoint or not fa.placement.isApprox(fb.placement, 1e-12):
             return False
         for ja, jb, Pa, Pb in zip(a.joints, b.joints, a.jointPlacements, b.jointPlacements, strict=True):
