@@ -379,24 +379,14 @@ def evaluate_packed_pose(
         acc[i] = a * (c1 * ddth - s1 * dth**2) * u[i] + 2.0 * b * (c2 * ddth - 2.0 * s2 * dth**2) * w[i]
         nu[3 + i] = dbeta * k[i]
         acc[3 + i] = ddbeta * k[i]
+    # E = exp3(β k) = I + sin β [k] + (1 − cos β)(k kᵀ − I), then R = E R0 (R0 row-major in packed[9:18])
     sb, cb = np.sin(beta), 1.0 - np.cos(beta)
-    for i in range(3):
-        for j in range(3):
-            acc_ij = 0.0
-            for m in range(3):
-                # E[i, m] = δ_im + sin β [k]_im + (1 − cos β)(k_i k_m − δ_im)
-                E = (1.0 - cb if i == m else 0.0) + cb * k[i] * k[m]
-                if i == 0 and m == 1:
-                    E -= sb * k[2]
-                elif i == 0 and m == 2:
-                    E += sb * k[1]
-                elif i == 1 and m == 0:
-                    E += sb * k[2]
-                elif i == 1 and m == 2:
-                    E -= sb * k[0]
-                elif i == 2 and m == 0:
-                    E -= sb * k[1]
-                elif i == 2 and m == 1:
-                    E += sb * k[0]
-                acc_ij += E * packed[9 + 3 * m + j]  # R0[m, j], row-major
-            R[i, j] = acc_ij
+    k0, k1, k2 = k[0], k[1], k[2]
+    e00, e01, e02 = 1.0 - cb + cb * k0 * k0, cb * k0 * k1 - sb * k2, cb * k0 * k2 + sb * k1
+    e10, e11, e12 = cb * k1 * k0 + sb * k2, 1.0 - cb + cb * k1 * k1, cb * k1 * k2 - sb * k0
+    e20, e21, e22 = cb * k2 * k0 - sb * k1, cb * k2 * k1 + sb * k0, 1.0 - cb + cb * k2 * k2
+    for j in range(3):
+        r0, r1, r2 = packed[9 + j], packed[12 + j], packed[15 + j]
+        R[0, j] = e00 * r0 + e01 * r1 + e02 * r2
+        R[1, j] = e10 * r0 + e11 * r1 + e12 * r2
+        R[2, j] = e20 * r0 + e21 * r1 + e22 * r2
