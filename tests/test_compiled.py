@@ -70,6 +70,21 @@ def test_compiled_simulation_matches_reference():
     np.testing.assert_allclose(fast.delta_A, ref.delta_A, rtol=1e-9)
 
 
+@pytest.mark.parametrize("name", ["two_link", "panda"])
+def test_batched_analysis_of_a_logged_run_equals_the_per_sample_one(name):
+    """A compiled run's analysis (batched, from its log) equals the per-sample analysis of the reference run."""
+    sc = rts.scenarios.paper_two_link(duration=0.3, controller_period=1e-3) if name == "two_link" else (
+        rts.scenarios.pose_scenario(name, duration=0.3))  # fmt: skip
+    fast = sc.run(control_period=1e-3)
+    assert fast.meta["controller"] == "CompiledController"
+    per_sample = sc.run(control_period=1e-3, compiled=False)  # the reference controller, analysed per sample
+    for field in ("e", "de", "x", "V", "dV", "delta_A", "eig_min", "eig_max"):
+        np.testing.assert_allclose(getattr(fast, field), getattr(per_sample, field), rtol=1e-8, atol=1e-10,
+                                   err_msg=field)  # fmt: skip
+    assert np.all(fast.dV <= fast.dV_bound + 1e-6 * np.abs(fast.dV_bound))  # the proof's inequality, sampled
+    assert np.all(np.isfinite(fast.rho)) and np.all(fast.A_lower > 0)
+
+
 def test_compiled_path_rejects_what_it_cannot_do(two_link):
     sc = rts.scenarios.paper_two_link(rho="derived")
     with pytest.raises(rts.InvalidArgument, match="PolynomialBound"):

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 _OPTIONAL = (
     "V", "dV", "dV_bound", "u_r", "rho", "phi", "delta_A", "A_upper", "A_lower",
@@ -180,9 +181,12 @@ class Result:
         u_r = np.zeros((n, m))
         # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
         state = getattr(task, "state_compiled", task.state)
-        if not full and log is not None and log.has_task_coordinates and len(log) >= n:
+        logged = log is not None and log.has_task_coordinates and len(log) >= n
+        if logged:
             # every sample is a control instant: the controller computed x, x_d, e, ė at this very state
             x, x_des, e, de = (np.array(log.column(name)[:n]) for name in ("x", "x_des", "task_e", "task_de"))
+            if full:
+                _analyse_logged(opt, u_r, log, plant, t, q, v, tau, e, de, S, K, alpha, epsilon)
             n_loop = 0
         else:
             n_loop = n
@@ -228,6 +232,42 @@ class Result:
             for name, arr in opt.items():
                 setattr(result, name, arr)
         return result
+
+
+def _analyse_logged(opt: dict[str, np.ndarray], u_r: np.ndarray, log: Any, plant: Any, t: np.ndarray, q: np.ndarray,
+                    v: np.ndarray, tau: np.ndarray, e: np.ndarray, de: np.ndarray, S: np.ndarray | None, K: float,
+                    alpha: float, epsilon: float | None) -> None:  # fmt: skip
+    """The per-sample analysis of :meth:`Result.from_samples`, batched, from a compiled run's log.
+
+    The log holds the task's ``J`` and drift at every sample (the controller's kinematics are
+    the plant's); only the true plant's ``M`` and ``q̈`` are computed here, one sample at a time.
+    """
+    n = len(t)
+    robot = plant.robot
+    model, data = robot.model, robot.model.createData()
+    M = np.empty((n, robot.nv, robot.nv))
+    qdd = np.empty((n, robot.nv))
+    for i in range(n):
+        M[i] = pin.crba(model, data, q[i])
+        qdd[i] = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
+    J = np.array(log.column("task_J")[:n])
+    dde = log.column("task_drift")[:n] - np.einsum("smn,sn->sm", J, qdd)
+    if S is not None:  # the controller's coordinates x' = S x
+        e, de, dde, J = e @ S.T, de @ S.T, dde @ S.T, np.einsum("ab,sbn->san", S, J)
+    r = alpha * e + de
+    dr = alpha * de + dde
+    Phi = J @ np.linalg.solve(M, np.swapaxes(J, 1, 2))  # true J M⁻¹ Jᵀ = A⁻¹
+    lam = np.linalg.eigvalsh(Phi)
+    u_r[:] = log.column("u_r")[:n]
+    opt["delta_A"][:] = np.linalg.norm(np.linalg.solve(Phi, (dr + K * e + alpha * r)[..., None])[..., 0] + u_r, axis=1)
+    ee, rr = np.einsum("sm,sm->s", e, e), np.einsum("sm,sm->s", r, r)
+    opt["V"][:] = 0.5 * K * ee + 0.5 * rr
+    opt["dV"][:] = K * np.einsum("sm,sm->s", e, de) + np.einsum("sm,sm->s", r, dr)
+    opt["eig_min"][:], opt["eig_max"][:] = lam[:, 0], lam[:, -1]
+    for name in _LOGGED:
+        opt[name][:] = log.column(name)[:n]
+    if epsilon is not None:
+        opt["dV_bound"][:] = -alpha * (K * ee + rr) + epsilon * opt["phi"]
 
 
 def _controller_settings(controller: Any) -> dict[str, Any]:

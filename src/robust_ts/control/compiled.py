@@ -145,7 +145,7 @@ class CompiledController:
         ic = np.concatenate((np.array(head, dtype=np.int64), rows, mask))
         assert ic.size == IC_HEAD + m + n
         # One float block [fc | out | work]; out = [τ | e, ė, r, u_r, f | diagnostics | reference].
-        nf, no = self._fc.size, n + 9 * m + len(DIAG_SCALARS) + (24 if self._pose else 3 * m)
+        nf, no = self._fc.size, n + 10 * m + m * n + len(DIAG_SCALARS) + (24 if self._pose else 3 * m)
         self._block = np.concatenate((self._fc, np.zeros(no + work_size(n, m))))
         self._fc = self._block[:nf]
         self._params = self._fc[: len(PARAMS)]
@@ -154,7 +154,7 @@ class CompiledController:
         self._tau = self._out[:n]
         self._vec = self._out[n : n + 5 * m]
         self._scal = self._out[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
-        ref = self._out[n + 9 * m + len(DIAG_SCALARS) :]
+        ref = self._out[n + 10 * m + m * n + len(DIAG_SCALARS) :]
         self._ref = ref.reshape(3, m) if not self._pose else None
         self._pose_ref = (ref[0:3], ref[3:12].reshape(3, 3), ref[12:18], ref[18:24]) if self._pose else None
         data = self._data
@@ -301,7 +301,7 @@ class DiagnosticsLog:
 
     def __init__(self, controller: CompiledController, capacity: int) -> None:
         self.n, self.m = controller.model.nv, controller.task.m
-        self._width = self.n + 9 * self.m + len(DIAG_SCALARS)
+        self._width = self.n + 10 * self.m + self.m * self.n + len(DIAG_SCALARS)
         self._row = controller._out[: self._width]
         self._data = np.empty((int(capacity), self._width))
         self._t = np.empty(int(capacity))
@@ -346,13 +346,17 @@ class DiagnosticsLog:
 
     def column(self, name: str) -> np.ndarray:
         """One quantity for every row: ``"t"``, ``"tau"``, ``"e"``, ``"de"``, ``"r"``, ``"u_r"``, ``"f"``, a name
-        of :data:`DIAG_SCALARS`, or the task coordinates ``"x"``, ``"x_des"``, ``"task_e"``, ``"task_de"``."""
+        of :data:`DIAG_SCALARS`, or the task's ``"x"``, ``"x_des"``, ``"task_e"``, ``"task_de"``,
+        ``"task_drift"`` and ``"task_J"`` (rows × m × n) before the task metric."""
         n, m, d = self.n, self.m, self._data[: self._count]
         if name == "t":
             return self._t[: self._count]
         if name == "tau":
             return d[:, :n]
-        vectors = ("e", "de", "r", "u_r", "f", "x", "x_des", "task_e", "task_de")
+        if name == "task_J":
+            start = n + 10 * m + len(DIAG_SCALARS)
+            return d[:, start : start + m * n].reshape(-1, m, n)
+        vectors = ("e", "de", "r", "u_r", "f", "x", "x_des", "task_e", "task_de", "task_drift")
         if name in vectors:
             k = vectors.index(name)
             start = n + k * m if k < 5 else n + 5 * m + len(DIAG_SCALARS) + (k - 5) * m

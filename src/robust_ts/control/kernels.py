@@ -827,8 +827,8 @@ def task_step(
             payload offset (3), armature (n), ``q_rest`` (n), the task metric (m², row-major)
             and the packed reference (see :func:`robust_ts.trajectories.evaluate_packed_position`).
         ic: ``[n, m, pose, reference kind, metric, payload bound]``, task rows (m), support mask (n).
-        out: ``[τ (n) | e, ė, r, u_r, f (5m) | diagnostics (8) | x, x_d, e, ė of the task (4m) |
-            reference buffer (24 or 3m)]`` (``e``, ``ė`` first in the controller's coordinates,
+        out: ``[τ (n) | e, ė, r, u_r, f (5m) | diagnostics (8) | x, x_d, e, ė, drift of the task (5m) |
+            its Jacobian (m × n) | reference buffer (24 or 3m)]`` (``e``, ``ė`` first in the controller's coordinates,
             after the task metric, then in the task's); with reference kind 0 the caller writes
             the reference buffer first.
         work: Scratch of :func:`work_size` floats.
@@ -853,7 +853,9 @@ def task_step(
     vec = out[n : n + 5 * m]
     scal = out[n + 5 * m : n + 5 * m + 8]
     task = _matrix(out, n + 5 * m + 8, 4, m)
-    refbuf = out[n + 9 * m + 8 :]
+    task_drift = out[n + 9 * m + 8 : n + 10 * m + 8]
+    task_J = _matrix(out, n + 10 * m + 8, m, n)
+    refbuf = out[n + 10 * m + 8 + m * n :]
     # scratch
     w = 0
     J6 = _matrix(work, w, 6, n)
@@ -903,6 +905,9 @@ def task_step(
     for a in range(m):  # the task coordinates of the sample, before the task metric
         task[2, a] = e[a]
         task[3, a] = de[a]
+        task_drift[a] = drift[a]
+        for k in range(n):
+            task_J[a, k] = J[a, k]
     if use_metric:
         apply_metric(S, J, e, de, drift, tmp)
     A_lower, mu = 0.0, 0.0
