@@ -62,18 +62,25 @@ RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", 
             "constants")  # fmt: skip
 
 
-@intrinsic
-def _as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """An int64 address as a ``float64*`` (for ``numba.carray``)."""
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_intrinsic(dtype: Any) -> Any:
+    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+    @intrinsic
+    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        sig = types.CPointer(dtype)(types.int64)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
+
+        return sig, codegen
+
+    return as_pointer
 
 
-_pointer: Any = _as_pointer  # called with the address only (numba supplies typingctx)
+#: ``as_pointer(address)`` in compiled code: a ``float64*`` for ``numba.carray`` (numba supplies typingctx).
+as_pointer: Any = _pointer_intrinsic(types.float64)
+#: The same for ``int64``.
+as_int_pointer: Any = _pointer_intrinsic(types.int64)
 
 
 @njit(cache=True)
@@ -93,7 +100,7 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
     of data.ddq]`` (few arguments: each costs a call ~60 ns).
     """
     n = sizes[0]
-    a = carray(_pointer(sizes[1]), (n,))
+    a = carray(as_pointer(sizes[1]), (n,))
     t, h, width, sinusoid = X[17, 0], X[17, 1], X[17, 2], X[17, 3] > 0.5
     if k >= 0:
         wk = 1.0 if (k == 0 or k == 3) else 2.0

@@ -23,12 +23,11 @@ reference is :class:`~robust_ts.control.robust.RobustTaskSpaceController`;
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
-from numba import carray, farray, njit, types
-from numba.extending import intrinsic
+from numba import carray, farray, njit
 
+from robust_ts._kernels import as_int_pointer as _as_int_pointer
+from robust_ts._kernels import as_pointer as _as_pointer
 from robust_ts.trajectories import evaluate_packed_pose, evaluate_packed_position
 
 #: Layout of the parameter block at the head of the constants vector ``fc``.
@@ -44,25 +43,6 @@ DIAG_SCALARS = ("rho", "phi", "A_upper", "A_lower", "V", "gain", "sigma", "dampi
 
 #: Integer layout head of ``ic``: ``[n, m, pose, reference kind, metric, payload bound]``, then rows, column mask.
 IC_HEAD = 6
-
-
-def _pointer_intrinsic(dtype: Any) -> Any:
-    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
-
-    @intrinsic
-    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-        sig = types.CPointer(dtype)(types.int64)
-
-        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
-
-        return sig, codegen
-
-    return as_pointer
-
-
-_as_pointer: Any = _pointer_intrinsic(types.float64)  # called with the address only (numba supplies typingctx)
-_as_int_pointer: Any = _pointer_intrinsic(types.int64)
 
 
 @njit(cache=True, inline="always")
