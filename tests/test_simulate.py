@@ -118,3 +118,17 @@ def test_public_names_exist():
         assert hasattr(rts, name), name
     for name in ("paper_two_link",):
         assert callable(getattr(rts.scenarios, name))
+
+
+def test_sampled_loop_takes_any_array_like_torque_and_rejects_a_wrong_shape():
+    """The compiled RK4 stage reads τ without bounds checks: the loop converts and checks it first."""
+    sc = rts.scenarios.paper_two_link(duration=0.01)
+    g = sc.plant.robot
+
+    def as_list(t, q, v):  # gravity compensation, returned as a list
+        return list(g.terms(q, v).h)
+
+    res = rts.simulate(sc.plant, as_list, sc.q0, np.zeros(2), 0.01, control_period=1e-3, analyse=False)
+    assert np.all(np.isfinite(res.q))
+    with pytest.raises(ValueError):
+        rts.simulate(sc.plant, lambda t, q, v: np.zeros(3), sc.q0, np.zeros(2), 0.01, control_period=1e-3)

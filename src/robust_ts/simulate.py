@@ -340,7 +340,11 @@ class SampledLoop:
         if self._fast:  # hold τ and prepare the first RK4 stage in one compiled call
             X = self._X
             X[17, 0] = self.t
-            rk4_begin(X, self._sizes, self.compute(self.t, self.delta, self.v))
+            out = self.compute(self.t, self.delta, self.v)
+            if type(out) is not np.ndarray or out.dtype != np.float64 or out.shape != tau.shape:
+                out = np.array(out, dtype=float)  # any array-like τ; a wrong shape raises here, as before
+                tau[:] = out
+            rk4_begin(X, self._sizes, out)
             self._prepared = True
         else:
             tau[:] = self.compute(self.t, self.q, self.v)
