@@ -321,7 +321,6 @@ class SampledLoop:
             self._sizes = np.array([nv, self._ddq.ctypes.data], dtype=np.int64)
             self._stage_views = (plant.robot.model, data, X[2, :nv], X[3, :nv], X[4, :nv])
         self._prepared = False
-        self._zero = np.zeros(nv)
         self._d = [np.zeros(nv) for _ in range(3)]
         self._w = [np.zeros(nv) for _ in range(3)]
 

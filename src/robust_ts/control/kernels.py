@@ -4,7 +4,7 @@ r"""Numba kernels of the compiled control step, with no allocation in the hot pa
 per step — ``crba`` in the world convention (``M``, every joint placement
 ``oMi`` and the world joint Jacobians ``data.J``) and ``nonLinearEffects``
 (``h``, and on the way each joint's velocity ``v_i`` and gravity-shifted
-acceleration ``a_gf,i``) — then :func:`task_step` once. Everything else is here:
+acceleration ``a_gf,i``) — then :func:`task_step_packed` once. Everything else is here:
 
 * the frame's placement, ``LOCAL_WORLD_ALIGNED`` Jacobian and classical
   acceleration from its parent joint's quantities (:func:`frame_terms`),
@@ -13,10 +13,13 @@ acceleration ``a_gf,i``) — then :func:`task_step` once. Everything else is her
 * Eq. 18 + 42 with the null-space posture (:func:`robust_law`): one Cholesky
   factorisation of ``M_k``, ``Φ = J M_k⁻¹ Jᵀ = XᵀX`` with ``X = L⁻¹Jᵀ`` (one
   triangular sweep), its extreme eigenvalues by Householder tridiagonalisation
-  and implicit QL (:func:`sym_eigvals`), and ``Λ_k w`` by a Cholesky solve with
-  the damped ``Φ``.
+  and Laguerre's iteration (:func:`extreme_eigvals`), the payload bound's
+  ``J M_up⁻¹ Jᵀ`` by Woodbury from the same factor, and ``Λ_k w`` by a Cholesky
+  solve with the damped ``Φ``.
 
-All scratch space comes from one preallocated ``work`` vector. The readable
+All scratch space comes from one preallocated block; the kernel's arrays are
+rebuilt from addresses (:func:`task_step_packed`, :func:`_matrix`), which keeps
+numba's argument dispatch and view bookkeeping out of the step. The readable
 reference is :class:`~robust_ts.control.robust.RobustTaskSpaceController`;
 ``tests/test_compiled.py`` checks both give the same τ to round-off.
 """
