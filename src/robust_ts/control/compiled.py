@@ -144,7 +144,8 @@ class CompiledController:
         head = [n, m, int(self._pose), kind, int(self.task_metric is not None), payload_mode]
         ic = np.concatenate((np.array(head, dtype=np.int64), rows, mask))
         assert ic.size == IC_HEAD + m + n
-        # One float block [fc | out | work]; out = [τ | e, ė, r, u_r, f | diagnostics | reference].
+        # One float block [fc | out | work]; out = [τ | e, ė, r, u_r, f | diagnostics | the task's x, x_d, e, ė,
+        # drift and J (for the log) | reference] (see kernels.task_step).
         nf, no = self._fc.size, n + 10 * m + m * n + len(DIAG_SCALARS) + (24 if self._pose else 3 * m)
         self._block = np.concatenate((self._fc, np.zeros(no + work_size(n, m))))
         self._fc = self._block[:nf]
