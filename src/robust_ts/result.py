@@ -27,10 +27,6 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-_OPTIONAL = (
-    "V", "dV", "dV_bound", "u_r", "rho", "phi", "delta_A", "A_upper", "A_lower",
-    "eig_min", "eig_max",
-)  # fmt: skip
 #: Scalars a result takes from the controller's diagnostics.
 _LOGGED = ("rho", "phi", "A_upper", "A_lower")
 
@@ -176,98 +172,82 @@ class Result:
         alpha: Any = getattr(controller, "alpha", None)
         epsilon = getattr(controller, "epsilon", None)
         full = analyse and K is not None and alpha is not None
-        opt = {name: np.full(n, np.nan) for name in _OPTIONAL if name != "u_r"}
         S = getattr(controller, "task_metric", None)
-        u_r = np.zeros((n, m))
-        # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
-        state = getattr(task, "state_compiled", task.state)
-        logged = log is not None and log.has_task_coordinates and len(log) >= n
-        if logged:
-            # every sample is a control instant: the controller computed x, x_d, e, ė at this very state
+        nv = robot.nv
+        size = n if full else 0  # the analysis' per-sample terms
+        J, drift, M = np.zeros((size, m, nv)), np.zeros((size, m)), np.zeros((size, nv, nv))
+        if log is not None and log.has_task_coordinates and len(log) >= n:
+            # every sample is a control instant: the controller computed the task terms at this very state
+            # (with the plant's kinematics); only the true inertia is left to compute
             x, x_des, e, de = (np.array(log.column(name)[:n]) for name in ("x", "x_des", "task_e", "task_de"))
             if full:
-                _analyse_logged(opt, u_r, log, plant, t, q, v, tau, e, de, S, K, alpha, epsilon)
-            n_loop = 0
+                J, drift = np.array(log.column("task_J")[:n]), np.array(log.column("task_drift")[:n])
+                model, data = robot.model, robot.model.createData()
+                for i in range(n):
+                    M[i] = pin.crba(model, data, q[i])
         else:
-            n_loop = n
-        columns = {name: log.column(name) for name in ("u_r", *_LOGGED)} if log is not None else None
-        for i in range(n_loop):
-            ref = reference(float(t[i]))
-            terms = robot._terms(q[i], v[i], fid)
-            ts = state(terms, v[i], ref)
-            x[i], e[i], de[i] = ts.x, ts.e, ts.de
-            x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
-            d = None if columns is not None or i >= len(diagnostics) else diagnostics[i]
-            if not full:
-                continue
-            qdd = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
-            ei, dei, Ji, dde = ts.e, ts.de, ts.J, ts.drift - ts.J @ qdd
-            if S is not None:  # the controller's coordinates x' = S x
-                ei, dei, Ji, dde = S @ ei, S @ dei, S @ Ji, S @ dde
-            r = alpha * ei + dei
-            dr = alpha * dei + dde
-            Phi = Ji @ np.linalg.solve(terms.M, Ji.T)  # true J M⁻¹ Jᵀ = A⁻¹
-            lam = np.linalg.eigvalsh(Phi)
-            ur = getattr(d, "u_r", None) if columns is None else columns["u_r"][i]
-            if ur is not None:
-                u_r[i] = ur
-            opt["delta_A"][i] = np.linalg.norm(np.linalg.solve(Phi, dr + K * ei + alpha * r) + u_r[i])
-            opt["V"][i] = 0.5 * K * (ei @ ei) + 0.5 * (r @ r)
-            opt["dV"][i] = K * (ei @ dei) + r @ dr
-            opt["eig_min"][i], opt["eig_max"][i] = lam[0], lam[-1]
-            if columns is not None:
+            # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
+            state = getattr(task, "state_compiled", task.state)
+            for i in range(n):
+                terms = robot._terms(q[i], v[i], fid)
+                ts = state(terms, v[i], reference(float(t[i])))
+                x[i], e[i], de[i] = ts.x, ts.e, ts.de
+                x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
+                if full:
+                    J[i], drift[i], M[i] = ts.J, ts.drift, terms.M
+        if full:
+            qdd = np.array([plant.acceleration(float(t[i]), q[i], v[i], tau[i]) for i in range(n)]).reshape(n, nv)
+            used = {name: np.full(n, np.nan) for name in _LOGGED}
+            u_r = np.zeros((n, m))
+            if log is not None:
+                u_r[:] = log.column("u_r")[:n]
                 for name in _LOGGED:
-                    opt[name][i] = columns[name][i]
-                if epsilon is not None:
-                    opt["dV_bound"][i] = -alpha * (K * (ei @ ei) + r @ r) + epsilon * columns["phi"][i]
-            elif d is not None:
-                opt["rho"][i], opt["phi"][i] = d.rho, d.phi
-                opt["A_upper"][i], opt["A_lower"][i] = d.A_upper, d.A_lower
-                if epsilon is not None:
-                    opt["dV_bound"][i] = -alpha * (K * (ei @ ei) + r @ r) + epsilon * d.phi
+                    used[name][:] = log.column(name)[:n]
+            else:
+                for i, d in enumerate(diagnostics[:n]):
+                    if getattr(d, "u_r", None) is not None:
+                        u_r[i] = d.u_r
+                    if d is not None:
+                        for name in _LOGGED:
+                            used[name][i] = getattr(d, name)
+            opt = _analyse(e, de, J, drift, M, qdd, u_r, used, S, K, alpha, epsilon)
         result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta, sigma=sigma,
                      saturated=saturated)  # fmt: skip
         if full:
-            result.u_r = u_r
             for name, arr in opt.items():
                 setattr(result, name, arr)
         return result
 
 
-def _analyse_logged(opt: dict[str, np.ndarray], u_r: np.ndarray, log: Any, plant: Any, t: np.ndarray, q: np.ndarray,
-                    v: np.ndarray, tau: np.ndarray, e: np.ndarray, de: np.ndarray, S: np.ndarray | None, K: float,
-                    alpha: float, epsilon: float | None) -> None:  # fmt: skip
-    """The per-sample analysis of :meth:`Result.from_samples`, batched, from a compiled run's log.
+def _analyse(e: np.ndarray, de: np.ndarray, J: np.ndarray, drift: np.ndarray, M: np.ndarray, qdd: np.ndarray,
+             u_r: np.ndarray, used: dict[str, np.ndarray], S: np.ndarray | None, K: float, alpha: float,
+             epsilon: float | None) -> dict[str, np.ndarray]:  # fmt: skip
+    r"""The Lyapunov and ΔA analysis of every sample at once (Eq. 24, 29), with the true plant's ``M`` and ``q̈``.
 
-    The log holds the task's ``J`` and drift at every sample (the controller's kinematics are
-    the plant's); only the true plant's ``M`` and ``q̈`` are computed here, one sample at a time.
+    ``e, ė, J, drift`` are the task's ``(n, m)``, ``(n, m)``, ``(n, m, nv)``, ``(n, m)``; ``ë = drift − J q̈``.
+    In the controller's coordinates ``x' = S x``: ``r = αe + ė``, ``ṙ = αė + ë``,
+    ``ΔA = ‖(J M⁻¹ Jᵀ)⁻¹(ṙ + Ke + αr) + u_r‖``, ``V = ½K‖e‖² + ½‖r‖²``, ``V̇ = K eᵀė + rᵀṙ``
+    and its bound ``−α(K‖e‖² + ‖r‖²) + εφ``. ``used`` holds the controller's ρ, φ, Ā, A̲ (NaN where unknown).
     """
-    n = len(t)
-    robot = plant.robot
-    model, data = robot.model, robot.model.createData()
-    M = np.empty((n, robot.nv, robot.nv))
-    qdd = np.empty((n, robot.nv))
-    for i in range(n):
-        M[i] = pin.crba(model, data, q[i])
-        qdd[i] = plant.acceleration(float(t[i]), q[i], v[i], tau[i])
-    J = np.array(log.column("task_J")[:n])
-    dde = log.column("task_drift")[:n] - np.einsum("smn,sn->sm", J, qdd)
+    dde = drift - np.einsum("smn,sn->sm", J, qdd)
     if S is not None:  # the controller's coordinates x' = S x
         e, de, dde, J = e @ S.T, de @ S.T, dde @ S.T, np.einsum("ab,sbn->san", S, J)
     r = alpha * e + de
     dr = alpha * de + dde
     Phi = J @ np.linalg.solve(M, np.swapaxes(J, 1, 2))  # true J M⁻¹ Jᵀ = A⁻¹
     lam = np.linalg.eigvalsh(Phi)
-    u_r[:] = log.column("u_r")[:n]
-    opt["delta_A"][:] = np.linalg.norm(np.linalg.solve(Phi, (dr + K * e + alpha * r)[..., None])[..., 0] + u_r, axis=1)
     ee, rr = np.einsum("sm,sm->s", e, e), np.einsum("sm,sm->s", r, r)
-    opt["V"][:] = 0.5 * K * ee + 0.5 * rr
-    opt["dV"][:] = K * np.einsum("sm,sm->s", e, de) + np.einsum("sm,sm->s", r, dr)
-    opt["eig_min"][:], opt["eig_max"][:] = lam[:, 0], lam[:, -1]
-    for name in _LOGGED:
-        opt[name][:] = log.column(name)[:n]
-    if epsilon is not None:
-        opt["dV_bound"][:] = -alpha * (K * ee + rr) + epsilon * opt["phi"]
+    out = {
+        "u_r": u_r,
+        "delta_A": np.linalg.norm(np.linalg.solve(Phi, (dr + K * e + alpha * r)[..., None])[..., 0] + u_r, axis=1),
+        "V": 0.5 * K * ee + 0.5 * rr,
+        "dV": K * np.einsum("sm,sm->s", e, de) + np.einsum("sm,sm->s", r, dr),
+        "eig_min": lam[:, 0],
+        "eig_max": lam[:, -1],
+        **used,
+    }
+    out["dV_bound"] = -alpha * (K * ee + rr) + epsilon * used["phi"] if epsilon is not None else np.full(len(e), np.nan)
+    return out
 
 
 def _controller_settings(controller: Any) -> dict[str, Any]:
