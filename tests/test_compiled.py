@@ -318,3 +318,24 @@ def test_logged_task_coordinates_not_used_when_kinematics_differ():
     np.testing.assert_allclose(fast.e, slow.e, rtol=1e-9, atol=1e-11)
     known_x = np.array([ctrl.model.frame_pose(q).translation[[0, 2]] for q in fast.q])
     assert np.abs(known_x - fast.x).max() > 1e-3  # the kinematics differ, visibly
+
+
+def test_log_rows_are_the_steps_diagnostics(rng):
+    """A DiagnosticsLog row gives the same ControllerDiagnostics as `last` did right after that step."""
+    sc = rts.scenarios.pose_scenario("ur5", duration=1.0)
+    fast = sc.controller.compiled()
+    log = fast.new_log(3)
+    lasts = []
+    for t in (0.1, 0.2, 0.3):
+        fast(t, sc.q0 + rng.normal(0, 0.05, 6), rng.normal(0, 0.3, 6))
+        log.append(t)
+        lasts.append(fast.last)
+    assert len(log) == 3 and len(log[1:]) == 2
+    for i, d in enumerate(lasts):
+        row = log[i]
+        assert row.t == d.t and row.rho == d.rho and row.sigma == d.sigma
+        for name in ("e", "de", "r", "u_r", "f", "tau"):
+            np.testing.assert_array_equal(getattr(row, name), getattr(d, name))
+    np.testing.assert_array_equal(log.column("rho"), [d.rho for d in lasts])
+    with pytest.raises(IndexError):
+        log[3]

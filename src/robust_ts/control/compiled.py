@@ -268,15 +268,7 @@ class CompiledController:
         """Diagnostics of the last call (a fresh :class:`ControllerDiagnostics`)."""
         if self._t is None:
             return None
-        from robust_ts.control.robust import ControllerDiagnostics
-
-        m, vec, s = self.task.m, self._vec, self._scal
-        return ControllerDiagnostics(
-            t=float(self._t), e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
-            u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), rho=float(s[0]), phi=float(s[1]),
-            A_upper=float(s[2]), A_lower=float(s[3]), V=float(s[4]), gain=float(s[5]), sigma=float(s[6]),
-            damping=float(s[7]), tau=self._tau.copy(),
-        )  # fmt: skip
+        return _diagnostics(self._t, self._out, self.model.nv, self.task.m)
 
     def new_log(self, capacity: int) -> DiagnosticsLog:
         """An empty :class:`DiagnosticsLog` of this controller's steps (``capacity`` rows)."""
@@ -288,6 +280,19 @@ class CompiledController:
 
     def __repr__(self) -> str:
         return f"CompiledController({self.source!r})"
+
+
+def _diagnostics(t: float, row: np.ndarray, n: int, m: int) -> Any:
+    """A :class:`~robust_ts.control.robust.ControllerDiagnostics` (fresh arrays) from a row of the out buffer."""
+    from robust_ts.control.robust import ControllerDiagnostics
+
+    vec, s = row[n : n + 5 * m], row[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
+    return ControllerDiagnostics(
+        t=float(t), e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
+        u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), rho=float(s[0]), phi=float(s[1]),
+        A_upper=float(s[2]), A_lower=float(s[3]), V=float(s[4]), gain=float(s[5]), sigma=float(s[6]),
+        damping=float(s[7]), tau=row[:n].copy(),
+    )  # fmt: skip
 
 
 class DiagnosticsLog:
@@ -332,18 +337,9 @@ class DiagnosticsLog:
     def __getitem__(self, i: Any) -> Any:
         if isinstance(i, slice):
             return self.take(i)
-        from robust_ts.control.robust import ControllerDiagnostics
-
         if not -self._count <= i < self._count:
             raise IndexError(f"row {i} of a log of {self._count}")
-        row, n, m = self._data[i], self.n, self.m
-        vec, s = row[n : n + 5 * m], row[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
-        return ControllerDiagnostics(
-            t=float(self._t[i]), e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
-            u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), rho=float(s[0]), phi=float(s[1]),
-            A_upper=float(s[2]), A_lower=float(s[3]), V=float(s[4]), gain=float(s[5]), sigma=float(s[6]),
-            damping=float(s[7]), tau=row[:n].copy(),
-        )  # fmt: skip
+        return _diagnostics(self._t[i], self._data[i], self.n, self.m)
 
     def column(self, name: str) -> np.ndarray:
         """One quantity for every row: ``"t"``, ``"tau"``, ``"e"``, ``"de"``, ``"r"``, ``"u_r"``, ``"f"``, a name
