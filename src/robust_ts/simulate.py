@@ -232,10 +232,7 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
         return out
 
     y = np.concatenate((np.zeros(nv), v0))
-    log: Any = None
-    if hasattr(controller, "new_log") and isinstance(diags, _LoggedSamples):  # every sample is a control call
-        same = plant.robot.same_kinematics(controller.model, getattr(controller, "frame", None))
-        log = diags.start(controller.new_log(len(t_grid)), same)
+    log = diags.start(controller, plant, len(t_grid), every_sample_controlled=True)
     store = partial(_store_continuous, compute, controller, config, nv, Q, V, TAU, diags, diverged, log)
     chunk = max(1, int(round(1.0 / (t_grid[1] - t_grid[0])))) if len(t_grid) > 1 else 1  # ~1 s per solve
     k, last = 0, len(t_grid) - 1
@@ -419,12 +416,7 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
     loop = SampledLoop(plant, compute, config(np.zeros(nv)), v0, dt, per_control)
     monitor = ChatteringMonitor(dt)
     n_steps = (len(t_grid) - 1) * per_sample
-    log: Any = None
-    if record and hasattr(controller, "new_log") and isinstance(diags, _LoggedSamples):
-        # The log's task coordinates are the result's when every sample is a control instant and
-        # the controller's model has the plant's kinematics (else they are recomputed on the plant).
-        same = plant.robot.same_kinematics(controller.model, getattr(controller, "frame", None))
-        log = diags.start(controller.new_log(n_steps // per_control + 1), same and per_sample % per_control == 0)
+    log = diags.start(controller, plant, n_steps // per_control + 1, per_sample % per_control == 0) if record else None
     diag = None
     k = 0
     try:
@@ -457,17 +449,25 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
 class _LoggedSamples:
     """The samples' diagnostics as rows of a controller's :class:`~robust_ts.control.compiled.DiagnosticsLog`.
 
-    Until :meth:`start` it is a plain list (controllers without a log, continuous runs).
+    Without a log (a controller that has none) it is a plain list of diagnostics objects.
     """
 
     def __init__(self) -> None:
         self.log: Any = None
         self.items: list = []
-        self.at_control_instants = False
+        self.task_coordinates = False
 
-    def start(self, log: Any, at_control_instants: bool) -> Any:
-        self.log, self.at_control_instants = log, at_control_instants
-        return log
+    def start(self, controller: Any, plant: Plant, capacity: int, every_sample_controlled: bool) -> Any:
+        """The controller's new log of ``capacity`` steps, or ``None`` if it keeps none.
+
+        The log's task coordinates serve the result when every sample is a control instant and the
+        controller's model has the plant's kinematics (else they are recomputed on the plant).
+        """
+        if not hasattr(controller, "new_log"):
+            return None
+        same = plant.robot.same_kinematics(controller.model, getattr(controller, "frame", None))
+        self.log, self.task_coordinates = controller.new_log(capacity), same and every_sample_controlled
+        return self.log
 
     def append(self, item: object) -> None:
         self.items.append(item)
@@ -479,5 +479,5 @@ class _LoggedSamples:
         if self.log is None:
             return self.items[index]
         rows = self.log.take(np.asarray(self.items[index], dtype=np.int64))
-        rows.has_task_coordinates = rows.has_task_coordinates and self.at_control_instants
+        rows.has_task_coordinates = rows.has_task_coordinates and self.task_coordinates
         return rows
