@@ -162,7 +162,6 @@ class CompiledController:
         self._world = pin.Convention.WORLD
         # Views into Data that Pinocchio updates in place (checked by tests/test_compiled.py): the kernel
         # reads them through their addresses, which hold while `self._data` lives (it never reallocates).
-        self._M, self._h = data.M, data.nle
         oMi = data.oMi[joint]
         self._buffers = (data.M, data.nle, data.J, oMi.rotation, oMi.translation, data.v[joint].vector,
                          data.a_gf[joint].vector)  # fmt: skip
@@ -173,7 +172,6 @@ class CompiledController:
         addresses = [buf.ctypes.data for buf in self._buffers]
         self._ints = np.concatenate((np.array([*addresses, nf, no], dtype=np.int64), ic))
         self._ic = self._ints[PACKED_HEAD:]
-        self._zero = np.zeros(n)
         self._no_jc = np.zeros((3, n))
         self._t: float | None = None
         self.compute = self._fused_compute() if self._fused else self._generic_compute
@@ -225,24 +223,14 @@ class CompiledController:
             ref[0], ref[1], ref[2] = self.reference(t)
 
     def _generic_compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Any other task: its ``state`` in Python, then the compiled law."""
-        from robust_ts.model import Terms
-
+        """Any other task: its ``state`` in Python on the model's one-pass terms, then the compiled law."""
         if not (q.flags.c_contiguous and v.flags.c_contiguous):
             q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
         self._t = t
         if self._phi_in_python:
             self._params[3] = self.phi(t)
 
-        pin, model, data, fid = self._pin, self._model, self._data, self._fid
-        frame = pin.LOCAL_WORLD_ALIGNED
-        pin.forwardKinematics(model, data, q, v, self._zero)
-        pin.crba(model, data, q, self._world)
-        pin.nonLinearEffects(model, data, q, v)
-        pin.updateFramePlacement(model, data, fid)
-        J6 = pin.getFrameJacobian(model, data, fid, frame)
-        a6 = pin.getFrameClassicalAcceleration(model, data, fid, frame).vector
-        terms = Terms(M=self._M, h=self._h, J=J6, dJv=a6, pose=data.oMf[fid])
+        terms = self.model._terms(q, v, self._fid)
         ts = self.task.state(terms, v, self.reference(t))
         e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
         S = self.task_metric
@@ -251,15 +239,15 @@ class CompiledController:
         A_lower = 0.0
         if self._params[19] > 0.0:  # PayloadBounds: A̲ = λmin(J M_up⁻¹ Jᵀ)
             A_lower = self.bounds.at_state(q, J, 0.0, 1.0)[1]
-        params, n = self._params, model.nv
+        params, n = self._params, self.model.nv
         tau0 = np.zeros(n)
         if params[14] > 0.5:
-            tau0 = self.posture.torque(model, q, v, self._M)
+            tau0 = self.posture.torque(self._model, q, v, terms.M)
         phi = params[3] if self._phi_in_python else float(self.phi(t))
         e, de, J, drift, tau0 = (np.ascontiguousarray(a, dtype=float) for a in (e, de, J, drift, tau0))
         m = e.shape[0]
         self._vec[:m], self._vec[m : 2 * m] = e, de
-        robust_law(self._M, self._h, J, drift, e, de, tau0, params, phi, A_lower, self._no_jc, 0.0, self._tau,
+        robust_law(terms.M, terms.h, J, drift, e, de, tau0, params, phi, A_lower, self._no_jc, 0.0, self._tau,
                    self._vec[2 * m :], self._scal, self._work)  # fmt: skip
         return self._tau
 
