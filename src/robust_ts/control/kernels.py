@@ -114,14 +114,14 @@ def cholesky_solve(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pr
 
 
 @njit(cache=True)
-def gram(X: np.ndarray, G: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``G = XᵀX`` (exactly symmetric)."""
-    n, m = X.shape
-    for a in range(m):
+def gram(X: np.ndarray, first: int, count: int, G: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``G = YᵀY`` for the columns ``Y = X[:, first : first + count]`` (exactly symmetric)."""
+    n = X.shape[0]
+    for a in range(count):
         for b in range(a + 1):
             acc = 0.0
             for k in range(n):
-                acc += X[k, a] * X[k, b]
+                acc += X[k, first + a] * X[k, first + b]
             G[a, b] = acc
             G[b, a] = acc
 
@@ -484,6 +484,27 @@ def pose_error(
 
 
 @njit(cache=True)
+def pose_coordinates(
+    p: np.ndarray,
+    R: np.ndarray,
+    p_d: np.ndarray,
+    R_d: np.ndarray,
+    rows: np.ndarray,
+    L_rot: float,
+    x: np.ndarray,
+    x_des: np.ndarray,
+    s: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """A pose task's coordinates on ``rows``: ``p`` and ``L log3(R)``, and those of the reference (``s``: 6 floats)."""
+    log3_into(R, s[0:3])
+    log3_into(R_d, s[3:6])
+    for a in range(rows.shape[0]):
+        r = rows[a]
+        x[a] = p[r] if r < 3 else L_rot * s[r - 3]
+        x_des[a] = p_d[r] if r < 3 else L_rot * s[r]
+
+
+@njit(cache=True)
 def position_error(
     J6: np.ndarray,
     a6: np.ndarray,
@@ -599,24 +620,15 @@ def robust_law(
         if mu > 0.0:
             X[i, m + 2], X[i, m + 3], X[i, m + 4] = Jc[0, i], Jc[1, i], Jc[2, i]
     forward_substitute(L, X)
-    for a in range(m):
-        for b in range(a + 1):
-            acc = 0.0
-            for k in range(n):
-                acc += X[k, a] * X[k, b]
-            Phi[a, b] = acc
-            Phi[b, a] = acc
+    gram(X, 0, m, Phi)
     lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True)
     lam_min = max(lam_min, 0.0)
     if mu > 0.0:  # the payload bound, by Woodbury
         W = _matrix(work, o, 3, 3)
         Zt = _matrix(work, o + 9, 3, m)
+        gram(X, m + 2, 3, W)  # YᵀY
         for a in range(3):
-            for b in range(a + 1):
-                acc = 0.0
-                for k in range(n):
-                    acc += X[k, m + 2 + a] * X[k, m + 2 + b]
-                W[a, b] = acc + (1.0 / mu if a == b else 0.0)
+            W[a, a] += 1.0 / mu
             for c in range(m):  # Bᵀ = YᵀX
                 acc = 0.0
                 for k in range(n):
@@ -765,7 +777,7 @@ def payload_lower_bound(
         for a in range(m):
             X[i, a] = J[a, i]
     forward_substitute(L, X)
-    gram(X, P)
+    gram(X, 0, m, P)
     return extreme_eigvals(P, T, lam, sub, True, False)[0]
 
 
@@ -871,12 +883,7 @@ def task_step(
         if kind > 0:
             evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
         pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, params[21], e, de, J, drift, s)
-        log3_into(R, s[0:3])
-        log3_into(R_d, s[3:6])
-        for a in range(m):
-            r = rows[a]
-            task[0, a] = p[r] if r < 3 else params[21] * s[r - 3]
-            task[1, a] = p_d[r] if r < 3 else params[21] * s[r]
+        pose_coordinates(p, R, p_d, R_d, rows, params[21], task[0], task[1], s)
     else:
         ref = _matrix(refbuf, 0, 3, m)
         if kind > 0:
@@ -945,13 +952,7 @@ def pose_state(
     e, de, drift, x, x_des = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     J = np.empty((m, n))
     pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, np.empty(33 + 3 * n))
-    th_R, th_d = np.empty(3), np.empty(3)
-    log3_into(R, th_R)
-    log3_into(R_d, th_d)
-    for a in range(m):
-        r = rows[a]
-        x[a] = p[r] if r < 3 else L_rot * th_R[r - 3]
-        x_des[a] = p_d[r] if r < 3 else L_rot * th_d[r - 3]
+    pose_coordinates(p, R, p_d, R_d, rows, L_rot, x, x_des, np.empty(6))
     return e, de, J, drift, x, x_des
 
 
