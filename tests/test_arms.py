@@ -9,14 +9,14 @@ import pytest
 
 import robust_ts as rts
 from robust_ts import scenarios
-from robust_ts.model import DEFAULT_EE_FRAMES
+from robust_ts.model.robot import DEFAULT_EE_FRAMES
 
 
-def _errors(sc: rts.Scenario) -> tuple[dict, dict]:
+def _errors(sc: rts.scenarios.Scenario) -> tuple[dict, dict]:
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", rts.SingularityWarning)
+        warnings.simplefilter("ignore", rts.control.SingularityWarning)
         res = sc.run(saturate=True)
-    return rts.task_errors(res, 1.0), rts.summary(res)
+    return rts.analysis.task_errors(res, 1.0), rts.summary(res)
 
 
 @pytest.mark.slow
@@ -104,9 +104,9 @@ def test_continuous_time_pose_tracking_satisfies_the_papers_inequality():
     """Without the zero-order hold (controller inside the ODE, no guard) the paper's V̇ bound holds and errors shrink."""
     sc = scenarios.ur5_pose(control_period=None, duration=1.5)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", rts.SingularityWarning)
+        warnings.simplefilter("ignore", rts.control.SingularityWarning)
         res = sc.run(max_step=5e-3)
     s = rts.summary(res)
     assert s["lyapunov_holds"] and s["rho_bound_holds"] and s["eigen_bounds_hold"]
-    err = rts.task_errors(res, 1.0)
+    err = rts.analysis.task_errors(res, 1.0)
     assert err["rms_position"] < 2e-4 and err["rms_orientation"] < 2e-3

@@ -37,14 +37,14 @@ def test_osc_tracks_with_exact_model(ur5):
     ref = _ref(ur5)
     osc = rts.OperationalSpaceController(ur5, rts.PoseTask("full", rotation_scale=0.2), ref, Kp=400.0)
     res = rts.simulate(rts.Plant(ur5), osc, Q, np.zeros(6), 1.5, control_period=1e-3)
-    assert rts.task_errors(res, 1.0)["max_position"] < 1e-4
+    assert rts.analysis.task_errors(res, 1.0)["max_position"] < 1e-4
     assert "min_sigma" in rts.summary(res)
 
 
 def test_joint_pd_gravity_follows_the_ik_trajectory(ur5):
     ref = _ref(ur5)
     task = rts.PoseTask("full", rotation_scale=0.2)
-    traj = rts.IKJointTrajectory(ur5, ref, 2.0, Q, task)
+    traj = rts.control.IKJointTrajectory(ur5, ref, 2.0, Q, task)
     q_d, v_d, _ = traj(0.7)
     np.testing.assert_allclose(ur5.frame_pose(q_d).translation, ref(0.7)[0].translation, atol=1e-6)
     h = 1e-4
@@ -52,7 +52,7 @@ def test_joint_pd_gravity_follows_the_ik_trajectory(ur5):
     m_diag = np.diag(ur5.terms(Q, np.zeros(6)).M)  # per-joint gains for a 30 rad/s, critically damped loop
     pd = rts.JointPDGravity(ur5, task, ref, traj, Kp=900.0 * m_diag, Kd=60.0 * m_diag)
     res = rts.simulate(rts.Plant(ur5), pd, Q, np.zeros(6), 1.5, control_period=1e-3)
-    err = rts.task_errors(res, 1.0)
+    err = rts.analysis.task_errors(res, 1.0)
     assert err["max_position"] < 5e-3  # PD lags, but follows
     assert pd.last is not None and pd.model is ur5
 

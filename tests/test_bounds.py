@@ -11,10 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robust_ts as rts
-from robust_ts.bounds import DerivedRho
-from robust_ts.coverage import check_coverage
-from robust_ts.metrics import high_frequency_share, torque_total_variation
-from robust_ts.sampling import ChatteringWarning, predict_chattering, predicted_ultimate_bound
+from robust_ts.analysis.metrics import high_frequency_share, torque_total_variation
+from robust_ts.analysis.sweep import check_coverage
+from robust_ts.control.sampling import ChatteringWarning, predict_chattering, predicted_ultimate_bound
+from robust_ts.uncertainty.rho import DerivedRho
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,7 @@ def test_tuned_1khz_tracks_under_1mm_after_1s(tuned):
     _, res = tuned
     assert res.error_norm[0] == pytest.approx(0.1, rel=1e-6)  # starts 10 cm off the path
     assert np.max(res.error_norm[res.t >= 1.0]) < 1e-3
-    assert rts.lyapunov_violations(res) == 0
+    assert rts.analysis.lyapunov_violations(res) == 0
     assert np.all(res.delta_A <= res.rho)
 
 

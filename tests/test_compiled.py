@@ -60,7 +60,7 @@ def test_panda_null_space_compiled_equals_reference(rng):
     _assert_same(ctrl, states)
 
 
-@pytest.mark.filterwarnings("ignore::robust_ts.ChatteringWarning")
+@pytest.mark.filterwarnings("ignore::robust_ts.control.ChatteringWarning")
 def test_compiled_simulation_matches_reference():
     sc = rts.scenarios.paper_two_link(duration=1.0)
     ref = sc.run(control_period=1e-3, compiled=False)
@@ -102,7 +102,7 @@ def test_pose_scenarios_compiled_equal_reference(name, rng):
 
 
 def test_compiled_log3_near_pi_and_zero():
-    from robust_ts.control.kernels import hlog3_apply, jlog3_apply, jlog3_coefficient, log3_into
+    from robust_ts.kernels.so3 import hlog3_apply, jlog3_apply, jlog3_coefficient, log3_into
 
     def _log3(R):
         out = np.empty(3)
@@ -200,7 +200,7 @@ def test_references_and_phi_without_compiled_form_equal_reference(rng):
 @pytest.mark.parametrize("name", ["panda", "ur5", "two_link"])
 def test_frame_terms_equal_pinocchio(name, rng):
     """Placement, LOCAL_WORLD_ALIGNED Jacobian and classical J̇q̇ from the parent joint's crba/nle buffers."""
-    from robust_ts.control.kernels import frame_terms
+    from robust_ts.kernels.frames import frame_terms
 
     robot = rts.scenarios.paper_two_link().controller.model if name == "two_link" else (
         rts.RobotModel.from_example_robot_data(name))  # fmt: skip
@@ -232,7 +232,7 @@ def test_frame_terms_equal_pinocchio(name, rng):
 
 def test_extreme_eigvals_equal_lapack(rng):
     """Householder + Laguerre extreme eigenvalues against LAPACK, with repeated, clustered and zero ones."""
-    from robust_ts.control.kernels import extreme_eigvals
+    from robust_ts.kernels.linalg import extreme_eigvals
 
     cases = []
     for m in range(1, 7):

@@ -127,7 +127,7 @@ def test_bad_task_and_state_raise(two_link):
         rts.RobustTaskSpaceController(two_link, rts.PositionTask("xyz"), rts.Circle((0, 0, 0), 0.1))
     with pytest.raises(rts.InvalidArgument, match="axes"):
         rts.PositionTask("xq")
-    with pytest.raises(rts.UnknownFrame, match="hand"):
+    with pytest.raises(rts.errors.UnknownFrame, match="hand"):
         rts.RobustTaskSpaceController(two_link, rts.PositionTask("xz", frame="hand"), ref)
     ctrl = rts.RobustTaskSpaceController(two_link, rts.PositionTask("xz"), ref)
     with pytest.raises(rts.InvalidArgument, match="`q`"):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import robust_ts as rts
-from robust_ts.faults import parse_faults
+from robust_ts.simulation.faults import parse_faults
 
 DT = 0.01
 
@@ -37,7 +37,7 @@ def run_clock(ctrl, n, state=lambda t: (np.array([t, -t]), np.array([2 * t, 0.0]
 @pytest.mark.parametrize("d", [0, 1, 3])
 def test_latency_delays_the_measured_state_by_exactly_d_periods(d):
     inner = Recorder()
-    ctrl = rts.FaultyController(inner, DT, 1.0, latency=d)
+    ctrl = rts.simulation.FaultyController(inner, DT, 1.0, latency=d)
     run_clock(ctrl, 20)
     for k, (t, q, v) in enumerate(inner.seen):
         t_seen = max(k - d, 0) * DT  # before d samples exist, the oldest (the first) is used
@@ -49,7 +49,7 @@ def test_latency_delays_the_measured_state_by_exactly_d_periods(d):
 
 def test_missed_cycles_hold_the_previous_torque():
     inner = Recorder(output=lambda calls: [float(calls), -float(calls)])
-    ctrl = rts.FaultyController(inner, DT, 10.0, missed_probability=0.3, rng=np.random.default_rng(1))
+    ctrl = rts.simulation.FaultyController(inner, DT, 10.0, missed_probability=0.3, rng=np.random.default_rng(1))
     taus = run_clock(ctrl, 1000)
     missed = ctrl.missed[:1000]
     assert not missed[0]
@@ -61,18 +61,18 @@ def test_missed_cycles_hold_the_previous_torque():
         else:
             assert taus[k][0] == taus[k - 1][0] + 1  # a fresh computation
     # Same generator seed: the same missed cycles.
-    again = rts.FaultyController(Recorder(), DT, 10.0, missed_probability=0.3, rng=np.random.default_rng(1))
+    again = rts.simulation.FaultyController(Recorder(), DT, 10.0, missed_probability=0.3, rng=np.random.default_rng(1))
     np.testing.assert_array_equal(again.missed, ctrl.missed)
 
 
 def test_saturation_clips_each_joint():
     inner = Recorder(output=lambda calls: [500.0, -500.0, 3.0])
-    ctrl = rts.FaultyController(inner, DT, 1.0, torque_limit=np.array([100.0, 50.0, 10.0]))
+    ctrl = rts.simulation.FaultyController(inner, DT, 1.0, torque_limit=np.array([100.0, 50.0, 10.0]))
     taus = run_clock(ctrl, 3, state=lambda t: (np.zeros(3), np.zeros(3)))
     np.testing.assert_array_equal(taus, [[100.0, -50.0, 3.0]] * 3)
     with pytest.raises(rts.InvalidArgument, match="limit"):
-        rts.TorqueSaturation(-1.0)
-    np.testing.assert_array_equal(rts.TorqueSaturation(7.0).limits(2), [7.0, 7.0])
+        rts.simulation.TorqueSaturation(-1.0)
+    np.testing.assert_array_equal(rts.simulation.TorqueSaturation(7.0).limits(2), [7.0, 7.0])
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def tuned():
 def test_encoder_noise_has_its_size_and_is_held_per_period(tuned):
     inner = Recorder()
     inner.model = tuned.controller.model
-    ctrl = rts.FaultyController(inner, DT, 10.0, encoder_std=1e-3, rng=np.random.default_rng(2))
+    ctrl = rts.simulation.FaultyController(inner, DT, 10.0, encoder_std=1e-3, rng=np.random.default_rng(2))
     run_clock(ctrl, 800)
     noise = np.array([q - [t, -t] for t, q, _ in inner.seen])
     assert noise.std() == pytest.approx(1e-3, rel=0.08)
@@ -96,7 +96,7 @@ def test_encoder_noise_has_its_size_and_is_held_per_period(tuned):
 
 def test_task_noise_moves_the_measured_task_position_by_its_size(tuned):
     ctrl0 = tuned.controller
-    ctrl = rts.FaultyController(ctrl0, DT, 10.0, task_std=2e-3, rng=np.random.default_rng(3))
+    ctrl = rts.simulation.FaultyController(ctrl0, DT, 10.0, task_std=2e-3, rng=np.random.default_rng(3))
     model, task = ctrl0.model, ctrl0.task
     q, v = tuned.q0, np.zeros(2)
     fid = model.frame_id(ctrl0.frame)
@@ -114,9 +114,9 @@ def test_task_noise_moves_the_measured_task_position_by_its_size(tuned):
 
 def test_payload_change_switches_the_plant_at_its_time(tuned):
     rng = np.random.default_rng(0)
-    sc = rts.apply_faults(tuned, [rts.PayloadChange(time=0.1, mass=3.0)], rng)
+    sc = rts.apply_faults(tuned, [rts.simulation.PayloadChange(time=0.1, mass=3.0)], rng)
     plant = sc.plant
-    assert isinstance(plant, rts.SwitchedPlant)
+    assert isinstance(plant, rts.plants.SwitchedPlant)
     assert (plant.nq, plant.nv, plant.robot) == (2, 2, tuned.plant.robot)
     q, v, tau = tuned.q0, np.array([0.1, -0.2]), np.array([10.0, 5.0])
     before = tuned.plant.acceleration(0.05, q, v, tau)
@@ -128,10 +128,15 @@ def test_payload_change_switches_the_plant_at_its_time(tuned):
 
 
 def test_wrapper_forwards_what_result_analysis_needs(tuned):
-    faults = [rts.Latency(2), rts.EncoderNoise(1e-4), rts.MissedCycles(0.1), rts.TorqueSaturation(500.0)]
+    faults = [
+        rts.simulation.Latency(2),
+        rts.simulation.EncoderNoise(1e-4),
+        rts.simulation.MissedCycles(0.1),
+        rts.simulation.TorqueSaturation(500.0),
+    ]
     sc = rts.apply_faults(tuned, faults, np.random.default_rng(0))
     ctrl, inner = sc.controller, tuned.controller
-    assert isinstance(ctrl, rts.FaultyController)
+    assert isinstance(ctrl, rts.simulation.FaultyController)
     for name in ("task", "reference", "model", "K", "alpha", "epsilon"):
         assert getattr(ctrl, name) is getattr(inner, name)
     res = sc.run(sample_period=0.01)
@@ -146,28 +151,28 @@ def test_apply_faults_checks_its_input(tuned):
     assert rts.apply_faults(tuned, None, rng) is tuned
     paper = rts.scenarios.paper_two_link(duration=0.1)
     with pytest.raises(rts.InvalidArgument, match="Latency need a control period"):
-        rts.apply_faults(paper, [rts.Latency(1)], rng)
-    rts.apply_faults(paper, [rts.TorqueSaturation(100.0)], rng)  # no clock needed
-    assert rts.apply_faults(paper, [rts.Latency(1)], rng, period=1e-3).controller.period == 1e-3
+        rts.apply_faults(paper, [rts.simulation.Latency(1)], rng)
+    rts.apply_faults(paper, [rts.simulation.TorqueSaturation(100.0)], rng)  # no clock needed
+    assert rts.apply_faults(paper, [rts.simulation.Latency(1)], rng, period=1e-3).controller.period == 1e-3
     with pytest.raises(rts.InvalidArgument, match="two Latency"):
-        rts.apply_faults(tuned, [rts.Latency(1), rts.Latency(2)], rng)
+        rts.apply_faults(tuned, [rts.simulation.Latency(1), rts.simulation.Latency(2)], rng)
     with pytest.raises(rts.InvalidArgument, match="Fault objects"):
         rts.apply_faults(tuned, ["latency"], rng)
     with pytest.raises(rts.InvalidArgument, match="non-negative integer"):
-        rts.Latency(1.5)
+        rts.simulation.Latency(1.5)
     with pytest.raises(rts.InvalidArgument, match=r"\[0, 1\)"):
-        rts.MissedCycles(1.0)
+        rts.simulation.MissedCycles(1.0)
 
 
 def test_parse_faults():
     faults = parse_faults("latency=2, noise=1e-3,task_noise=0.002,missed=0.05,saturation=80,payload=2@5")
     assert faults == [
-        rts.Latency(2),
-        rts.EncoderNoise(1e-3),
-        rts.TaskNoise(0.002),
-        rts.MissedCycles(0.05),
-        rts.TorqueSaturation(80.0),
-        rts.PayloadChange(5.0, 2.0),
+        rts.simulation.Latency(2),
+        rts.simulation.EncoderNoise(1e-3),
+        rts.simulation.TaskNoise(0.002),
+        rts.simulation.MissedCycles(0.05),
+        rts.simulation.TorqueSaturation(80.0),
+        rts.simulation.PayloadChange(5.0, 2.0),
     ]
     assert parse_faults(None) == [] == parse_faults("")
     with pytest.raises(rts.InvalidArgument, match="KEY=VALUE"):

@@ -100,7 +100,7 @@ def test_forward_dynamics_inverts_the_equation_of_motion(two_link, rng):
 
 
 def test_unknown_frame_lists_existing_frames(two_link):
-    with pytest.raises(rts.UnknownFrame) as err:
+    with pytest.raises(rts.errors.UnknownFrame) as err:
         rts.RobotModel(two_link.model, ee_frame="gripper")
     assert "gripper" in str(err.value) and "tool" in str(err.value) and "link2" in str(err.value)
     assert isinstance(err.value, ValueError)

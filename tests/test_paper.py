@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 import robust_ts as rts
-from robust_ts.metrics import rms, window
+from robust_ts.analysis.metrics import rms, window
 
 
 def test_lyapunov_inequality_holds_at_every_sample(paper_run):
     assert len(paper_run) == 10001
-    assert rts.lyapunov_violations(paper_run) == 0
+    assert rts.analysis.lyapunov_violations(paper_run) == 0
     # Not vacuous: the bound is approached, V̇ is negative while V is large.
     assert np.min(paper_run.dV_bound - paper_run.dV) >= 0
     assert np.min(paper_run.dV[:200]) < 0

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import robust_ts as rts
-from robust_ts.control.robust import operational_space
+from robust_ts.control.task_metric import operational_space
 
 Q_UR5 = np.array([0.3, -1.1, 1.5, -0.6, 1.1, 0.4])
 V_UR5 = np.array([0.4, -0.3, 0.5, 0.2, -0.6, 0.3])

@@ -22,7 +22,7 @@ def test_path_through_wrist_singularity_is_safe(ur5):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = rts.simulate(rts.Plant(ur5), ctrl, Q_A, np.zeros(6), 4.0, control_period=1e-3)
-    singular = [w for w in caught if issubclass(w.category, rts.SingularityWarning)]
+    singular = [w for w in caught if issubclass(w.category, rts.control.SingularityWarning)]
     assert len(singular) == 1  # once per controller, not once per step
     s = rts.summary(res)
     assert s["status"] == "ok"
@@ -39,7 +39,7 @@ def test_no_warning_away_from_singularities(ur5):
     ref = rts.PoseWaypoints([A, A], [1.0])
     ctrl = rts.RobustTaskSpaceController(ur5, rts.PoseTask("full", rotation_scale=0.2), ref, K=100.0, alpha=20.0)
     with warnings.catch_warnings():
-        warnings.simplefilter("error", rts.SingularityWarning)
+        warnings.simplefilter("error", rts.control.SingularityWarning)
         ctrl(0.0, Q_A, np.zeros(6))
     assert ctrl.last.damping == 0.0
 
@@ -63,11 +63,11 @@ def test_saturation_clips_to_effort_limit_and_is_reported(two_link):
     res = rts.simulate(plant, ctrl, [0.3, -0.5], [0.0, 0.0], 0.05, control_period=1e-3, saturate=True)
     np.testing.assert_allclose(res.tau[:, 0], 5000.0)
     np.testing.assert_allclose(res.tau[:, 1], -100.0)
-    report = rts.limit_report(res)
+    report = rts.analysis.limit_report(res)
     assert report["saturation_share"] == [1.0, 0.0]
     assert rts.summary(res)["limits"]["saturation_share"] == [1.0, 0.0]
     free = rts.simulate(plant, ctrl, [0.3, -0.5], [0.0, 0.0], 0.05, control_period=1e-3)
-    assert free.saturated is None and rts.limit_report(free)["saturation_share"] is None
+    assert free.saturated is None and rts.analysis.limit_report(free)["saturation_share"] is None
     np.testing.assert_allclose(free.tau[:, 0], 8000.0)
 
 
@@ -75,12 +75,12 @@ def test_velocity_and_position_limits_are_monitored(two_link):
     plant = rts.Plant(two_link)
     ctrl = _Constant(two_link, [5000.0, 0.0])
     res = rts.simulate(plant, ctrl, [0.3, -0.5], [0.0, 0.0], 0.6, control_period=1e-3)
-    report = rts.limit_report(res)
+    report = rts.analysis.limit_report(res)
     assert report["max_velocity_ratio"] > 1.0  # 20 rad/s limit of the URDF exceeded
     assert report["velocity_limit_share"][0] > 0.0
     assert report["position_limit_share"][0] > 0.0  # |q1| > 6.28 rad
     calm = rts.simulate(plant, _Constant(two_link, [0.0, 0.0]), [0.3, -0.5], [0.0, 0.0], 0.05)
-    assert rts.limit_report(calm)["position_limit_share"] == [0.0, 0.0]
+    assert rts.analysis.limit_report(calm)["position_limit_share"] == [0.0, 0.0]
 
 
 def test_continuous_joints_track_a_circle():
@@ -94,4 +94,4 @@ def test_continuous_joints_track_a_circle():
     assert len(pairs) == 3
     for iq, _ in pairs:  # each continuous joint stays on the unit circle
         np.testing.assert_allclose(res.q[:, iq] ** 2 + res.q[:, iq + 1] ** 2, 1.0, atol=1e-9)
-    assert rts.task_errors(res, 1.0)["max_position"] < 5e-3
+    assert rts.analysis.task_errors(res, 1.0)["max_position"] < 5e-3

@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 import robust_ts as rts
+from robust_ts.analysis.sweep import SweepJob, read_sweep, run_sample
 from robust_ts.cli import main
-from robust_ts.sweep import SweepJob, read_sweep, run_sample
 
 # Short runs: the sweep machinery, not the controller, is under test here.
 FAST = {"duration": 0.3, "progress": False}
@@ -125,9 +125,9 @@ def test_faults_show_in_the_table():
     # The tuned 1 kHz case started on the path, so that the error is the faults' doing.
     kw = {"n": 3, "seed": 0, "executor": "serial", "duration": 1.0, "progress": False, "start_offset": (0.0, 0.0)}
     clean = rts.sweep("tuned", **kw)
-    late = rts.sweep("tuned", faults=[rts.Latency(3)], **kw)
-    noisy = rts.sweep("tuned", faults=[rts.EncoderNoise(5e-3)], **kw)
-    clipped = rts.sweep("tuned", faults=[rts.TorqueSaturation(60.0)], **kw)
+    late = rts.sweep("tuned", faults=[rts.simulation.Latency(3)], **kw)
+    noisy = rts.sweep("tuned", faults=[rts.simulation.EncoderNoise(5e-3)], **kw)
+    clipped = rts.sweep("tuned", faults=[rts.simulation.TorqueSaturation(60.0)], **kw)
     params = [c for c in clean.columns if c.startswith(("mass_scale", "viscous", "coulomb", "disturbance"))]
     for df in (late, noisy, clipped):
         pd.testing.assert_frame_equal(df[params], clean[params])  # the same plants
@@ -166,7 +166,7 @@ def test_sweep_checks_its_arguments(tmp_path):
     with pytest.raises(rts.InvalidArgument, match="`faults`"):
         rts.sweep("paper", n=1, faults=["latency"])
     with pytest.raises(rts.InvalidArgument, match="Latency need a control period"):
-        rts.sweep("paper", n=1, executor="serial", faults=[rts.Latency(1)], **FAST)
+        rts.sweep("paper", n=1, executor="serial", faults=[rts.simulation.Latency(1)], **FAST)
     sc = rts.scenarios.paper_two_link(rho="derived", duration=0.3)
     with pytest.raises(rts.InvalidArgument, match="pass its factory"):
         rts.sweep(sc, n=1, **FAST)

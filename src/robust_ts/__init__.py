@@ -6,72 +6,37 @@ Typical use::
     sc = rts.scenarios.paper_two_link()
     res = sc.run()
     print(rts.summary(res))
+
+The names here are the ones a first hour needs; everything else is importable from
+its subpackage, along the data path ``model → plants → tasks, trajectories →
+uncertainty → control → simulation → analysis`` (:mod:`robust_ts.contracts` has the
+contracts between them).
 """
 
-from robust_ts import scenarios, trajectories
-from robust_ts.bounds import (
-    BoundContext,
-    DerivedRho,
-    FixedBounds,
-    MassIntervalBounds,
-    PayloadBounds,
-    PolynomialBound,
-    StateDependentBound,
-)
+from robust_ts import contracts, scenarios, trajectories
+from robust_ts.analysis import check_coverage, summary, sweep
 from robust_ts.control import (
-    BaselineDiagnostics,
-    ControllerDiagnostics,
     ExponentialDecay,
-    IKJointTrajectory,
     JointPDGravity,
     OperationalSpaceController,
     Posture,
     RobustTaskSpaceController,
-    SingularityWarning,
     computed_torque,
 )
-from robust_ts.coverage import check_coverage, coverage
-from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged, UnknownFrame
-from robust_ts.faults import (
-    EncoderNoise,
-    Fault,
-    FaultyController,
-    Latency,
-    MissedCycles,
-    PayloadChange,
-    SwitchedPlant,
-    TaskNoise,
-    TorqueSaturation,
-    apply_faults,
-)
-from robust_ts.metrics import (
-    high_frequency_share,
-    limit_report,
-    lyapunov_violations,
-    settling_time,
-    summary,
-    task_errors,
-    torque_total_variation,
-)
-from robust_ts.model import RobotModel, Terms, bundled_urdf
-from robust_ts.result import Result
-from robust_ts.sampling import (
-    ChatteringWarning,
-    predict_chattering,
-    predicted_ultimate_bound,
-    ultimate_error_bound,
-)
-from robust_ts.scenarios import Scenario
-from robust_ts.simulate import simulate
-from robust_ts.sweep import read_sweep, sweep
-from robust_ts.tasks import PoseTask, PositionTask, Task, TaskState
+from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged
+from robust_ts.model import RobotModel, bundled_urdf
+from robust_ts.plants import Friction, Plant
+from robust_ts.simulation import Result, apply_faults, simulate
+from robust_ts.tasks import PoseTask, PositionTask
 from robust_ts.trajectories import Circle, MinimumJerk, PoseFigureEight, PoseWaypoints
 from robust_ts.uncertainty import (
-    Friction,
+    DerivedRho,
+    FixedBounds,
+    MassIntervalBounds,
     Payload,
+    PayloadBounds,
     Perturbation,
-    Plant,
-    SinusoidalDisturbance,
+    PolynomialBound,
     SplitModel,
     UncertaintySet,
 )
@@ -79,29 +44,18 @@ from robust_ts.uncertainty import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "BaselineDiagnostics",
-    "BoundContext",
-    "ChatteringWarning",
     "Circle",
-    "ControllerDiagnostics",
     "DerivedRho",
-    "EncoderNoise",
     "ExponentialDecay",
-    "Fault",
-    "FaultyController",
     "FixedBounds",
     "Friction",
-    "IKJointTrajectory",
     "InvalidArgument",
     "JointPDGravity",
-    "Latency",
     "MassIntervalBounds",
     "MinimumJerk",
-    "MissedCycles",
     "OperationalSpaceController",
     "Payload",
     "PayloadBounds",
-    "PayloadChange",
     "Perturbation",
     "Plant",
     "PolynomialBound",
@@ -114,38 +68,17 @@ __all__ = [
     "RobotModel",
     "RobustTSError",
     "RobustTaskSpaceController",
-    "Scenario",
     "SimulationDiverged",
-    "SingularityWarning",
-    "SinusoidalDisturbance",
     "SplitModel",
-    "StateDependentBound",
-    "SwitchedPlant",
-    "Task",
-    "TaskNoise",
-    "TaskState",
-    "Terms",
-    "TorqueSaturation",
     "UncertaintySet",
-    "UnknownFrame",
     "apply_faults",
     "bundled_urdf",
     "check_coverage",
     "computed_torque",
-    "coverage",
-    "high_frequency_share",
-    "limit_report",
-    "lyapunov_violations",
-    "predict_chattering",
-    "predicted_ultimate_bound",
-    "read_sweep",
+    "contracts",
     "scenarios",
-    "settling_time",
     "simulate",
     "summary",
     "sweep",
-    "task_errors",
-    "torque_total_variation",
     "trajectories",
-    "ultimate_error_bound",
 ]

@@ -19,9 +19,9 @@ import pinocchio as pin
 from numba import njit
 
 from robust_ts.control.robust import RobustTaskSpaceController
-from robust_ts.model import RobotModel
-from robust_ts.simulate import SampledLoop, simulate
-from robust_ts.uncertainty import Plant
+from robust_ts.model.robot import RobotModel
+from robust_ts.plants.pinocchio import Plant
+from robust_ts.simulation.simulate import SampledLoop, simulate
 
 
 @dataclass
@@ -123,7 +123,7 @@ def step_breakdown(arm: Arm) -> dict[str, float]:
     ``kernel`` is the compiled call minus the cost of calling an empty function with the same
     arguments (``call``); ``python`` is the step minus all of those. Empty for the generic branch.
     """
-    from robust_ts.control.kernels import task_step_packed
+    from robust_ts.kernels.step import task_step_packed
 
     q, v = arm.q, arm.v
     fast = arm.controller.compiled()

@@ -22,10 +22,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from robust_ts.analysis.metrics import summary
+from robust_ts.control.sampling import ChatteringWarning, predict_chattering
 from robust_ts.errors import RobustTSError, SimulationDiverged
-from robust_ts.metrics import summary
-from robust_ts.result import Result
-from robust_ts.sampling import ChatteringWarning, predict_chattering
+from robust_ts.simulation.result import Result
 
 
 def _run(scenario: Any) -> tuple[Result, bool]:
@@ -246,8 +246,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Run the robust controller and the computed-torque, OSC and joint-PD baselines on one arm; write the results."""
     import warnings
 
-    from robust_ts.control.robust import SingularityWarning
-    from robust_ts.metrics import task_errors
+    from robust_ts.analysis.metrics import task_errors
+    from robust_ts.control.diagnostics import SingularityWarning
 
     name, cases = _run_scenarios(args)
     out = Path(args.out or f"out/run_{name}")
@@ -296,8 +296,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """Run a Monte-Carlo sweep and write its table (a directory of Parquet parts) to ``--out``."""
     import time
 
-    from robust_ts.faults import parse_faults
-    from robust_ts.sweep import sweep
+    from robust_ts.analysis.sweep import sweep
+    from robust_ts.simulation.faults import parse_faults
 
     faults = parse_faults(args.faults)
     kwargs: dict[str, Any] = {}

@@ -28,7 +28,7 @@ class SimulationDiverged(RobustTSError, RuntimeError):
     """A simulation produced NaN or a runaway state.
 
     Attributes:
-        result: The partial :class:`~robust_ts.simulate.Result` up to the last
+        result: The partial :class:`~robust_ts.simulation.simulate.Result` up to the last
             good sample, so nothing computed before the failure is lost.
     """
 

@@ -16,27 +16,28 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.bounds import DerivedRho, MassIntervalBounds, PayloadBounds, PolynomialBound
-from robust_ts.control.robust import ExponentialDecay, Posture, RobustTaskSpaceController, inertia_metric
+from robust_ts.control.phi import ExponentialDecay
+from robust_ts.control.posture import Posture
+from robust_ts.control.robust import RobustTaskSpaceController
+from robust_ts.control.task_metric import inertia_metric
 from robust_ts.errors import InvalidArgument
-from robust_ts.model import RobotModel, bundled_urdf
-from robust_ts.simulate import Controller, simulate
-from robust_ts.tasks import PoseTask, PositionTask, Task
+from robust_ts.model.robot import RobotModel, bundled_urdf
+from robust_ts.plants.friction import Friction, SinusoidalDisturbance
+from robust_ts.plants.pinocchio import Plant
+from robust_ts.simulation.simulate import Controller, simulate
+from robust_ts.tasks.base import Task
+from robust_ts.tasks.pose import PoseTask
+from robust_ts.tasks.position import PositionTask
 from robust_ts.trajectories import Circle, PoseFigureEight
-from robust_ts.uncertainty import (
-    Friction,
-    Payload,
-    Perturbation,
-    Plant,
-    SinusoidalDisturbance,
-    SplitModel,
-    UncertaintySet,
-)
+from robust_ts.uncertainty.bounds import MassIntervalBounds, PayloadBounds
+from robust_ts.uncertainty.perturbation import Payload, Perturbation
+from robust_ts.uncertainty.rho import DerivedRho, PolynomialBound
+from robust_ts.uncertainty.sets import SplitModel, UncertaintySet
 
 
 @dataclass
 class Scenario:
-    """Everything :func:`~robust_ts.simulate.simulate` needs, with a name.
+    """Everything :func:`~robust_ts.simulation.simulate.simulate` needs, with a name.
 
     Attributes:
         name: Label for reports.
@@ -60,7 +61,7 @@ class Scenario:
     settings: dict[str, Any] = field(default_factory=dict)
 
     def run(self, *, compiled: bool = True, **kwargs: Any) -> Any:
-        """Simulate the scenario; keywords go to :func:`~robust_ts.simulate.simulate`.
+        """Simulate the scenario; keywords go to :func:`~robust_ts.simulation.simulate.simulate`.
 
         Args:
             compiled: Run the controller's compiled hot path (``controller.compiled()``, the
@@ -114,13 +115,13 @@ def paper_two_link(
     relative to the known model (it holds the truth, 1/0.75). Gains K = 1,
     α = 0.3, ε = 30, φ = e^{−0.2t}, ρ = 300 + 65(‖Z‖ + ‖Z‖²); ``robust=False``
     sets ρ = 0 (the computed-torque baseline); ``rho="derived"`` uses
-    :class:`~robust_ts.bounds.DerivedRho` from :func:`paper_uncertainty`. The
+    :class:`~robust_ts.uncertainty.rho.DerivedRho` from :func:`paper_uncertainty`. The
     reference is a circle in the x–z plane; the arm starts at rest, elbow-up, at
     the circle's first point (shifted by ``start_offset`` [m]).
 
     ``plant`` replaces the true plant (e.g. one sampled from
     :func:`paper_uncertainty`); ``controller_period`` builds the controller with
-    the boundary-layer floor for that period (see :mod:`robust_ts.sampling`).
+    the boundary-layer floor for that period (see :mod:`robust_ts.control.sampling`).
     """
     robot = RobotModel.from_urdf(bundled_urdf("two_link_elbow"), ee_frame="tool", gravity=(0.0, 0.0, -9.8))
     split = SplitModel(
@@ -195,9 +196,9 @@ def tuned_two_link(
     """The paper's arm and uncertainty at 1 kHz, tuned not to chatter.
 
     Same plant, known model and reference as :func:`paper_two_link`, with the
-    derived state-dependent ρ (:class:`~robust_ts.bounds.DerivedRho`), faster
+    derived state-dependent ρ (:class:`~robust_ts.uncertainty.rho.DerivedRho`), faster
     gains (poles −α ± i√K of the nominal error dynamics) and the boundary-layer
-    floor of :mod:`robust_ts.sampling` for ``control_period`` at loop gain
+    floor of :mod:`robust_ts.control.sampling` for ``control_period`` at loop gain
     ``dt·Ā·κ ≤ 1`` (``max_loop_gain=1``: the worst direction's discrete pole at 0,
     the others in (0, 1)). ε is small so
     that the floor, not φ(t), sets the boundary layer from the start. The arm
@@ -393,7 +394,7 @@ def pose_scenario(
       ``max_loop_gain = rate_dt``), ``"computed_torque"``
       (ρ = 0), ``"osc"`` (Khatib, ``K_p = K + α²``, ``K_d = 2√K_p``) or
       ``"joint_pd"`` (:func:`joint_pd_baseline`, same bandwidth), all with the
-      same gains; bounds :class:`~robust_ts.bounds.PayloadBounds` with
+      same gains; bounds :class:`~robust_ts.uncertainty.bounds.PayloadBounds` with
       ``[1 − mass_error, 1 + mass_error]`` and a payload up to ``payload_bound``.
 
     Measured (seed 0, ``robust-ts run --robot panda`` / ``--robot ur5``), RMS after
@@ -539,7 +540,7 @@ def any_arm(
     at :func:`home_configuration`. The true link inertias are off by
     ``U(1 ± mass_error)`` with small friction (0.2 % of the effort limit) and
     disturbance (0.5 %); the controller knows the nominal model and uses
-    :class:`~robust_ts.bounds.MassIntervalBounds`, the task metric
+    :class:`~robust_ts.uncertainty.bounds.MassIntervalBounds`, the task metric
     :func:`~robust_ts.control.robust.inertia_metric` at the start, ε from
     :func:`robust_gains_for` at the start and the sampled-data guard.
     """

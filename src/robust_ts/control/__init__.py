@@ -1,4 +1,4 @@
-"""Controllers: callables ``controller(t, q, v) -> tau``."""
+"""Controllers: callables ``controller(t, q, v) -> tau`` (:class:`robust_ts.contracts.Controller`)."""
 
 from robust_ts.control.baselines import (
     BaselineDiagnostics,
@@ -7,16 +7,21 @@ from robust_ts.control.baselines import (
     OperationalSpaceController,
     computed_torque,
 )
-from robust_ts.control.robust import (
-    ControllerDiagnostics,
-    ExponentialDecay,
-    Posture,
-    RobustTaskSpaceController,
-    SingularityWarning,
+from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
+from robust_ts.control.phi import ExponentialDecay
+from robust_ts.control.posture import Posture
+from robust_ts.control.robust import RobustTaskSpaceController
+from robust_ts.control.sampling import (
+    ChatteringWarning,
+    predict_chattering,
+    predicted_ultimate_bound,
+    ultimate_error_bound,
 )
+from robust_ts.control.task_metric import inertia_metric
 
 __all__ = [
     "BaselineDiagnostics",
+    "ChatteringWarning",
     "ControllerDiagnostics",
     "ExponentialDecay",
     "IKJointTrajectory",
@@ -26,4 +31,8 @@ __all__ = [
     "RobustTaskSpaceController",
     "SingularityWarning",
     "computed_torque",
+    "inertia_metric",
+    "predict_chattering",
+    "predicted_ultimate_bound",
+    "ultimate_error_bound",
 ]

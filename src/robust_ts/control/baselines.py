@@ -25,10 +25,13 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.control.robust import Posture, Reference, RobustTaskSpaceController, check_task_controller
+from robust_ts.contracts import Reference
+from robust_ts.control.posture import Posture
+from robust_ts.control.robust import RobustTaskSpaceController, check_task_controller
 from robust_ts.errors import InvalidArgument
-from robust_ts.model import RobotModel
-from robust_ts.tasks import PoseTask, Task
+from robust_ts.model.robot import RobotModel
+from robust_ts.tasks.base import Task
+from robust_ts.tasks.pose import PoseTask
 
 JointReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 

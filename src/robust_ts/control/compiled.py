@@ -25,16 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from robust_ts.control.kernels import (
-    BUFFERS,
-    DIAG_SCALARS,
-    IC_HEAD,
-    PACKED_HEAD,
-    PARAMS,
-    robust_law,
-    task_step_packed,
-    work_size,
-)
+from robust_ts.kernels.abi import DIAG_SCALARS, IC_HEAD, PARAMS
+from robust_ts.kernels.law import robust_law
+from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_packed, work_size
 from robust_ts.trajectories import CIRCLE, FIGURE_EIGHT
 
 __all__ = ["DIAG_SCALARS", "PARAMS", "CompiledController"]
@@ -46,7 +39,7 @@ class CompiledController:
     Same call ``ctrl(t, q, v) -> tau``, same ``.model``, ``.task``,
     ``.reference``, gains and ``.last`` diagnostics. Built by
     :meth:`RobustTaskSpaceController.compiled`. Supports ρ given as a
-    :class:`~robust_ts.bounds.PolynomialBound` (or 0), mass-interval, payload or
+    :class:`~robust_ts.uncertainty.rho.PolynomialBound` (or 0), mass-interval, payload or
     fixed bounds and, for the posture term, Euclidean configurations (nq = nv).
 
     The returned ``tau`` is a buffer reused by the next call: copy it to keep it.
@@ -56,10 +49,12 @@ class CompiledController:
         import pinocchio as pin
 
         from robust_ts._validate import vector
-        from robust_ts.bounds import FixedBounds, MassIntervalBounds, PayloadBounds, PolynomialBound
-        from robust_ts.control.robust import ExponentialDecay
+        from robust_ts.control.phi import ExponentialDecay
         from robust_ts.errors import InvalidArgument
-        from robust_ts.tasks import PoseTask, PositionTask
+        from robust_ts.tasks.pose import PoseTask
+        from robust_ts.tasks.position import PositionTask
+        from robust_ts.uncertainty.bounds import FixedBounds, MassIntervalBounds, PayloadBounds
+        from robust_ts.uncertainty.rho import PolynomialBound
 
         c: Any = reference_controller
         self._pin, self._vector = pin, vector
@@ -272,7 +267,7 @@ class CompiledController:
 
 def _diagnostics(t: float, row: np.ndarray, n: int, m: int) -> Any:
     """A :class:`~robust_ts.control.robust.ControllerDiagnostics` (fresh arrays) from a row of the out buffer."""
-    from robust_ts.control.robust import ControllerDiagnostics
+    from robust_ts.control.diagnostics import ControllerDiagnostics
 
     vec, s = row[n : n + 5 * m], row[n + 5 * m : n + 5 * m + len(DIAG_SCALARS)]
     return ControllerDiagnostics(
@@ -286,7 +281,7 @@ def _diagnostics(t: float, row: np.ndarray, n: int, m: int) -> Any:
 class DiagnosticsLog:
     """The diagnostics of many steps of a :class:`CompiledController`, as rows of one array.
 
-    :func:`~robust_ts.simulate.simulate` appends one row per control step
+    :func:`~robust_ts.simulation.simulate.simulate` appends one row per control step
     (τ, ``e, ė, r, u_r, f``, the scalars of :data:`DIAG_SCALARS` and, for position
     and pose tasks, the task coordinates ``x, x_d, e, ė``) instead of building a
     :class:`~robust_ts.control.robust.ControllerDiagnostics` per step. Indexing

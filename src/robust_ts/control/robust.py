@@ -24,132 +24,25 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.bounds import (
-    BoundContext,
-    FixedBounds,
-    MassIntervalBounds,
-    PayloadBounds,
-    PolynomialBound,
-    StateDependentBound,
-)
+from robust_ts.contracts import Reference
+from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
+from robust_ts.control.phi import ExponentialDecay
+from robust_ts.control.posture import Posture
+from robust_ts.control.task_metric import _metric
 from robust_ts.errors import InvalidArgument
-from robust_ts.model import RobotModel
-from robust_ts.tasks import Task, TaskState
+from robust_ts.model.robot import RobotModel
+from robust_ts.tasks.base import Task, TaskState
+from robust_ts.uncertainty.bounds import FixedBounds, MassIntervalBounds, PayloadBounds
+from robust_ts.uncertainty.rho import BoundContext, PolynomialBound, StateDependentBound
 
-Reference = Callable[[float], tuple]
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
-
-
-class SingularityWarning(RuntimeWarning):
-    """The task Jacobian came close to losing rank (σ below the controller's threshold)."""
-
-
-@dataclass(frozen=True)
-class ExponentialDecay:
-    r"""The paper's boundary-layer function with an optional floor.
-
-    .. math::  \varphi(t) = \max(a\,e^{-b t},\; \varphi_{min})
-
-    With ``floor = 0`` it is integrable (Eq. 32) and the error converges to
-    zero; with a floor > 0 the error converges to a ball whose size the floor sets.
-
-    Attributes:
-        scale: ``a`` (dimensionless).
-        rate: ``b`` in [1/s].
-        floor: ``φ_min`` (≥ 0).
-    """
-
-    scale: float = 1.0
-    rate: float = 0.2
-    floor: float = 0.0
-
-    def __post_init__(self) -> None:
-        positive(self.scale, "phi scale")
-        positive(self.rate, "phi rate", allow_zero=True)
-        positive(self.floor, "phi floor", allow_zero=True)
-
-    def __call__(self, t: float) -> float:
-        return max(self.scale * np.exp(-self.rate * t), self.floor)
-
-
-@dataclass(frozen=True)
-class Posture:
-    r"""Null-space posture torque (used when m < n).
-
-    .. math::  \tau_0 = K_p (q_{rest} \ominus q) - K_d \dot q
-               \quad\text{or, inertia weighted,}\quad
-               \tau_0 = M_k \big(K_p (q_{rest} \ominus q) - K_d \dot q\big)
-
-    The inertia-weighted form is a PD on joint *accelerations*: every joint
-    answers at the same rate (``√K_p``), so a light wrist joint does not make
-    the sampled loop unstable (``K_d·dt ≪ 1`` suffices).
-
-    Attributes:
-        q_rest: Rest configuration. ``(nq,)``
-        stiffness: ``K_p`` in [N·m/rad] (or [1/s²] when inertia weighted).
-        damping: ``K_d`` in [N·m·s/rad] (or [1/s] when inertia weighted).
-        inertia_weighted: Multiply by the known ``M_k``.
-    """
-
-    q_rest: npt.ArrayLike
-    stiffness: float = 10.0
-    damping: float = 2.0
-    inertia_weighted: bool = False
-
-    def torque(self, model: pin.Model, q: np.ndarray, v: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
-        """``τ₀`` at ``(q, v)``; ``M`` (the known inertia) is needed when inertia weighted."""
-        acc = self.stiffness * pin.difference(model, q, np.asarray(self.q_rest, float)) - self.damping * v
-        if self.inertia_weighted:
-            if M is None:
-                raise InvalidArgument("an inertia-weighted Posture needs `M`")
-            return M @ acc
-        return acc
-
-
-@dataclass(frozen=True)
-class ControllerDiagnostics:
-    """What one call of the controller computed.
-
-    Attributes:
-        t: Time in [s].
-        e, de, r: Task error, its derivative and ``r = αe + ė``. ``(m,)``
-        u_r: Robust term (Eq. 42). ``(m,)``
-        f: Task-space force ``f`` (Eq. 18). ``(m,)``
-        rho: ρ(Z, t).
-        phi: φ(t) used (``φ_eff`` when the sampled-data guard widened it).
-        A_upper, A_lower: ``Ā``, ``A̲`` used in Eq. 42.
-        V: ``½K‖e‖² + ½‖r‖²`` (Eq. 28).
-        gain: ``κ = Ā²ρ²/(A̲εφ)``, the robust term's gain on r inside its
-            boundary layer (``u_r ≈ κ r`` for ``‖γ‖ ≪ εφ``).
-        sigma: ``sqrt(λmin/λmax)`` of ``J M_k⁻¹ Jᵀ`` (1 = isotropic, 0 = singular).
-        damping: Relative damping added to ``J M_k⁻¹ Jᵀ`` (0 away from singularities).
-        tau: Joint torque returned. ``(nv,)``
-    """
-
-    t: float
-    e: np.ndarray
-    de: np.ndarray
-    r: np.ndarray
-    u_r: np.ndarray
-    f: np.ndarray
-    rho: float
-    phi: float
-    A_upper: float
-    A_lower: float
-    V: float
-    gain: float
-    sigma: float
-    damping: float
-    tau: np.ndarray
 
 
 class RobustTaskSpaceController:
@@ -164,13 +57,13 @@ class RobustTaskSpaceController:
         alpha: ``α`` > 0 in [1/s]; the sliding surface ``r = αe + ė``.
         epsilon: ``ε`` > 0 of Eq. 42.
         phi: ``φ(t)`` > 0; default the paper's ``e^{−0.2 t}``.
-        rho: Bound on ‖ΔA‖: a :class:`~robust_ts.bounds.PolynomialBound`, any
+        rho: Bound on ‖ΔA‖: a :class:`~robust_ts.uncertainty.rho.PolynomialBound`, any
             callable ``ρ(Z, t)``, or a number (0 turns the robust term off:
             the computed-torque baseline).
         bounds: ``(Ā, A̲)`` of the true ``J M⁻¹ Jᵀ``: a
-            :class:`~robust_ts.bounds.MassIntervalBounds` (default ``[0.5, 1.5]``)
-            :class:`~robust_ts.bounds.PayloadBounds` (mass interval plus an
-            unknown payload; state dependent) or :class:`~robust_ts.bounds.FixedBounds`.
+            :class:`~robust_ts.uncertainty.bounds.MassIntervalBounds` (default ``[0.5, 1.5]``)
+            :class:`~robust_ts.uncertainty.bounds.PayloadBounds` (mass interval plus an
+            unknown payload; state dependent) or :class:`~robust_ts.uncertainty.bounds.FixedBounds`.
         known_dynamics: ``False`` is the paper's "no model" case
             ``Λ_k = I, μ_k = 0`` (the model is then used for kinematics and
             the bounds only).
@@ -192,7 +85,7 @@ class RobustTaskSpaceController:
             ``φ_min = dt Ā³ρ² / (g A̲ ε)``, which keeps the boundary layer's discrete
             loop gain ``dt · Ā · κ ≤ g`` (``κ = Ā²ρ²/(A̲εφ)``): the layer is never
             thinner than one sample can resolve, so the robust term cannot chatter
-            (see :mod:`robust_ts.sampling`).
+            (see :mod:`robust_ts.control.sampling`).
         max_loop_gain: ``g`` above (``≤ 1`` keeps the discrete pole ``1 − dt λ κ`` of
             the fastest direction in ``[0, 1)``).
 
@@ -396,56 +289,3 @@ def check_task_controller(model: RobotModel, task: Task, reference: Reference) -
         raise InvalidArgument("`reference` must be callable as reference(t) -> (x_d, dx_d, ddx_d)")
     if task.m > model.nv:
         raise InvalidArgument(f"task dimension m={task.m} exceeds the arm's nv={model.nv}")
-
-
-def _metric(value: npt.ArrayLike, m: int) -> np.ndarray:
-    S = np.asarray(value, dtype=float)
-    if S.shape != (m, m) or not np.all(np.isfinite(S)):
-        raise InvalidArgument(f"`task_metric` must be a finite ({m}, {m}) matrix, got shape {S.shape}")
-    if np.linalg.cond(S) > 1e12:
-        raise InvalidArgument("`task_metric` must be invertible")
-    return S
-
-
-def inertia_metric(model: RobotModel, task: Task, q: npt.ArrayLike, reference: Reference, t: float = 0.0) -> np.ndarray:
-    r"""The task metric ``S = Φ_k(q)^{-1/2}``, ``Φ_k = J M_k⁻¹ Jᵀ``, at configuration ``q``.
-
-    In the coordinates ``x' = S x`` the known operational-space inertia is the
-    identity at ``q`` (``S Φ_k Sᵀ = I``): every task direction then answers the
-    same way to the robust term.
-    """
-    q = vector(q, model.nq, "q")
-    v = np.zeros(model.nv)
-    terms = model.terms(q, v)
-    J = task.state(terms, v, reference(t)).J
-    lam, U = np.linalg.eigh(J @ np.linalg.solve(terms.M, J.T))
-    if lam[0] <= 0:
-        raise InvalidArgument("J M_k⁻¹ Jᵀ is singular at `q`; choose another configuration")
-    return (U / np.sqrt(lam)) @ U.T
-
-
-def operational_space(
-    M: np.ndarray, h: np.ndarray, J: np.ndarray, dJv: np.ndarray, *, damping: float = 0.0
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""Operational-space inertia and bias force of a task (the general m ≤ n form).
-
-    .. math::  \Lambda = (J M^{-1} J^\top + \delta\,\lambda_{max} I)^{-1},\qquad
-               \mu = \Lambda\,(J M^{-1} h - \dot J \dot q)
-
-    For m = n and δ = 0 these are the paper's ``A_k = J⁻ᵀ M J⁻¹`` and
-    ``N_k = J⁻ᵀ h − A_k J̇ q̇`` (Eq. 14–15).
-
-    Args:
-        M: Joint-space inertia. ``(n, n)``
-        h: Non-linear effects in [N·m]. ``(n,)``
-        J: Task Jacobian. ``(m, n)``
-        dJv: ``J̇ q̇`` of the task. ``(m,)``
-        damping: ``δ`` relative to ``λmax(J M⁻¹ Jᵀ)`` (0: exact inverse).
-
-    Returns:
-        ``(Λ, μ)``: ``(m, m)`` and ``(m,)``.
-    """
-    X = np.linalg.solve(M, J.T)  # M⁻¹ Jᵀ
-    lam, U = np.linalg.eigh(J @ X)
-    Lam = (U / (lam + damping * lam[-1])) @ U.T
-    return Lam, Lam @ (X.T @ h - dJv)

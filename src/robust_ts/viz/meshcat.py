@@ -2,7 +2,7 @@
 
 The scene holds the robot, the desired path (a line), the actual
 end-effector trail (a line), the current target (a sphere) and, for pose tasks
-(a :class:`~robust_ts.result.Result` whose ``x`` has 6 columns ``[position,
+(a :class:`~robust_ts.simulation.result.Result` whose ``x`` has 6 columns ``[position,
 rotation vector]``), a triad for the target and one for the actual orientation.
 
 Two back-ends:
@@ -51,8 +51,8 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts.errors import InvalidArgument, RobustTSError
-from robust_ts.model import RobotModel
-from robust_ts.result import Result
+from robust_ts.model.robot import RobotModel
+from robust_ts.simulation.result import Result
 
 _INSTALL_HINT = 'the Meshcat viewer needs the `meshcat` package: pip install "robust_ts[viz]" (or pip install meshcat)'
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from robust_ts.result import Result
+from robust_ts.simulation.result import Result
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -1,4 +1,4 @@
-"""Matplotlib figures of a sweep table (:func:`robust_ts.sweep.sweep`), one function per figure.
+"""Matplotlib figures of a sweep table (:func:`robust_ts.analysis.sweep.sweep`), one function per figure.
 
 Each function takes the table and ``ax=None`` (a new figure is made) and
 returns what it drew. Several tables can be compared by passing a dict

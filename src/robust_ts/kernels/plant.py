@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
-from numba import carray, njit, types
-from numba.extending import intrinsic
+from numba import carray, njit
+
+from robust_ts.kernels.pointers import as_pointer
 
 
 @njit(cache=True)
@@ -56,31 +55,10 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
     return False
 
 
-#: Rows of :class:`~robust_ts.simulate.SampledLoop`'s state block used by :func:`rk4_stage`.
+#: Rows of :class:`~robust_ts.simulation.simulate.SampledLoop`'s state block used by :func:`rk4_stage`.
 RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", "viscous", "coulomb",
             "td_start", "td_mid", "td_end", "td_offset", "td_amplitude", "td_omega", "td_phase",
             "constants")  # fmt: skip
-
-
-def _pointer_intrinsic(dtype: Any) -> Any:
-    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
-
-    @intrinsic
-    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-        sig = types.CPointer(dtype)(types.int64)
-
-        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
-
-        return sig, codegen
-
-    return as_pointer
-
-
-#: ``as_pointer(address)`` in compiled code: a ``float64*`` for ``numba.carray`` (numba supplies typingctx).
-as_pointer: Any = _pointer_intrinsic(types.float64)
-#: The same for ``int64``.
-as_int_pointer: Any = _pointer_intrinsic(types.int64)
 
 
 @njit(cache=True)
@@ -94,7 +72,7 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
     first, after τ and the disturbance rows are set). Each prepared stage gets its net
     torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``, with ``T_d`` at the stage time from the
     rows ``td_start/mid/end`` or, if ``sinusoid``, ``c + a sin(ω t + ψ)`` from the rows
-    ``td_offset, …`` (:class:`~robust_ts.uncertainty.SinusoidalDisturbance`).
+    ``td_offset, …`` (:class:`~robust_ts.plants.SinusoidalDisturbance`).
     ``X`` holds the rows of :data:`RK4_ROWS` (``X.shape[1] ≥ max(n, 4)``), the last one
     ``[t, h, w, sinusoid]`` with ``t`` the time at the substep's start; ``sizes = [n, address
     of data.ddq]`` (few arguments: each costs a call ~60 ns).

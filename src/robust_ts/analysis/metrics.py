@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from robust_ts.result import Result
+from robust_ts.simulation.result import Result
 
 
 def settling_time(t: np.ndarray, error: np.ndarray, threshold: float) -> float | None:
@@ -86,7 +86,7 @@ def task_errors(result: Result, t_from: float = 0.0) -> dict[str, float | None]:
     Position rows give ``‖e_p‖`` in [m]; rotation rows (of a
     :class:`~robust_ts.tasks.PoseTask`) give ``‖e_R‖ / L`` in [rad] (``L`` its
     ``rotation_scale``). Rows are read from ``result.meta`` (written by
-    :func:`~robust_ts.simulate.simulate`); without it every row is a position.
+    :func:`~robust_ts.simulation.simulate.simulate`); without it every row is a position.
 
     Returns:
         ``rms_position``, ``max_position`` [m], ``rms_orientation``,

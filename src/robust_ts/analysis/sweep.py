@@ -3,8 +3,8 @@ r"""Monte-Carlo sweeps of a scenario over its uncertainty set and faults, on loc
 Sample ``k`` of a sweep with seed ``s``:
 
 1. draws its true plant from the uncertainty set with
-   ``np.random.default_rng([s, k])`` (as :func:`~robust_ts.coverage.check_coverage`),
-2. applies the faults (:mod:`robust_ts.faults`) with their own generator
+   ``np.random.default_rng([s, k])`` (as :func:`~robust_ts.analysis.coverage.check_coverage`),
+2. applies the faults (:mod:`robust_ts.simulation.faults`) with their own generator
    ``np.random.default_rng([s, k, 1])`` — so a sample has the same plant with
    and without faults,
 3. simulates the scenario and reduces the run to one table row.
@@ -26,7 +26,7 @@ Columns of the table (one row per sample, sorted by ``sample``):
   the row is computed from its partial result), ``message``, ``t_end`` [s];
 - ``rms_error``, ``max_error``, ``final_error``: of the true task error norm ‖e‖;
 - ``max_torque`` [N·m] (largest ``|τ_i|``), ``saturation_share`` (share of
-  samples with a joint at the :class:`~robust_ts.faults.TorqueSaturation` limit;
+  samples with a joint at the :class:`~robust_ts.simulation.faults.TorqueSaturation` limit;
   NaN without that fault);
 - ``max_delta_A_over_rho`` (worst ‖ΔA‖/ρ), ``rho_violations``,
   ``eigen_violations``, ``lyapunov_violations`` (counts of samples where
@@ -44,6 +44,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -51,9 +52,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from robust_ts.analysis.coverage import coverage
 from robust_ts.errors import InvalidArgument, SimulationDiverged
-from robust_ts.faults import Fault, TorqueSaturation, apply_faults
-from robust_ts.uncertainty import UncertaintySet
+from robust_ts.simulation.faults import Fault, TorqueSaturation, apply_faults
+from robust_ts.uncertainty.sets import UncertaintySet
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -164,7 +166,6 @@ def _one_blas_thread() -> Any:
 
 
 def _metrics(result: Any, faults: Sequence[Fault]) -> dict[str, Any]:
-    from robust_ts.coverage import coverage
 
     nan = float("nan")
     out: dict[str, Any] = {
@@ -319,6 +320,41 @@ def _n_workers(executor: Any) -> int:
 
 
 # ------------------------------------------------------------------ the sweep
+def check_coverage(
+    factory: Callable[..., Any],
+    uncertainty: UncertaintySet,
+    n: int,
+    seed: int = 0,
+    *,
+    sample_period: float = 0.01,
+    workers: int = 1,
+) -> list[dict[str, Any]]:
+    """Simulate ``n`` true plants drawn from ``uncertainty`` and report every bound violation.
+
+    Args:
+        factory: Builds the scenario: ``factory()`` nominal, ``factory(plant=p)``
+            with a sampled plant (e.g. ``partial(scenarios.paper_two_link, rho="derived")``).
+        uncertainty: The set the plants are drawn from (relative to the scenario's
+            known model).
+        n: Number of plants.
+        seed: Sample ``k`` uses ``np.random.default_rng([seed, k])``, whatever the
+            number of workers.
+        sample_period: Spacing of the checked samples in [s].
+        workers: Processes to use (1: in this process).
+
+    Returns:
+        One row per plant: its parameters, ``max_delta_A_over_rho``, the
+        numbers of ρ, eigenvalue and Lyapunov violations, RMS and final error
+        (the rows of :func:`robust_ts.analysis.sweep.run_sample`; :func:`robust_ts.analysis.sweep.sweep`
+        is the same study as a table, resumable and on Dask).
+    """
+    job = partial(run_sample, SweepJob(factory, uncertainty, (), seed, sample_period))
+    if workers <= 1:
+        return [job(k) for k in range(n)]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(job, range(n), chunksize=max(1, n // (4 * workers))))
+
+
 def sweep(
     scenario: str | Callable[..., Any] | Any = "paper",
     n: int = 100,
@@ -343,7 +379,7 @@ def sweep(
             so that it pickles), or a picklable :class:`~robust_ts.scenarios.Scenario`.
         n: Number of samples (≥ 1): samples ``0 … n−1``.
         seed: Sample ``k`` draws from ``np.random.default_rng([seed, k])`` (≥ 0).
-        faults: Faults applied to every sample (:mod:`robust_ts.faults`).
+        faults: Faults applied to every sample (:mod:`robust_ts.simulation.faults`).
         executor: ``None``: a process pool on every local core; an ``int``: a
             process pool of that size; ``"serial"``: this process; a
             :class:`concurrent.futures.Executor`; or a ``dask.distributed.Client``.
@@ -391,7 +427,9 @@ def sweep(
     faults = tuple(faults or ())
     for f in faults:
         if not isinstance(f, Fault):
-            raise InvalidArgument(f"`faults` must hold Fault objects (robust_ts.faults), got {type(f).__name__}")
+            raise InvalidArgument(
+                f"`faults` must hold Fault objects (robust_ts.simulation.faults), got {type(f).__name__}"
+            )
     job = SweepJob(factory, UncertaintySet(), faults, int(seed), float(sample_period), dict(scenario_kwargs))
     nominal = job.build()  # fails early, in this process, on a bad factory or keyword
     if getattr(nominal, "split", None) is None:
@@ -463,7 +501,6 @@ def _no_monitor(tqdm: type) -> type:
 def _run_pool(workers: int, job: SweepJob, chunks: list[list[int]], handle: Callable[[list[dict]], None]) -> None:
     import multiprocessing
     import threading
-    from concurrent.futures import ProcessPoolExecutor
 
     # fork when this process is single-threaded (works from scripts without a __main__ guard); spawn
     # otherwise (forking a process that runs threads, e.g. a Dask client, can deadlock the children).

@@ -1,134 +1,26 @@
-r"""Task-space coordinates ``x(q)`` of a frame and their tracking errors.
-
-A task turns the model's :class:`~robust_ts.model.Terms` and a reference
-sample ``(x_d, ẋ_d, ẍ_d)`` into a :class:`TaskState`:
-
-.. math::  e = x_d - x,\qquad \dot e = \dot x_d - J_x \dot q,
-           \qquad \ddot e = \underbrace{\ddot x_d - \dot J_x \dot q}_{\text{drift}} - J_x \ddot q
-
-so every controller can write its law with the same four quantities.
-"""
+"""SE(3) pose tasks: position rows and the ``log3`` orientation error with its exact derivatives."""
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from robust_ts._validate import positive
 from robust_ts.errors import InvalidArgument
-from robust_ts.model import Terms
+from robust_ts.model.robot import Terms
+from robust_ts.tasks.base import Task, TaskState
 
-_AXES = {"x": 0, "y": 1, "z": 2}
 _POSE_ROWS = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
+
+
 #: Named row selections of :class:`PoseTask`.
 POSE_AXES_PRESETS: dict[str, tuple[str, ...]] = {
     "position": ("x", "y", "z"),
     "position+yaw": ("x", "y", "z", "rz"),
     "full": ("x", "y", "z", "rx", "ry", "rz"),
 }
-
-
-@dataclass(frozen=True)
-class TaskState:
-    """Error and its derivatives for one task at one instant.
-
-    Attributes:
-        x: Task coordinates of the frame. ``(m,)``
-        e: Error ``x_d − x``. ``(m,)``
-        de: Its time derivative ``ė``. ``(m,)``
-        J: Task Jacobian ``J_x`` with ``ė = ẋ_d − J_x q̇``. ``(m, nv)``
-        drift: The part of ``ë`` that does not depend on ``q̈``:
-            ``ë = drift − J_x q̈``. ``(m,)``
-        x_des: Task coordinates of the reference, when they are not simply
-            ``x + e`` (orientation errors); ``None`` means ``x + e``. ``(m,)``
-    """
-
-    x: np.ndarray
-    e: np.ndarray
-    de: np.ndarray
-    J: np.ndarray
-    drift: np.ndarray
-    x_des: np.ndarray | None = None
-
-
-class Task(ABC):
-    """A task on one frame; ``m`` is its dimension."""
-
-    #: Name of the frame the task acts on (``None``: the model's end effector).
-    frame: str | None = None
-
-    @property
-    @abstractmethod
-    def m(self) -> int:
-        """Dimension of the task."""
-
-    @property
-    def labels(self) -> tuple[str, ...]:
-        """One name per task row (e.g. ``("x", "z")``)."""
-        return tuple(f"X{i + 1}" for i in range(self.m))
-
-    @property
-    def position_rows(self) -> np.ndarray:
-        """Rows of ``e`` that are positions in [m]."""
-        return np.arange(self.m)
-
-    @property
-    def rotation_rows(self) -> np.ndarray:
-        """Rows of ``e`` that are (scaled) rotation-vector components."""
-        return np.zeros(0, dtype=int)
-
-    #: Length [m] the rotation rows are multiplied by (``e_rows = L · e_R``).
-    rotation_scale: float = 1.0
-
-    @abstractmethod
-    def coordinates(self, terms: Terms) -> np.ndarray:
-        """Task coordinates ``x`` of the frame. ``(m,)``"""
-
-    @abstractmethod
-    def state(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
-        """Error, its derivative, Jacobian and drift for ``reference = (x_d, ẋ_d, ẍ_d)``."""
-
-
-class PositionTask(Task):
-    """Position of a frame on chosen world axes.
-
-    Args:
-        axes: Which world axes, e.g. ``"xz"`` (m = 2, the paper's planar arm)
-            or ``"xyz"`` (m = 3).
-        frame: Frame name; ``None`` means the model's end effector.
-    """
-
-    def __init__(self, axes: str = "xyz", frame: str | None = None) -> None:
-        if not axes or any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
-            raise InvalidArgument(f"`axes` must be distinct letters of 'xyz', got {axes!r}")
-        self.axes = axes
-        self.frame = frame
-        self.rows = np.array([_AXES[a] for a in axes])
-
-    @property
-    def m(self) -> int:
-        return len(self.rows)
-
-    @property
-    def labels(self) -> tuple[str, ...]:
-        return tuple(self.axes)
-
-    def coordinates(self, terms: Terms) -> np.ndarray:
-        return terms.pose.translation[self.rows]
-
-    def state(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
-        x_d, dx_d, ddx_d = reference
-        rows = self.rows
-        x = terms.pose.translation[rows]
-        J = terms.J[rows]
-        return TaskState(x=x, e=x_d - x, de=dx_d - J @ v, J=J, drift=ddx_d - terms.dJv[rows])
-
-    def __repr__(self) -> str:
-        return f"PositionTask(axes={self.axes!r}, frame={self.frame!r})"
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
@@ -200,7 +92,7 @@ class PoseTask(Task):
             ``J M⁻¹ Jᵀ`` and the controller's σ monitor (a mixed-unit task with
             ``L = 1`` can look "near singular" at a regular pose; ``L`` ≈ 0.2–0.3 m
             suits arms of about 1 m reach). Results report orientation errors
-            in [rad] whatever ``L`` is (:func:`~robust_ts.metrics.task_errors`).
+            in [rad] whatever ``L`` is (:func:`~robust_ts.analysis.metrics.task_errors`).
     """
 
     def __init__(
@@ -291,7 +183,7 @@ class PoseTask(Task):
 
     def state_compiled(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
         """:meth:`state` by the compiled kernel (same values to round-off; used to analyse long runs)."""
-        from robust_ts.control.kernels import pose_state
+        from robust_ts.kernels.tasks import pose_state
 
         X_d, nu_d, a_d = reference
         pose = terms.pose

@@ -31,12 +31,13 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from robust_ts._kernels import RK4_ROWS, axpy, bad_state, rk4_begin, rk4_combine, rk4_stage
 from robust_ts._validate import positive, vector
+from robust_ts.control.sampling import ChatteringMonitor
 from robust_ts.errors import InvalidArgument, SimulationDiverged
-from robust_ts.result import Result
-from robust_ts.sampling import ChatteringMonitor
-from robust_ts.uncertainty import Plant, SinusoidalDisturbance
+from robust_ts.kernels.plant import RK4_ROWS, axpy, bad_state, rk4_begin, rk4_combine, rk4_stage
+from robust_ts.plants.friction import SinusoidalDisturbance
+from robust_ts.plants.pinocchio import Plant
+from robust_ts.simulation.result import Result
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -62,7 +63,7 @@ def simulate(
     """Simulate ``controller`` on ``plant`` from ``(q0, v0)`` for ``duration`` seconds.
 
     Args:
-        plant: The true robot (:class:`~robust_ts.uncertainty.Plant`).
+        plant: The true robot (:class:`~robust_ts.plants.Plant`).
         controller: Any callable ``controller(t, q, v) -> tau``.
         q0, v0: Initial state. ``(nq,)``, ``(nv,)``
         duration: Simulated time in [s].
@@ -81,7 +82,7 @@ def simulate(
             records which samples were clipped (``Result.saturated``).
 
     Returns:
-        The :class:`~robust_ts.result.Result`.
+        The :class:`~robust_ts.simulation.result.Result`.
 
     Raises:
         SimulationDiverged: with ``.result`` holding every sample up to the failure.

@@ -1,0 +1,90 @@
+r"""The contracts between the pieces of the data path, as :class:`typing.Protocol`\ s.
+
+Data flows one way::
+
+    model → plants → tasks, trajectories → uncertainty (bounds) → control → simulation → analysis
+
+and each arrow crosses one of these contracts; mypy checks that the library's
+classes satisfy them. A user's own piece works wherever the library's does if it
+implements the contract (the controller then runs it in Python and says so once,
+see :mod:`robust_ts.control.robust`).
+
+- :class:`Reference`: ``reference(t) -> (x_d, ẋ_d, ẍ_d)``; ``x_d`` is a vector for
+  position tasks and a ``pin.SE3`` for pose tasks.
+- :class:`Task` (an ABC in :mod:`robust_ts.tasks.base`): ``state(terms, v, sample) -> TaskState``.
+- :class:`RhoBound`: ``rho.at(ctx) -> ρ`` with ``‖ΔA‖ ≤ ρ`` (paper Eq. 23, 27).
+- :class:`InertiaBounds`: ``bounds.at_state(q, J, λ_min, λ_max) -> (Ā, A̲)`` with
+  ``A̲ ≤ λ(J M⁻¹ Jᵀ) ≤ Ā`` over the uncertainty set (paper Eq. 41–42).
+- :class:`Controller`: ``controller(t, q, v) -> τ``.
+- :class:`Plant`: the true robot the simulator integrates.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from robust_ts.model.robot import RobotModel
+    from robust_ts.uncertainty.rho import BoundContext
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """A task reference: ``reference(t) -> (x_d, ẋ_d, ẍ_d)``."""
+
+    def __call__(self, t: float) -> tuple[Any, np.ndarray, np.ndarray]: ...
+
+
+@runtime_checkable
+class RhoBound(Protocol):
+    r"""A bound ρ on the lumped uncertainty ``‖ΔA‖`` at one control step (paper Eq. 23, 27)."""
+
+    def at(self, ctx: BoundContext) -> float:
+        """ρ at the step described by ``ctx``."""
+        ...
+
+
+@runtime_checkable
+class InertiaBounds(Protocol):
+    r"""Bounds ``A̲ ≤ λ(J M⁻¹ Jᵀ) ≤ Ā`` of the true task-space inverse inertia (paper Eq. 41–42)."""
+
+    def at_state(self, q: np.ndarray, J: np.ndarray, eig_min: float, eig_max: float) -> tuple[float, float]:
+        """``(Ā, A̲)`` at configuration ``q``, task Jacobian ``J`` and the known ``λ(J M_k⁻¹ Jᵀ)`` extremes."""
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Anything that maps time and measured state to joint torques: ``controller(t, q, v) -> τ``."""
+
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Plant(Protocol):
+    r"""The true robot a simulator integrates: ``M(q) q̈ + h(q, q̇) + τ_ext(t, q̇) = τ``.
+
+    Attributes:
+        robot: The plant's own :class:`~robust_ts.model.robot.RobotModel` (its true
+            parameters): kinematics for the analysis and the viewer, ``M`` for ``ΔA``.
+        nq, nv: Configuration and velocity sizes.
+    """
+
+    @property
+    def robot(self) -> RobotModel: ...
+
+    @property
+    def nq(self) -> int: ...
+
+    @property
+    def nv(self) -> int: ...
+
+    def acceleration(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``q̈`` under ``tau`` at time ``t`` and state ``(q, v)``."""
+        ...
+
+    def external_torque(self, t: float, v: np.ndarray) -> np.ndarray:
+        """The torques the controller does not know: ``F_d q̇ + F_s(q̇) + T_d(t)``."""
+        ...

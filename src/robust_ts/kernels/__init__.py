@@ -1,0 +1,11 @@
+"""Numba kernels of the hot paths, split by concern; they import nothing else of robust_ts.
+
+- :mod:`~robust_ts.kernels.abi`: the names of every parameter slot, flag and buffer offset;
+- :mod:`~robust_ts.kernels.linalg`: Cholesky, triangular solves, Gram matrices, extreme eigenvalues;
+- :mod:`~robust_ts.kernels.so3`: ``log3``, ``J_log`` and its derivative;
+- :mod:`~robust_ts.kernels.frames`: a frame's placement, Jacobian and ``J̇q̇`` from joint buffers;
+- :mod:`~robust_ts.kernels.tasks`: position and pose task errors, the task metric;
+- :mod:`~robust_ts.kernels.law`: Eq. 18 + 42 with the operational-space core;
+- :mod:`~robust_ts.kernels.step`: one control step and its packed entry point;
+- :mod:`~robust_ts.kernels.plant`: RK4 stages of the simulated plant.
+"""

@@ -1,0 +1,40 @@
+"""Raw pointers for compiled code: arrays rebuilt from addresses carry no reference count and no dispatch cost."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import carray, njit, types
+from numba.extending import intrinsic
+
+
+def _pointer_intrinsic(dtype: Any) -> Any:
+    """An intrinsic turning an int64 address into a ``dtype*`` (for ``numba.carray``)."""
+
+    @intrinsic
+    def as_pointer(typingctx, address):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        sig = types.CPointer(dtype)(types.int64)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(dtype)))
+
+        return sig, codegen
+
+    return as_pointer
+
+
+#: ``as_pointer(address)`` in compiled code: a ``float64*`` for ``numba.carray`` (numba supplies typingctx).
+as_pointer: Any = _pointer_intrinsic(types.float64)
+#: The same for ``int64``.
+as_int_pointer: Any = _pointer_intrinsic(types.int64)
+
+
+@njit(cache=True, inline="always")
+def matrix_view(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarray:  # pragma: no cover - compiled
+    """A C-ordered ``(rows, cols)`` view of the contiguous ``buf[offset : offset + rows·cols]``.
+
+    Built from the address: numba's ``reshape`` validates strides on every call (~70 cycles)
+    and a view made this way carries no reference count. ``buf`` must outlive the view.
+    """
+    return carray(as_pointer(buf.ctypes.data + 8 * offset), (rows, cols))

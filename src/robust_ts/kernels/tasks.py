@@ -1,0 +1,192 @@
+"""Task errors of position and SE(3) pose tasks, and the task metric's change of coordinates."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from robust_ts.kernels.pointers import matrix_view
+from robust_ts.kernels.so3 import hlog3_apply, jlog3_apply, jlog3_coefficient, log3_into
+
+
+@njit(cache=True)
+def pose_error(
+    J6: np.ndarray,
+    a6: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    rows: np.ndarray,
+    p_d: np.ndarray,
+    R_d: np.ndarray,
+    nu_d: np.ndarray,
+    acc_d: np.ndarray,
+    v: np.ndarray,
+    L_rot: float,
+    e: np.ndarray,
+    de: np.ndarray,
+    J: np.ndarray,
+    drift: np.ndarray,
+    s: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":meth:`robust_ts.tasks.PoseTask.state` on ``rows`` into ``(e, ė, J, drift)`` (``s``: 33 + 3n floats scratch).
+
+    ``R_e = R_d Rᵀ``, ``θ = log3(R_e)``, ``w_e = R_eᵀω_d − J_ω q̇``,
+    ``e_R = Lθ``, ``ė_R = L J_log w_e``, ``J_R = L J_log J_ω``,
+    ``drift_R = L(H_log w_e + J_log(R_eᵀω̇_d − w_e×R_eᵀω_d − (J̇q̇)_ω))``.
+    """
+    n = v.shape[0]
+    Re = matrix_view(s, 0, 3, 3)
+    th, wd, we, dth, dwf, tmp, out, jw = s[9:12], s[12:15], s[15:18], s[18:21], s[21:24], s[24:27], s[27:30], s[30:33]
+    JlJw = matrix_view(s, 33, 3, n)
+    rot = False
+    c = 0.0
+    for a in range(rows.shape[0]):
+        if rows[a] >= 3:
+            rot = True
+    if rot:
+        for i in range(3):
+            for j in range(3):
+                Re[i, j] = R_d[i, 0] * R[j, 0] + R_d[i, 1] * R[j, 1] + R_d[i, 2] * R[j, 2]
+        log3_into(Re, th)
+        c = jlog3_coefficient(th[0] * th[0] + th[1] * th[1] + th[2] * th[2])
+        for i in range(3):
+            wd[i] = Re[0, i] * nu_d[3] + Re[1, i] * nu_d[4] + Re[2, i] * nu_d[5]  # R_eᵀ ω_d
+            acc = 0.0
+            for k in range(n):
+                acc += J6[3 + i, k] * v[k]
+            we[i] = wd[i] - acc
+        cr0 = we[1] * wd[2] - we[2] * wd[1]
+        cr1 = we[2] * wd[0] - we[0] * wd[2]
+        cr2 = we[0] * wd[1] - we[1] * wd[0]
+        for i in range(3):
+            dwf[i] = Re[0, i] * acc_d[3] + Re[1, i] * acc_d[4] + Re[2, i] * acc_d[5] - a6[3 + i]
+        dwf[0] -= cr0
+        dwf[1] -= cr1
+        dwf[2] -= cr2
+        jlog3_apply(th, c, we, dth)
+        hlog3_apply(th, dth, we, tmp)
+        jlog3_apply(th, c, dwf, out)
+        for i in range(3):
+            out[i] += tmp[i]  # drift_R / L
+        for k in range(n):  # J_log J_ω, column by column
+            jw[0], jw[1], jw[2] = J6[3, k], J6[4, k], J6[5, k]
+            jlog3_apply(th, c, jw, tmp)
+            JlJw[0, k], JlJw[1, k], JlJw[2, k] = tmp[0], tmp[1], tmp[2]
+    for a in range(rows.shape[0]):
+        r = rows[a]
+        if r < 3:
+            acc = 0.0
+            for k in range(n):
+                J[a, k] = J6[r, k]
+                acc += J6[r, k] * v[k]
+            e[a] = p_d[r] - p[r]
+            de[a] = nu_d[r] - acc
+            drift[a] = acc_d[r] - a6[r]
+        else:
+            i = r - 3
+            e[a] = L_rot * th[i]
+            de[a] = L_rot * dth[i]
+            drift[a] = L_rot * out[i]
+            for k in range(n):
+                J[a, k] = L_rot * JlJw[i, k]
+
+
+@njit(cache=True)
+def pose_coordinates(
+    p: np.ndarray,
+    R: np.ndarray,
+    p_d: np.ndarray,
+    R_d: np.ndarray,
+    rows: np.ndarray,
+    L_rot: float,
+    x: np.ndarray,
+    x_des: np.ndarray,
+    s: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """A pose task's coordinates on ``rows``: ``p`` and ``L log3(R)``, and those of the reference (``s``: 6 floats)."""
+    log3_into(R, s[0:3])
+    log3_into(R_d, s[3:6])
+    for a in range(rows.shape[0]):
+        r = rows[a]
+        x[a] = p[r] if r < 3 else L_rot * s[r - 3]
+        x_des[a] = p_d[r] if r < 3 else L_rot * s[r]
+
+
+@njit(cache=True)
+def position_error(
+    J6: np.ndarray,
+    a6: np.ndarray,
+    p: np.ndarray,
+    rows: np.ndarray,
+    ref: np.ndarray,
+    v: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    J: np.ndarray,
+    drift: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:class:`~robust_ts.tasks.PositionTask` rows: ``e = x_d − p``, ``ė = ẋ_d − J q̇``, ``drift = ẍ_d − J̇q̇``."""
+    n = v.shape[0]
+    for a in range(rows.shape[0]):
+        r = rows[a]
+        acc = 0.0
+        for k in range(n):
+            J[a, k] = J6[r, k]
+            acc += J6[r, k] * v[k]
+        e[a] = ref[0, a] - p[r]
+        de[a] = ref[1, a] - acc
+        drift[a] = ref[2, a] - a6[r]
+
+
+@njit(cache=True)
+def apply_metric(
+    S: np.ndarray, J: np.ndarray, e: np.ndarray, de: np.ndarray, drift: np.ndarray, tmp: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``J, e, ė, drift ← S J, S e, S ė, S drift`` (the task metric's coordinates ``x' = S x``).
+
+    Column by column, accumulating ``S[:, b] x_b`` so that the inner loop has no dependency chain.
+    """
+    m, n = J.shape
+    for k in range(n + 3):
+        for a in range(m):
+            tmp[a] = 0.0
+        for b in range(m):
+            x = J[b, k] if k < n else (e[b] if k == n else (de[b] if k == n + 1 else drift[b]))
+            for a in range(m):
+                tmp[a] += S[a, b] * x
+        for a in range(m):
+            if k < n:
+                J[a, k] = tmp[a]
+            elif k == n:
+                e[a] = tmp[a]
+            elif k == n + 1:
+                de[a] = tmp[a]
+            else:
+                drift[a] = tmp[a]
+
+
+@njit(cache=True)
+def pose_state(
+    J6: np.ndarray,
+    a6: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    rows: np.ndarray,
+    p_d: np.ndarray,
+    R_d: np.ndarray,
+    nu_d: np.ndarray,
+    acc_d: np.ndarray,
+    v: np.ndarray,
+    L_rot: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """:func:`pose_error` with fresh outputs, plus ``x`` and ``x_d`` (``p`` and ``L log3 R`` on ``rows``).
+
+    For analysing long runs (:meth:`robust_ts.tasks.PoseTask.state_compiled`), not the control step.
+    """
+    n = v.shape[0]
+    m = rows.shape[0]
+    e, de, drift, x, x_des = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    J = np.empty((m, n))
+    pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, np.empty(33 + 3 * n))
+    pose_coordinates(p, R, p_d, R_d, rows, L_rot, x, x_des, np.empty(6))
+    return e, de, J, drift, x, x_des
