@@ -13,8 +13,7 @@ import pytest
 from robust_ts import bench
 
 ARMS = ("two_link", "ur5", "panda")
-CASES = ("floor", "robust step", "robust step, rho = 0", "robust step, reference path", "plant RK4 step (1 ms)",
-         "1 kHz tick (control + RK4)")  # fmt: skip
+CASES = ("floor", "robust step", "robust step, rho = 0", "plant RK4 step (1 ms)", "1 kHz tick (control + RK4)")
 
 
 @pytest.fixture(scope="module", params=ARMS)

@@ -51,7 +51,7 @@ def test_derived_rho_is_below_the_papers_along_the_paper_run(paper_run, derived_
         ratios.append(ctrl.last.rho / paper_run.rho[k])
     assert max(ratios) < 1.0
     # Every ξ is a real, positive contribution.
-    assert all(ctrl.rho.last[k] > 0 for k in ("inertia", "xi_c", "xi_g", "xi_f_t"))
+    assert all(ctrl.rho_terms[k] > 0 for k in ("inertia", "xi_c", "xi_g", "xi_f_t"))
 
 
 def test_derived_rho_needs_a_square_task(two_link):

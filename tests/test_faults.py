@@ -82,8 +82,7 @@ def tuned():
 
 def test_encoder_noise_has_its_size_and_is_held_per_period(tuned):
     inner = Recorder()
-    inner.model = tuned.controller.model
-    ctrl = rts.simulation.FaultyController(inner, DT, 10.0, encoder_std=1e-3, rng=np.random.default_rng(2))
+    ctrl = rts.simulation.FaultyController(inner, DT, 10.0, encoder_std=1e-3, rng=np.random.default_rng(2), nv=2)
     run_clock(ctrl, 800)
     noise = np.array([q - [t, -t] for t, q, _ in inner.seen])
     assert noise.std() == pytest.approx(1e-3, rel=0.08)
@@ -140,7 +139,8 @@ def test_wrapper_forwards_what_result_analysis_needs(tuned):
     for name in ("task", "reference", "model", "K", "alpha", "epsilon"):
         assert getattr(ctrl, name) is getattr(inner, name)
     res = sc.run(sample_period=0.01)
-    assert ctrl.last is inner.last is not None
+    assert ctrl.last is not None and ctrl.last.t == inner.last.t
+    np.testing.assert_array_equal(ctrl.last.tau, inner.last.tau)
     assert res.delta_A is not None and np.all(np.isfinite(res.delta_A))
     assert res.meta["K"] == inner.K
     assert tuned.plant is sc.plant and tuned.controller is inner  # the input scenario is unchanged

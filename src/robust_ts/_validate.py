@@ -47,3 +47,11 @@ def per_joint(value: npt.ArrayLike, size: int, name: str) -> np.ndarray:
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
     return vector(arr, size, name)
+
+
+def raise_not_finite(t: float, q: np.ndarray, v: np.ndarray) -> None:
+    """Raise :class:`InvalidArgument` naming the first of ``t``, ``q``, ``v`` that is not finite."""
+    if not np.isfinite(t):
+        raise InvalidArgument(f"`t` must be finite, got {t!r}")
+    vector(q, q.shape[0], "q")
+    vector(v, v.shape[0], "v")

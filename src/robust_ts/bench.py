@@ -95,7 +95,6 @@ def cases(arm: Arm) -> dict[str, Callable[[], Any]]:
         "floor": floor_call(arm),
         "robust step": lambda: fast.compute(0.3, q, v),
         "robust step, rho = 0": lambda: rho0.compute(0.3, q, v),
-        "robust step, reference path": lambda: ctrl.compute(0.3, q, v),
         "plant RK4 step (1 ms)": plant_step,
         "1 kHz tick (control + RK4)": tick,
     }
@@ -127,11 +126,12 @@ def step_breakdown(arm: Arm) -> dict[str, float]:
 
     q, v = arm.q, arm.v
     fast = arm.controller.compiled()
-    if not fast._fused:
+    engine = fast.engine
+    if not engine.fused:
         return {}
     fast.compute(0.3, q, v)
-    model, data, world = fast._model, fast._data, pin.Convention.WORLD
-    block, ints = fast._block, fast._ints
+    model, data, world = engine._model, engine._data, pin.Convention.WORLD
+    block, ints = engine._block, engine._ints
     _no_op(0.3, q, v, block, ints)
     step = median_time(lambda: fast.compute(0.3, q, v))
     pinocchio = median_time(lambda: (pin.crba(model, data, q, world), pin.nonLinearEffects(model, data, q, v)))

@@ -15,7 +15,9 @@ see :mod:`robust_ts.control.robust`).
 - :class:`RhoBound`: ``rho.at(ctx) -> ρ`` with ``‖ΔA‖ ≤ ρ`` (paper Eq. 23, 27).
 - :class:`InertiaBounds`: ``bounds.at_state(q, J, λ_min, λ_max) -> (Ā, A̲)`` with
   ``A̲ ≤ λ(J M⁻¹ Jᵀ) ≤ Ā`` over the uncertainty set (paper Eq. 41–42).
-- :class:`Controller`: ``controller(t, q, v) -> τ``.
+- :class:`Controller`: ``controller(t, q, v) -> τ``; :class:`SteppedController`,
+  :class:`LoggingController`, :class:`TaskSpaceController` and :class:`RobustLaw` say
+  what more a simulator or the analysis can use.
 - :class:`Plant`: the true robot the simulator integrates.
 """
 
@@ -60,6 +62,48 @@ class Controller(Protocol):
     """Anything that maps time and measured state to joint torques: ``controller(t, q, v) -> τ``."""
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray: ...
+
+
+@runtime_checkable
+class SteppedController(Controller, Protocol):
+    """A controller a simulator drives step by step: ``compute`` skips the input checks of ``__call__``
+    (the simulator's state is already checked) and ``last`` holds the last step's diagnostics."""
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray: ...
+
+    @property
+    def last(self) -> Any: ...
+
+
+@runtime_checkable
+class LoggingController(SteppedController, Protocol):
+    """A controller that records its steps as rows of one array (``new_log(capacity)``), instead of
+    one diagnostics object per step."""
+
+    def new_log(self, capacity: int) -> Any: ...
+
+
+@runtime_checkable
+class TaskSpaceController(Controller, Protocol):
+    """What the result analysis reads of a task-space controller: its known model, task, reference and frame."""
+
+    model: RobotModel
+    task: Any
+    reference: Reference
+    frame: str
+
+
+@runtime_checkable
+class RobustLaw(TaskSpaceController, Protocol):
+    """A controller of the paper's form (Eq. 18, 42): the analysis also checks its Lyapunov inequality."""
+
+    K: float
+    alpha: float
+    epsilon: float
+    task_metric: np.ndarray | None
+    rho: RhoBound
+    phi: Any
+    bounds: InertiaBounds
 
 
 @runtime_checkable

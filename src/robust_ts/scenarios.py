@@ -60,22 +60,10 @@ class Scenario:
     split: SplitModel | None = None
     settings: dict[str, Any] = field(default_factory=dict)
 
-    def run(self, *, compiled: bool = True, **kwargs: Any) -> Any:
-        """Simulate the scenario; keywords go to :func:`~robust_ts.simulation.simulate.simulate`.
-
-        Args:
-            compiled: Run the controller's compiled hot path (``controller.compiled()``, the
-                same τ to round-off) when it has one that supports its settings; ``False``
-                runs the controller as given (the readable reference).
-        """
+    def run(self, **kwargs: Any) -> Any:
+        """Simulate the scenario; keywords go to :func:`~robust_ts.simulation.simulate.simulate`."""
         kwargs.setdefault("control_period", self.control_period)
-        controller = self.controller
-        if compiled and hasattr(controller, "compiled"):
-            try:
-                controller = controller.compiled()
-            except InvalidArgument:  # e.g. a state-dependent ρ: the reference path runs it
-                pass
-        return simulate(self.plant, controller, self.q0, self.v0, self.duration, **kwargs)
+        return simulate(self.plant, self.controller, self.q0, self.v0, self.duration, **kwargs)
 
     def with_controller(self, controller: Controller, name: str | None = None) -> Scenario:
         """The same case with another controller (e.g. a baseline)."""

@@ -17,10 +17,26 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
-from numba import njit
 
 from robust_ts._validate import positive, vector
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.references import (
+    CIRCLE,
+    FIGURE_EIGHT,
+    MINIMUM_JERK,
+    POSE_WAYPOINTS,
+    PW_ANGLE,
+    PW_AXIS,
+    PW_DELTA,
+    PW_DURATION,
+    PW_PHI,
+    PW_POSITION,
+    PW_ROTATION,
+    PW_SEGMENT,
+    evaluate_packed_pose,
+    evaluate_packed_position,
+    minimum_jerk,
+)
 
 Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -93,38 +109,7 @@ class Circle:
         return f"Circle(center={self.center.tolist()}, radius={self.radius}, omega={self.omega})"
 
 
-#: Kinds of packed references understood by compiled code (0: the caller fills the buffer).
-CIRCLE, FIGURE_EIGHT = 1, 2
-
-
-@njit(cache=True)
-def evaluate_packed_position(kind: int, packed: np.ndarray, t: float, out: np.ndarray) -> None:  # pragma: no cover
-    """A packed position reference at ``t`` into ``out`` = ``[x_d; ẋ_d; ẍ_d]`` (3, m); kind 1: :class:`Circle`."""
-    if kind != CIRCLE:
-        return
-    m = out.shape[1]
-    radius, omega, phase = packed[0], packed[1], packed[2]
-    th = omega * t + phase
-    cs, sn = np.cos(th), np.sin(th)
-    for i in range(m):
-        u, w = packed[3 + m + i], packed[3 + 2 * m + i]
-        radial = radius * (cs * u + sn * w)
-        out[0, i] = packed[3 + i] + radial
-        out[1, i] = radius * omega * (-sn * u + cs * w)
-        out[2, i] = -(omega**2) * radial
-
-
-def minimum_jerk(s: float) -> tuple[float, float, float]:
-    r"""The quintic ``p(s) = 10s³ − 15s⁴ + 6s⁵`` and its first two derivatives on ``[0, 1]``."""
-    if s <= 0.0:
-        return 0.0, 0.0, 0.0
-    if s >= 1.0:
-        return 1.0, 0.0, 0.0
-    s2 = s * s
-    p = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
-    dp = 30.0 * s2 * (1.0 - s) ** 2
-    ddp = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
-    return p, dp, ddp
+#: :func:`minimum_jerk` compiled (the same source, so the same arithmetic).
 
 
 @dataclass(frozen=True)
@@ -164,6 +149,17 @@ class MinimumJerk:
         p, dp, ddp = minimum_jerk((t - self.t0) / T)
         delta = np.asarray(self.goal) - np.asarray(self.start)
         return np.asarray(self.start) + p * delta, (dp / T) * delta, (ddp / T**2) * delta
+
+    def packed(self) -> tuple[int, np.ndarray]:
+        """``(kind, constants)`` for compiled code: :func:`evaluate_packed_position` evaluates it.
+
+        Layout ``[t0, T, x_0 (m), x_1 − x_0 (m)]`` (:data:`MJ_T0`, :data:`MJ_DURATION`, :data:`MJ_START`).
+        """
+        if getattr(self, "_packed", None) is None:
+            start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
+            head = [float(self.t0), float(self.duration)]
+            object.__setattr__(self, "_packed", np.concatenate((head, start, goal - start)))  # frozen dataclass
+        return MINIMUM_JERK, self._packed  # type: ignore[attr-defined]
 
 
 # ----------------------------------------------------------------------------- SE(3) references
@@ -254,6 +250,28 @@ class PoseWaypoints:
         twist = np.concatenate(((dp / T) * dpos, (dp / T) * phi))
         acc = np.concatenate(((ddp / T**2) * dpos, (ddp / T**2) * phi))
         return pose, twist, acc
+
+    def packed(self) -> tuple[int, np.ndarray]:
+        """``(kind, constants)`` for compiled code: :func:`evaluate_packed_pose` evaluates it.
+
+        Layout ``[N, start times (N), N blocks of PW_SEGMENT]`` (see :data:`PW_COUNT`, :data:`PW_DURATION`).
+        """
+        if getattr(self, "_packed", None) is None:
+            nseg = len(self.durations)
+            blocks = np.zeros((nseg, PW_SEGMENT))
+            for i in range(nseg):
+                a, b, phi = self.poses[i], self.poses[i + 1], self._phi[i]
+                angle = float(np.linalg.norm(phi))
+                block = blocks[i]
+                block[PW_DURATION] = self.durations[i]
+                block[PW_POSITION : PW_POSITION + 3] = a.translation
+                block[PW_DELTA : PW_DELTA + 3] = b.translation - a.translation
+                block[PW_PHI : PW_PHI + 3] = phi
+                block[PW_AXIS : PW_AXIS + 3] = phi / angle if angle > 0.0 else 0.0
+                block[PW_ANGLE] = angle
+                block[PW_ROTATION : PW_ROTATION + 9] = a.rotation.ravel()
+            self._packed = np.concatenate(([float(nseg)], self.starts, blocks.ravel()))
+        return POSE_WAYPOINTS, self._packed
 
     def __repr__(self) -> str:
         return f"PoseWaypoints({len(self.poses)} poses, durations={self.durations.tolist()})"
@@ -346,47 +364,3 @@ class PoseFigureEight:
             f"PoseFigureEight(amplitude={self.amplitude}, omega={self.omega}, "
             f"rotation_amplitude={self.rotation_amplitude}, ramp={self.ramp})"
         )
-
-
-@njit(cache=True)
-def evaluate_packed_pose(
-    kind: int, packed: np.ndarray, t: float, p: np.ndarray, R: np.ndarray, nu: np.ndarray, acc: np.ndarray
-) -> None:  # pragma: no cover - compiled
-    """A packed pose reference at ``t`` into ``(p, R, ν, a)``; kind 2: :class:`PoseFigureEight`.
-
-    Same formulas as :meth:`PoseFigureEight.__call__`, with :func:`smooth_start` and
-    Rodrigues' ``exp3(β k) = I + sin β [k] + (1 − cos β)(k kᵀ − I)``.
-    """
-    if kind != FIGURE_EIGHT:
-        return
-    ramp, omega, phase, a, b, bm = packed[0], packed[1], packed[2], packed[3], packed[4], packed[5]
-    c, u, w, k = packed[6:9], packed[18:21], packed[21:24], packed[24:27]
-    if ramp <= 0.0 or t >= ramp:
-        s, ds, dds = t - 0.5 * ramp, 1.0, 0.0
-    elif t <= 0.0:
-        s, ds, dds = 0.0, 0.0, 0.0
-    else:
-        x = t / ramp
-        s = ramp * x**4 * (2.5 - 3.0 * x + x * x)
-        ds = x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
-        dds = 30.0 * x * x * (1.0 - x) ** 2 / ramp
-    th, dth, ddth = omega * s + phase, omega * ds, omega * dds
-    s1, c1, s2, c2 = np.sin(th), np.cos(th), np.sin(2.0 * th), np.cos(2.0 * th)
-    beta, dbeta, ddbeta = bm * s1, bm * c1 * dth, bm * (c1 * ddth - s1 * dth**2)
-    for i in range(3):
-        p[i] = c[i] + a * s1 * u[i] + b * s2 * w[i]
-        nu[i] = a * c1 * dth * u[i] + 2.0 * b * c2 * dth * w[i]
-        acc[i] = a * (c1 * ddth - s1 * dth**2) * u[i] + 2.0 * b * (c2 * ddth - 2.0 * s2 * dth**2) * w[i]
-        nu[3 + i] = dbeta * k[i]
-        acc[3 + i] = ddbeta * k[i]
-    # E = exp3(β k) = I + sin β [k] + (1 − cos β)(k kᵀ − I), then R = E R0 (R0 row-major in packed[9:18])
-    sb, cb = np.sin(beta), 1.0 - np.cos(beta)
-    k0, k1, k2 = k[0], k[1], k[2]
-    e00, e01, e02 = 1.0 - cb + cb * k0 * k0, cb * k0 * k1 - sb * k2, cb * k0 * k2 + sb * k1
-    e10, e11, e12 = cb * k1 * k0 + sb * k2, 1.0 - cb + cb * k1 * k1, cb * k1 * k2 - sb * k0
-    e20, e21, e22 = cb * k2 * k0 - sb * k1, cb * k2 * k1 + sb * k0, 1.0 - cb + cb * k2 * k2
-    for j in range(3):
-        r0, r1, r2 = packed[9 + j], packed[12 + j], packed[15 + j]
-        R[0, j] = e00 * r0 + e01 * r1 + e02 * r2
-        R[1, j] = e10 * r0 + e11 * r1 + e12 * r2
-        R[2, j] = e20 * r0 + e21 * r1 + e22 * r2

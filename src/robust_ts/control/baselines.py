@@ -24,14 +24,19 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from robust_ts._validate import positive, vector
+from robust_ts._validate import positive, raise_not_finite, vector
 from robust_ts.contracts import Reference
+from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
+from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
 from robust_ts.control.robust import RobustTaskSpaceController, check_task_controller
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.abi import Gains, Status
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task
 from robust_ts.tasks.pose import PoseTask
+from robust_ts.uncertainty.bounds import MassIntervalBounds
+from robust_ts.uncertainty.rho import PolynomialBound
 
 JointReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
@@ -75,7 +80,9 @@ class OperationalSpaceController:
         \tau &= J^\top f + (I - J^\top \bar J_k^\top)\,\tau_0,\qquad \bar J_k = M_k^{-1} J^\top \Lambda_k
 
     (``ẍ_d − J̇q̇`` is the task's ``drift``). With an exact model the task error
-    obeys ``ë + K_d ė + K_p e = 0``. Near rank loss ``J M_k⁻¹ Jᵀ`` is damped as in
+    obeys ``ë + K_d ė + K_p e = 0``. It runs the robust law's operational-space core
+    (:mod:`robust_ts.kernels.law`, with ``u_r = 0`` and these gains), so near rank
+    loss ``J M_k⁻¹ Jᵀ`` is damped exactly as in
     :class:`~robust_ts.control.robust.RobustTaskSpaceController`.
 
     Args:
@@ -110,35 +117,60 @@ class OperationalSpaceController:
         self.posture = posture if posture is not None else (Posture(model.neutral) if self.redundant else None)
         self.singular_threshold = positive(singular_threshold, "singular_threshold")
         self.max_damping = positive(max_damping, "max_damping", allow_zero=True)
-        self.last: BaselineDiagnostics | None = None
+        self._engine = LawEngine(
+            LawSpec(
+                model=model, task=task, reference=reference, frame=self.frame, K=1.0, alpha=1.0, epsilon=1.0,
+                phi=ExponentialDecay(), rho=PolynomialBound(0.0), bounds=MassIntervalBounds(), known_dynamics=True,
+                posture=self.posture, singular_threshold=self.singular_threshold, max_damping=self.max_damping,
+                task_metric=None, control_period=None, max_loop_gain=1.0, gains=Gains.OSC, osc_kp=self.Kp,
+                osc_kd=self.Kd,
+            )
+        )  # fmt: skip
+        self.compute = self._engine.compute
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
-        """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)``"""
-        return self.compute(float(t), vector(q, self.model.nq, "q"), vector(v, self.model.nv, "v"))
-
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` without input checks."""
-        terms = self.model._terms(q, v, self._fid)
-        ts = self.task.state(terms, v, self.reference(t))
-        J = ts.J
-        X = np.linalg.solve(terms.M, J.T)  # M_k⁻¹ Jᵀ
-        lam, U = np.linalg.eigh(J @ X)
-        lam_min, lam_max = max(lam[0], 0.0), lam[-1]
-        sigma = float(np.sqrt(lam_min / lam_max))
-        damping = 0.0
-        if sigma < self.singular_threshold:
-            damping = self.max_damping * (1.0 - (sigma / self.singular_threshold) ** 2)
-        inv_lam = 1.0 / (lam + damping * lam_max)
-        w = ts.drift + self.Kd * ts.de + self.Kp * ts.e + X.T @ terms.h
-        tau = J.T @ (U @ (inv_lam * (U.T @ w)))
-        if self.redundant and self.posture is not None:
-            tau0 = self.posture.torque(self.model.model, q, v, terms.M)
-            tau += tau0 - J.T @ (U @ (inv_lam * (U.T @ (X.T @ tau0))))
-        self.last = BaselineDiagnostics(t=t, e=ts.e, de=ts.de, tau=tau, sigma=sigma)
+        """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)`` (a buffer the next call reuses)."""
+        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != (self.model.nq,):
+            q = vector(q, self.model.nq, "q")
+        if type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != (self.model.nv,):
+            v = vector(v, self.model.nv, "v")
+        tau = self.compute(float(t), q, v)
+        if self._engine.status & Status.NONFINITE_INPUT:
+            raise_not_finite(t, q, v)
         return tau
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:  # replaced per instance
+        """:meth:`__call__` without input checks."""
+        return self._engine.compute(t, q, v)
+
+    @property
+    def last(self) -> BaselineDiagnostics | None:
+        """Diagnostics of the last call, ``None`` before the first."""
+        d = self._engine.last
+        if d is None:
+            return None
+        return BaselineDiagnostics(t=d.t, e=d.e, de=d.de, tau=d.tau, sigma=d.sigma)
+
+    def new_log(self, capacity: int) -> DiagnosticsLog:
+        """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps."""
+        return DiagnosticsLog(self._engine, capacity)
+
+    @property
+    def engine(self) -> LawEngine:
+        """The compiled step (the robust law's operational-space core with the OSC gains)."""
+        return self._engine
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        kwargs = dict(Kp=self.Kp, Kd=self.Kd, posture=self.posture, singular_threshold=self.singular_threshold,
+                      max_damping=self.max_damping)  # fmt: skip
+        return _rebuild_osc, (self.model, self.task, self.reference, kwargs)
 
     def __repr__(self) -> str:
         return f"OperationalSpaceController(model={self.model.name!r}, task={self.task!r}, Kp={self.Kp}, Kd={self.Kd})"
+
+
+def _rebuild_osc(model: RobotModel, task: Task, reference: Reference, kwargs: dict) -> OperationalSpaceController:
+    return OperationalSpaceController(model, task, reference, **kwargs)
 
 
 class IKJointTrajectory:

@@ -22,24 +22,25 @@ loop satisfies ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` whenever ‖�
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from robust_ts._validate import positive, vector
-from robust_ts.contracts import Reference
-from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
+from robust_ts._validate import positive, raise_not_finite, vector
+from robust_ts.contracts import InertiaBounds, Reference, RhoBound
+from robust_ts.control.diagnostics import ControllerDiagnostics
+from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
 from robust_ts.control.task_metric import _metric
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.abi import Status
 from robust_ts.model.robot import RobotModel
-from robust_ts.tasks.base import Task, TaskState
-from robust_ts.uncertainty.bounds import FixedBounds, MassIntervalBounds, PayloadBounds
-from robust_ts.uncertainty.rho import BoundContext, PolynomialBound, StateDependentBound
+from robust_ts.tasks.base import Task
+from robust_ts.uncertainty.bounds import MassIntervalBounds
+from robust_ts.uncertainty.rho import PolynomialBound, as_rho_bound
 
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
@@ -111,8 +112,8 @@ class RobustTaskSpaceController:
         alpha: float = 0.3,
         epsilon: float = 30.0,
         phi: PhiFunction | None = None,
-        rho: RhoFunction | float = 0.0,
-        bounds: MassIntervalBounds | PayloadBounds | FixedBounds | None = None,
+        rho: RhoBound | RhoFunction | float = 0.0,
+        bounds: InertiaBounds | None = None,
         known_dynamics: bool = True,
         posture: Posture | None = None,
         singular_threshold: float = 0.05,
@@ -129,7 +130,6 @@ class RobustTaskSpaceController:
         self.task = task
         self.reference = reference
         self.frame = task.frame or model.ee_frame
-        self._fid = model.frame_id(self.frame)
         m, n = task.m, model.nv
         self.K = positive(K, "K")
         self.alpha = positive(alpha, "alpha")
@@ -137,23 +137,37 @@ class RobustTaskSpaceController:
         self.phi = phi if phi is not None else ExponentialDecay(1.0, 0.2)
         if not callable(self.phi):
             raise InvalidArgument("`phi` must be callable as phi(t) -> float")
-        if callable(rho):
-            self.rho: RhoFunction = rho
-        else:
-            self.rho = PolynomialBound(positive(rho, "rho", allow_zero=True))
+        self.rho: RhoBound = as_rho_bound(rho)
         self.robust = not (isinstance(self.rho, PolynomialBound) and self.rho == PolynomialBound(0.0))
-        self.bounds = bounds if bounds is not None else MassIntervalBounds(0.5, 1.5)
+        self.bounds: InertiaBounds = bounds if bounds is not None else MassIntervalBounds(0.5, 1.5)
+        if not isinstance(self.bounds, InertiaBounds):
+            raise InvalidArgument(f"`bounds` must implement at_state(q, J, eig_min, eig_max), got {self.bounds!r}")
         self.known_dynamics = bool(known_dynamics)
         self.redundant = m < n
         self.posture = posture if posture is not None else (Posture(model.neutral) if self.redundant else None)
         self.singular_threshold = positive(singular_threshold, "singular_threshold")
         self.max_damping = positive(max_damping, "max_damping", allow_zero=True)
-        self._rho_needs_state = isinstance(self.rho, StateDependentBound)
-        self.last: ControllerDiagnostics | None = None
-        self._singular_warned = False
-        self._state_bounds = bool(getattr(self.bounds, "state_dependent", False))
-        #: Smallest ``σ`` seen so far (``inf`` before the first call).
-        self.min_sigma = np.inf
+        self._engine = LawEngine(self._spec())
+        self._nq, self._nv = (model.nq,), (n,)
+        self.compute = self._engine.compute
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False) and not name.startswith("_"):
+            raise InvalidArgument(
+                f"a controller's settings are fixed at construction (they are compiled into its step): "
+                f"build a new RobustTaskSpaceController instead of setting `{name}`"
+            )
+        object.__setattr__(self, name, value)
+
+    def _spec(self) -> LawSpec:
+        return LawSpec(
+            model=self.model, task=self.task, reference=self.reference, frame=self.frame, K=self.K,
+            alpha=self.alpha, epsilon=self.epsilon, phi=self.phi, rho=self.rho, bounds=self.bounds,
+            known_dynamics=self.known_dynamics, posture=self.posture, singular_threshold=self.singular_threshold,
+            max_damping=self.max_damping, task_metric=self.task_metric, control_period=self.control_period,
+            max_loop_gain=self.max_loop_gain,
+        )  # fmt: skip
 
     @property
     def m(self) -> int:
@@ -161,122 +175,86 @@ class RobustTaskSpaceController:
         return self.task.m
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
-        """Joint torque ``τ`` at time ``t`` and state ``(q, v)``. ``(nv,)``"""
-        q = vector(q, self.model.nq, "q")
-        v = vector(v, self.model.nv, "v")
-        return self.compute(float(t), q, v)
+        """Joint torque ``τ`` at time ``t`` and state ``(q, v)``. ``(nv,)``
 
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` without input checks (for simulators that already checked)."""
-        terms = self.model._terms(q, v, self._fid)
-        ts = self.task.state(terms, v, self.reference(t))
-        K, alpha = self.K, self.alpha
-        e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
-        metric = self.task_metric
-        if metric is not None:
-            e, de, J, drift = metric @ e, metric @ de, metric @ J, metric @ drift
-            ts = TaskState(x=ts.x, e=e, de=de, J=J, drift=drift)
-        r = alpha * e + de
+        The returned array is a buffer the next call reuses: copy it to keep it.
 
-        # M_k⁻¹ [Jᵀ | h_k] by one solve (no inverse); Φ = J M_k⁻¹ Jᵀ.
-        m = J.shape[0]
-        sol = np.linalg.solve(terms.M, np.column_stack((J.T, terms.h)))
-        X = sol[:, :m]  # M_k⁻¹ Jᵀ  (n, m)
-        Phi = J @ X  # (m, m)
-        lam, U = np.linalg.eigh(Phi)
-        lam_min, lam_max = max(lam[0], 0.0), lam[-1]
-        sigma = float(np.sqrt(lam_min / lam_max))
-        damping = 0.0
-        if sigma < self.min_sigma:
-            self.min_sigma = sigma
-        if sigma < self.singular_threshold:
-            damping = self.max_damping * (1.0 - (sigma / self.singular_threshold) ** 2)
-            if not self._singular_warned:
-                self._singular_warned = True
-                warnings.warn(
-                    f"task Jacobian near singular at t = {t:.4g} s: sigma = {sigma:.3g} < "
-                    f"singular_threshold = {self.singular_threshold:g}; damping the operational-space inertia",
-                    SingularityWarning,
-                    stacklevel=2,
-                )
-
-        # Eq. 18: f = Λ_k (ẍ_d − J̇q̇ + αė + Ke + αr + J M_k⁻¹ h_k) + u_r
-        w = drift + alpha * de + K * e + alpha * r
-        if self.known_dynamics:
-            w = w + J @ sol[:, m]  # J M_k⁻¹ h_k
-        tau0 = None
-        if self.redundant and self.posture is not None:
-            tau0 = self.posture.torque(self.model.model, q, v, terms.M)
-            w_null = X.T @ tau0  # J M_k⁻¹ τ₀, removed so that τ₀ acts in the null space only
-        if self.known_dynamics:
-            lam_damped = lam + damping * lam_max
-            Lw = U @ ((U.T @ w) / lam_damped)  # Λ_k w
-        else:
-            Lw = w
-
-        # Eq. 42: the robust term.
-        Z = np.concatenate((e, de))
-        if self._rho_needs_state:
-            rho = float(self.rho.at(BoundContext(t, q, v, terms, ts, r, K, alpha, lam_min)))  # type: ignore[attr-defined]
-        else:
-            rho = float(self.rho(Z, t))
-        phi = float(self.phi(t))
-        # Near rank loss the damped λmin stands in for λmin (A̲ would be 0): torques stay
-        # bounded, but the eigenvalue bound of the proof is not claimed there (damping > 0).
-        lam_low = lam_min + damping * lam_max
-        if isinstance(self.bounds, PayloadBounds) or self._state_bounds:
-            A_upper, A_lower = self.bounds.at_state(q, J, lam_low, lam_max)  # type: ignore[union-attr]
-        else:
-            A_upper, A_lower = self.bounds(lam_low, lam_max)
-        gain = 0.0
-        if self.robust and rho > 0.0:
-            if self.control_period is not None:  # sampled-data guard: dt·Ā·κ ≤ max_loop_gain
-                floor = self.control_period * A_upper**3 * rho**2 / (self.max_loop_gain * A_lower * self.epsilon)
-                phi = max(phi, floor)
-            gamma = (A_upper * rho) * r
-            u_r = gamma * (rho * A_upper / (A_lower * (np.linalg.norm(gamma) + self.epsilon * phi)))
-            gain = (A_upper * rho) ** 2 / (A_lower * self.epsilon * phi)
-        else:
-            u_r = np.zeros_like(r)
-        f = Lw + u_r
-        tau = J.T @ f
-        if tau0 is not None:
-            Lnull = U @ ((U.T @ w_null) / (lam + damping * lam_max))
-            tau += tau0 - J.T @ Lnull
-        self.last = ControllerDiagnostics(
-            t=t,
-            e=e,
-            de=de,
-            r=r,
-            u_r=u_r,
-            f=f,
-            rho=rho,
-            phi=phi,
-            A_upper=float(A_upper),
-            A_lower=float(A_lower),
-            V=0.5 * K * float(e @ e) + 0.5 * float(r @ r),
-            gain=gain,
-            sigma=sigma,
-            damping=damping,
-            tau=tau,
-        )
+        Raises:
+            InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
+        """
+        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._nq:
+            q = vector(q, self.model.nq, "q")
+        if type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != self._nv:
+            v = vector(v, self.model.nv, "v")
+        tau = self.compute(float(t), q, v)
+        if self._engine.status & Status.NONFINITE_INPUT:
+            raise_not_finite(t, q, v)
         return tau
 
-    def compiled(self) -> Any:
-        """The same law on the compiled hot path (:class:`~robust_ts.control.compiled.CompiledController`).
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:  # replaced per instance
+        """:meth:`__call__` without input checks (for simulators that already checked)."""
+        return self._engine.compute(t, q, v)
 
-        It returns the same τ to round-off (``tests/test_compiled.py``); the first
-        call compiles the kernel (cached on disk afterwards).
-        """
-        from robust_ts.control.compiled import CompiledController
+    @property
+    def last(self) -> ControllerDiagnostics | None:
+        """Diagnostics of the last call (a fresh :class:`ControllerDiagnostics`), ``None`` before the first."""
+        return self._engine.last
 
-        return CompiledController(self)
+    @property
+    def engine(self) -> LawEngine:
+        """The compiled step this controller runs (:class:`~robust_ts.control.engine.LawEngine`)."""
+        return self._engine
+
+    @property
+    def rho_terms(self) -> dict[str, float]:
+        """The terms of a derived ρ (:class:`~robust_ts.uncertainty.rho.DerivedRho`) at the last call:
+        ``A_u``, ``inertia`` (= A_u·kin), ``xi_c``, ``xi_g``, ``xi_f_t`` and ``rho``; empty for other bounds."""
+        return self._engine.rho_terms
+
+    @property
+    def min_sigma(self) -> float:
+        """Smallest ``σ`` seen so far (``inf`` before the first call)."""
+        return self._engine.min_sigma
+
+    def new_log(self, capacity: int) -> DiagnosticsLog:
+        """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps."""
+        return DiagnosticsLog(self._engine, capacity)
+
+    def compiled(self) -> RobustTaskSpaceController:
+        """The controller itself: every call already runs the compiled law (kept for older code)."""
+        return self
+
+    def replace(self, **changes: Any) -> RobustTaskSpaceController:
+        """A new controller with the same settings but ``changes`` (any keyword of the constructor)."""
+        kwargs = self._init_arguments()
+        unknown = set(changes) - set(kwargs)
+        if unknown:
+            raise InvalidArgument(f"unknown setting(s) {sorted(unknown)}; known: {sorted(kwargs)}")
+        kwargs.update(changes)
+        return _rebuild(type(self), kwargs)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle and copy by rebuilding (new buffers, new addresses)."""
+        return _rebuild, (type(self), self._init_arguments())
+
+    def _init_arguments(self) -> dict[str, Any]:
+        return dict(
+            model=self.model, task=self.task, reference=self.reference, K=self.K, alpha=self.alpha,
+            epsilon=self.epsilon, phi=self.phi, rho=self.rho, bounds=self.bounds, known_dynamics=self.known_dynamics,
+            posture=self.posture, singular_threshold=self.singular_threshold, max_damping=self.max_damping,
+            task_metric=self.task_metric, control_period=self.control_period, max_loop_gain=self.max_loop_gain,
+        )  # fmt: skip
 
     def __repr__(self) -> str:
         return (
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
             f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
         )
+
+
+def _rebuild(cls: type, kwargs: dict[str, Any]) -> Any:
+    model, task, reference = kwargs.pop("model"), kwargs.pop("task"), kwargs.pop("reference")
+    return cls(model, task, reference, **kwargs)
 
 
 def check_task_controller(model: RobotModel, task: Task, reference: Reference) -> None:

@@ -33,6 +33,8 @@ import numpy as np
 import numpy.typing as npt
 
 from robust_ts._validate import positive
+from robust_ts.contracts import RobustLaw, SteppedController
+from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.errors import InvalidArgument
 
 #: dt · Ā · κ above which the zero-order-held boundary layer is unstable.
@@ -89,10 +91,10 @@ def predict_chattering(
     times = np.linspace(0.0, positive(duration, "duration"), n)
     index = np.zeros(n)
     for i, t in enumerate(times):
-        controller(float(t), q, v)  # type: ignore[operator]
-        last = getattr(controller, "last", None)
-        if last is None or not hasattr(last, "gain"):
+        if not isinstance(controller, SteppedController) or not isinstance(controller, RobustLaw):
             raise InvalidArgument("predict_chattering needs a RobustTaskSpaceController (with .last.gain)")
+        controller(float(t), q, v)
+        last = controller.last
         index[i] = chattering_index(dt, last.A_upper, last.gain)
     above = np.nonzero(index > CHATTER_LIMIT)[0]
     return ChatteringPrediction(dt, times, index, float(times[above[0]]) if above.size else None)
@@ -112,12 +114,12 @@ class ChatteringMonitor:
             self._warn(float(t[over[0]]), float(chattering_index(self.control_period, A_upper[over[0]], gain[over[0]])))
 
     def check(self, diagnostics: object) -> None:
-        gain = getattr(diagnostics, "gain", 0.0)
-        if self.warned_at is not None or not gain:
+        """Warn if one step's diagnostics (a :class:`~robust_ts.control.diagnostics.ControllerDiagnostics`) chatter."""
+        if self.warned_at is not None or not isinstance(diagnostics, ControllerDiagnostics) or not diagnostics.gain:
             return
-        index = chattering_index(self.control_period, diagnostics.A_upper, gain)  # type: ignore[attr-defined]
+        index = chattering_index(self.control_period, diagnostics.A_upper, diagnostics.gain)
         if index > CHATTER_LIMIT:
-            self._warn(float(diagnostics.t), index)  # type: ignore[attr-defined]
+            self._warn(float(diagnostics.t), index)
 
     def _warn(self, t: float, index: float) -> None:
         self.warned_at = t

@@ -1,17 +1,207 @@
-"""The kernel's interface: the name of every parameter slot, buffer offset and flag."""
+r"""The control kernel's interface, named once: parameter slots, flags, and the output layout.
+
+A controller hands the kernel two arrays it packs once, at construction:
+
+- ``fc`` (float64): the parameters :class:`Param`, then the constants listed in
+  :func:`constants_layout` (frame placement, gravity, payload offset, armature,
+  posture, task metric, the packed reference);
+- ``ic`` (int64): the flags :class:`Flag` (sizes and the kind of each piece), then
+  the task rows (m) and the frame's support mask (n).
+
+It writes its results into ``out``, laid out by :class:`OutLayout`, which the
+Python side and :class:`~robust_ts.control.engine.DiagnosticsLog` read with the
+same names. The kernels index these arrays only through these names (numba
+compiles ``IntEnum`` members to constants): no literal index anywhere, and no
+boolean travels as a float.
+"""
 
 from __future__ import annotations
 
-#: Layout of the parameter block at the head of the constants vector ``fc``.
-PARAMS = (
-    "K", "alpha", "epsilon", "phi", "c0", "c1", "c2", "lo", "hi", "known", "sigma0", "max_damping",
-    "control_period", "max_loop_gain", "null", "fixed_upper", "fixed_lower", "kp", "kd", "payload_mass",
-    "weighted", "rotation_scale", "phi_scale", "phi_rate", "phi_floor",
-)  # fmt: skip
-NP = len(PARAMS)
+from dataclasses import dataclass
+from enum import IntEnum
 
-#: Layout of the scalar diagnostics written by :func:`robust_law`.
-DIAG_SCALARS = ("rho", "phi", "A_upper", "A_lower", "V", "gain", "sigma", "damping")
+from numba import njit
 
-#: Integer layout head of ``ic``: ``[n, m, pose, reference kind, metric, payload bound]``, then rows, column mask.
-IC_HEAD = 6
+
+class Param(IntEnum):
+    """Float slots at the head of ``fc``."""
+
+    K = 0  #: position gain K [1/s²]
+    ALPHA = 1  #: α [1/s]
+    EPSILON = 2  #: ε of Eq. 42
+    PHI = 3  #: φ(t), written per step when φ is evaluated in Python (:attr:`PhiKind.GIVEN`)
+    RHO_C0 = 4  #: ρ = c0 + c1‖Z‖ + c2‖Z‖² (:attr:`RhoKind.POLYNOMIAL`)
+    RHO_C1 = 5
+    RHO_C2 = 6
+    MASS_LO = 7  #: mass-factor interval [lo, hi] of the inertia bounds
+    MASS_HI = 8
+    SIGMA0 = 9  #: singular_threshold σ₀
+    MAX_DAMPING = 10  #: δ_max
+    CONTROL_PERIOD = 11  #: dt of the sampled-data guard (0: off)
+    MAX_LOOP_GAIN = 12  #: g of the guard
+    FIXED_UPPER = 13  #: Ā of :attr:`BoundsKind.FIXED`, or given per step (:attr:`BoundsKind.GIVEN`)
+    FIXED_LOWER = 14  #: A̲ likewise
+    POSTURE_KP = 15  #: posture stiffness
+    POSTURE_KD = 16  #: posture damping
+    PAYLOAD_MASS = 17  #: the payload bound's largest mass [kg]
+    ROTATION_SCALE = 18  #: L of a pose task [m/rad]
+    PHI_SCALE = 19  #: φ = max(a e^{−bt}, φ_min) (:attr:`PhiKind.EXPONENTIAL_DECAY`)
+    PHI_RATE = 20
+    PHI_FLOOR = 21
+    OSC_KP = 22  #: K_p, K_d of the operational-space baseline (:attr:`Gains.OSC`)
+    OSC_KD = 23
+    RHO = 24  #: ρ given per step (:attr:`RhoKind.GIVEN`)
+    MIN_SIGMA = 25  #: state kept by the kernel: the smallest σ so far (∞ at construction)
+
+
+#: Number of :class:`Param` slots.
+N_PARAMS = len(Param)
+
+
+class Flag(IntEnum):
+    """Integer slots at the head of ``ic``."""
+
+    N = 0  #: nv
+    M = 1  #: task dimension m
+    POSE = 2  #: 1: SE(3) pose task, 0: position task
+    REFERENCE = 3  #: packed reference kind (0: the caller writes the reference buffer)
+    METRIC = 4  #: 1: the task metric S is applied
+    PAYLOAD = 5  #: :class:`PayloadMode`
+    KNOWN_DYNAMICS = 6  #: 1: Λ_k, μ_k of the known model; 0: the paper's Λ_k = I, μ_k = 0
+    NULL_SPACE = 7  #: 1: the posture acts in the null space (m < n)
+    INERTIA_WEIGHTED = 8  #: 1: τ₀ = M_k (K_p Δq − K_d q̇)
+    PHI = 9  #: :class:`PhiKind`
+    RHO = 10  #: :class:`RhoKind`
+    BOUNDS = 11  #: :class:`BoundsKind`
+    GAINS = 12  #: :class:`Gains`
+    POSTURE_GIVEN = 13  #: 1: the caller writes the posture error ``q_rest ⊖ q`` where ``q_rest`` is (nq ≠ nv)
+
+
+#: Number of :class:`Flag` slots; the task rows and the support mask follow.
+N_FLAGS = len(Flag)
+
+
+class PayloadMode(IntEnum):
+    """How the payload bound's ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` is formed."""
+
+    NONE = 0
+    WOODBURY = 1  #: from the factor of M_k (no rotor armature)
+    FORMED = 2  #: M_up formed and factorised (rotor armature)
+
+
+class PhiKind(IntEnum):
+    GIVEN = 0  #: φ(t) evaluated in Python, written to :attr:`Param.PHI`
+    EXPONENTIAL_DECAY = 1
+
+
+class RhoKind(IntEnum):
+    GIVEN = 0  #: ρ evaluated by the caller, written to :attr:`Param.RHO`
+    POLYNOMIAL = 1
+    DERIVED = 2  #: Eq. 26–27 from the uncertainty set (:class:`~robust_ts.uncertainty.rho.DerivedRho`)
+
+
+class BoundsKind(IntEnum):
+    GIVEN = 0  #: (Ā, A̲) evaluated by the caller, written to FIXED_UPPER / FIXED_LOWER
+    MASS_INTERVAL = 1
+    PAYLOAD = 2
+    FIXED = 3
+
+
+class Gains(IntEnum):
+    """The task-space acceleration ``w`` the law feeds through Λ_k."""
+
+    ROBUST = 0  #: ẍ_d − J̇q̇ + αė + Ke + αr (Eq. 18)
+    OSC = 1  #: ẍ_d − J̇q̇ + K_d ė + K_p e (operational-space baseline)
+
+
+class Status(IntEnum):
+    """Bits of the value :func:`~robust_ts.kernels.step.task_step_packed` returns."""
+
+    OK = 0
+    NONFINITE_INPUT = 1  #: t, q or v is not finite (the step is computed anyway; the caller raises)
+    SINGULAR = 2  #: σ < σ₀: the operational-space inertia was damped
+
+
+class Diag(IntEnum):
+    """Scalar diagnostics of one step, in ``out`` at :attr:`OutLayout.diag`."""
+
+    RHO = 0
+    PHI = 1
+    A_UPPER = 2
+    A_LOWER = 3
+    V = 4
+    GAIN = 5
+    SIGMA = 6
+    DAMPING = 7
+
+
+#: :class:`Diag` as the fields of :class:`~robust_ts.control.diagnostics.ControllerDiagnostics`.
+DIAG_NAMES = ("rho", "phi", "A_upper", "A_lower", "V", "gain", "sigma", "damping")
+if [d.name for d in Diag] != [name.upper() for name in DIAG_NAMES]:  # pragma: no cover - import-time consistency
+    raise ImportError("robust_ts.kernels.abi: Diag and DIAG_NAMES disagree")
+N_DIAG = len(Diag)
+
+
+@njit(cache=True)
+def out_offsets(n: int, m: int) -> tuple[int, int, int, int, int]:  # pragma: no cover - compiled
+    """Offsets in ``out`` of ``e`` (then ``ė, r, u_r, f``), the diagnostics, the task's ``x`` (then ``x_d, e,
+    ė, drift``), its Jacobian and the reference buffer: ``[τ (n) | e, ė, r, u_r, f (m each) | diagnostics |
+    x, x_d, e, ė, drift (m each, before the task metric) | J (m × n) | reference]``."""
+    diag = n + 5 * m
+    task = diag + N_DIAG
+    task_J = task + 5 * m
+    return n, diag, task, task_J, task_J + m * n
+
+
+@dataclass(frozen=True)
+class OutLayout:
+    """:func:`out_offsets` for the Python side; the reference buffer holds 24 floats for poses, 3m for positions.
+
+    A step's *row* (what a :class:`~robust_ts.control.engine.DiagnosticsLog` keeps) is ``out[:row]``.
+    """
+
+    n: int
+    m: int
+    pose: bool
+
+    def vector(self, k: int) -> int:
+        """Offset of the k-th m-vector ``e, ė, r, u_r, f`` (k = 0..4)."""
+        return int(out_offsets(self.n, self.m)[0]) + k * self.m
+
+    @property
+    def diag(self) -> int:
+        return int(out_offsets(self.n, self.m)[1])
+
+    def task(self, k: int) -> int:
+        """Offset of the task's k-th m-vector ``x, x_d, e, ė, drift`` (k = 0..4)."""
+        return int(out_offsets(self.n, self.m)[2]) + k * self.m
+
+    @property
+    def task_J(self) -> int:
+        return int(out_offsets(self.n, self.m)[3])
+
+    @property
+    def reference(self) -> int:
+        return int(out_offsets(self.n, self.m)[4])
+
+    @property
+    def row(self) -> int:
+        """Length of a logged row (everything before the reference buffer)."""
+        return self.reference
+
+    @property
+    def size(self) -> int:
+        return self.reference + (24 if self.pose else 3 * self.m)
+
+
+#: The pose reference buffer: p_d (3), R_d (9, row-major), ν_d (6), a_d (6).
+POSE_REF_P, POSE_REF_R, POSE_REF_NU, POSE_REF_ACC = 0, 3, 12, 18
+
+
+@njit(cache=True)
+def constants_offsets(n: int, m: int) -> tuple[int, int, int, int, int, int, int, int]:  # pragma: no cover - compiled
+    """Offsets in ``fc`` after the :class:`Param` block: the frame's placement in its parent joint ``R_if`` (9,
+    row-major) and ``p_if`` (3), gravity (3), the payload offset (3), rotor armature (n), the posture's
+    ``q_rest`` (n), the task metric (m², row-major), then the packed reference (to the end)."""
+    o = N_PARAMS
+    return o, o + 9, o + 12, o + 15, o + 18, o + 18 + n, o + 18 + 2 * n, o + 18 + 2 * n + m * m

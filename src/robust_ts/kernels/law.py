@@ -30,63 +30,85 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from robust_ts.kernels.abi import BoundsKind, Diag, Flag, Gains, Param
 from robust_ts.kernels.frames import point_jacobian
 from robust_ts.kernels.linalg import cholesky, cholesky_solve, extreme_eigvals, forward_substitute, gram
 from robust_ts.kernels.pointers import matrix_view
 
+#: Slots of the spectrum :func:`operational_space` writes.
+SPEC_LAM_MIN, SPEC_LAM_MAX, SPEC_SIGMA, SPEC_DAMPING, SPEC_PAYLOAD_LOWER = 0, 1, 2, 3, 4
+SPEC_SIZE = 5
+
 
 @njit(cache=True)
-def robust_law(
+def _check_scratch(used: int, work: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Scratch sizes are computed where the scratch is carved: fail loudly if the caller's block is short."""
+    if used > work.shape[0]:
+        raise ValueError("kernel scratch too small")
+
+
+@njit(cache=True)
+def task_acceleration(
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
+    params: np.ndarray,
+    flags: np.ndarray,
+    r: np.ndarray,
+    w: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``r = αe + ė`` and the task acceleration ``w`` fed through ``Λ_k``: ``ẍ_d − J̇q̇ + αė + Ke + αr``
+    (Eq. 18) or, for the operational-space baseline, ``ẍ_d − J̇q̇ + K_d ė + K_p e``."""
+    K, alpha = params[Param.K], params[Param.ALPHA]
+    osc = flags[Flag.GAINS] == Gains.OSC
+    kp, kd = params[Param.OSC_KP], params[Param.OSC_KD]
+    for a in range(e.shape[0]):
+        r[a] = alpha * e[a] + de[a]
+        if osc:
+            w[a] = drift[a] + kd * de[a] + kp * e[a]
+        else:
+            w[a] = drift[a] + alpha * de[a] + K * e[a] + alpha * r[a]
+
+
+def operational_space_work_size(n: int, m: int) -> int:
+    """Floats of scratch :func:`operational_space` needs (it checks)."""
+    return n * n + n * (m + 5) + 3 * m * m + 2 * m + 9 + 3 * m
+
+
+@njit(cache=True)
+def operational_space(
     M: np.ndarray,
     h: np.ndarray,
     J: np.ndarray,
-    drift: np.ndarray,
-    e: np.ndarray,
-    de: np.ndarray,
     tau0: np.ndarray,
-    params: np.ndarray,
-    phi: float,
-    A_lower: float,
     Jc: np.ndarray,
     mu: float,
-    tau: np.ndarray,
-    vec: np.ndarray,
-    scal: np.ndarray,
+    params: np.ndarray,
+    flags: np.ndarray,
+    w: np.ndarray,
+    wn: np.ndarray,
+    spec: np.ndarray,
     work: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    r"""Eq. 18 + Eq. 42 (+ null space) after the task error; ``vec`` receives ``[r, u_r, f]`` (3m).
+    r"""The operational-space core: ``w ← Λ_k (w + J M_k⁻¹ h_k)`` and ``wn = Λ_k J M_k⁻¹ τ₀``, in place.
 
-    With ``L Lᵀ = M_k`` and ``X = L⁻¹ Jᵀ``: ``Φ = J M_k⁻¹ Jᵀ = XᵀX``,
-    ``J M_k⁻¹ h = Xᵀ L⁻¹ h``, ``J M_k⁻¹ τ₀ = Xᵀ L⁻¹ τ₀``;
-    ``Λ_k w = (Φ + δ λ_max I)⁻¹ w`` (``δ > 0`` only near rank loss, σ = √(λmin/λmax) < σ₀);
-    ``Ā = λ_max/lo`` and ``A̲ = (λ_min + δ λ_max)/hi`` unless fixed (``params``), given
-    (``A_lower > 0``) or the payload bound (``mu = m_max/hi > 0``, point-mass Jacobian ``Jc``):
-    by Woodbury, with ``M_up = hi (M_k + μ J_cᵀJ_c)``, ``Y = L⁻¹J_cᵀ``, ``B = XᵀY``,
-    ``W = I/μ + YᵀY = L_W L_Wᵀ`` and ``Z = L_W⁻¹ Bᵀ``:
-    ``J M_up⁻¹ Jᵀ = (Φ − ZᵀZ)/hi`` and ``A̲`` is its λ_min.
-    ``τ = Jᵀ(f − Λ_k J M_k⁻¹ τ₀) + τ₀``. ``work``: :func:`law_work_size` floats.
+    With :attr:`Flag.KNOWN_DYNAMICS` off, ``w`` is left as it is (the paper's ``Λ_k = I, μ_k = 0``);
+    ``wn`` is 0 without a null-space posture. ``spec`` receives ``λ_min, λ_max`` of ``Φ``, ``σ``,
+    the damping ``δ`` and, when ``mu = m_max/hi > 0`` (payload bound, point-mass Jacobian ``Jc``),
+    ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` by Woodbury: with ``M_up = hi (M_k + μ J_cᵀJ_c)``, ``Y = L⁻¹J_cᵀ``,
+    ``W = I/μ + YᵀY = L_W L_Wᵀ`` and ``Z = L_W⁻¹ YᵀX_J``: ``J M_up⁻¹ Jᵀ = (Φ − ZᵀZ)/hi``.
     """
-    n = M.shape[0]
-    m = J.shape[0]
-    K, alpha, eps = params[0], params[1], params[2]
-    c0, c1, c2, lo, hi = params[4], params[5], params[6], params[7], params[8]
-    known, sig0, dmax, dt, cmargin, use_null = params[9], params[10], params[11], params[12], params[13], params[14]
-    fixed_up, fixed_lo = params[15], params[16]
+    n, m = M.shape[0], J.shape[0]
+    known, use_null = flags[Flag.KNOWN_DYNAMICS] != 0, flags[Flag.NULL_SPACE] != 0
     nc = m + 5 if mu > 0.0 else m + 2
-    o = 0
-    L = matrix_view(work, o, n, n)
-    o += n * n
-    X = matrix_view(work, o, n, nc)
-    o += n * nc
-    Phi = matrix_view(work, o, m, m)
-    o += m * m
-    T = matrix_view(work, o, m, m)
-    o += m * m
-    Lp = matrix_view(work, o, m, m)
-    o += m * m
-    lam, sub, r, w = work[o : o + m], work[o + m : o + 2 * m], work[o + 2 * m : o + 3 * m], work[o + 3 * m : o + 4 * m]
-    wn, u_r, f = work[o + 4 * m : o + 5 * m], work[o + 5 * m : o + 6 * m], work[o + 6 * m : o + 7 * m]
-    o += 7 * m
+    L = matrix_view(work, 0, n, n)
+    X = matrix_view(work, n * n, n, nc)
+    o = n * n + n * nc
+    Phi, T, Lp = matrix_view(work, o, m, m), matrix_view(work, o + m * m, m, m), matrix_view(work, o + 2 * m * m, m, m)
+    o += 3 * m * m
+    lam, sub = work[o : o + m], work[o + m : o + 2 * m]
+    o += 2 * m
+    _check_scratch(o + (9 + 3 * m if mu > 0.0 else 0), work)
     if not cholesky(M, L):
         raise ValueError("the known model's M is not positive definite")
     for i in range(n):
@@ -100,69 +122,120 @@ def robust_law(
     gram(X, 0, m, Phi)
     lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True)
     lam_min = max(lam_min, 0.0)
-    if mu > 0.0:  # the payload bound, by Woodbury
-        W = matrix_view(work, o, 3, 3)
-        Zt = matrix_view(work, o + 9, 3, m)
-        gram(X, m + 2, 3, W)  # YᵀY
-        for a in range(3):
-            W[a, a] += 1.0 / mu
-            for c in range(m):  # Bᵀ = YᵀX
-                acc = 0.0
-                for k in range(n):
-                    acc += X[k, m + 2 + a] * X[k, c]
-                Zt[a, c] = acc
-        cholesky(W, W)  # in place: reads only entries it has not overwritten yet
-        forward_substitute(W, Zt)
-        for a in range(m):
-            for b in range(a + 1):
-                x = (Phi[a, b] - (Zt[0, a] * Zt[0, b] + Zt[1, a] * Zt[1, b] + Zt[2, a] * Zt[2, b])) / hi
-                Lp[a, b] = x
-                Lp[b, a] = x
-        A_lower = extreme_eigvals(Lp, T, lam, sub, True, False)[0]
+    spec[SPEC_PAYLOAD_LOWER] = (
+        _woodbury_lower(X, Phi, mu, params[Param.MASS_HI], Lp, T, lam, sub, work[o:]) if mu > 0.0 else 0.0
+    )
     sigma = np.sqrt(lam_min / lam_max)
-    damping = 0.0
-    if sigma < sig0:
-        damping = dmax * (1.0 - (sigma / sig0) ** 2)
-    # w = drift + αė + Ke + αr (+ J M⁻¹ h); wn = J M⁻¹ τ₀
+    sig0 = params[Param.SIGMA0]
+    damping = params[Param.MAX_DAMPING] * (1.0 - (sigma / sig0) ** 2) if sigma < sig0 else 0.0
+    spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX], spec[SPEC_SIGMA], spec[SPEC_DAMPING] = lam_min, lam_max, sigma, damping
     for a in range(m):
-        r[a] = alpha * e[a] + de[a]
         acc_h = 0.0
         acc_n = 0.0
         for k in range(n):
             acc_h += X[k, a] * X[k, m]
             acc_n += X[k, a] * X[k, m + 1]
-        w[a] = drift[a] + alpha * de[a] + K * e[a] + alpha * r[a] + (acc_h if known > 0.5 else 0.0)
-        wn[a] = acc_n if use_null > 0.5 else 0.0
-    if known > 0.5 or use_null > 0.5:
+        w[a] = w[a] + (acc_h if known else 0.0)
+        wn[a] = acc_n if use_null else 0.0
+    if known or use_null:
         shift = damping * lam_max
         for a in range(m):
             Phi[a, a] += shift
         if not cholesky(Phi, Lp):
             raise ValueError("J M⁻¹ Jᵀ is singular: give the controller a singular_threshold > 0")
-        if known > 0.5:
+        if known:
             cholesky_solve(Lp, w, w)
-        if use_null > 0.5:
+        if use_null:
             cholesky_solve(Lp, wn, wn)
-    # Eq. 42
-    z2 = 0.0
+
+
+@njit(cache=True)
+def _woodbury_lower(
+    X: np.ndarray,
+    Phi: np.ndarray,
+    mu: float,
+    hi: float,
+    P: np.ndarray,
+    T: np.ndarray,
+    lam: np.ndarray,
+    sub: np.ndarray,
+    work: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """``λ_min((Φ − ZᵀZ)/hi)`` of :func:`operational_space` (``work``: 9 + 3m floats)."""
+    n, m = X.shape[0], Phi.shape[0]
+    W = matrix_view(work, 0, 3, 3)
+    Zt = matrix_view(work, 9, 3, m)
+    gram(X, m + 2, 3, W)  # YᵀY
+    for a in range(3):
+        W[a, a] += 1.0 / mu
+        for c in range(m):  # Bᵀ = YᵀX
+            acc = 0.0
+            for k in range(n):
+                acc += X[k, m + 2 + a] * X[k, c]
+            Zt[a, c] = acc
+    cholesky(W, W)  # in place: reads only entries it has not overwritten yet
+    forward_substitute(W, Zt)
     for a in range(m):
+        for b in range(a + 1):
+            x = (Phi[a, b] - (Zt[0, a] * Zt[0, b] + Zt[1, a] * Zt[1, b] + Zt[2, a] * Zt[2, b])) / hi
+            P[a, b] = x
+            P[b, a] = x
+    return extreme_eigvals(P, T, lam, sub, True, False)[0]
+
+
+@njit(cache=True)
+def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float:  # pragma: no cover - compiled
+    """``ρ = c₀ + c₁‖Z‖ + c₂‖Z‖²`` with ``Z = [e; ė]`` (paper Eq. 27, 55)."""
+    z2 = 0.0
+    for a in range(e.shape[0]):
         z2 += e[a] * e[a] + de[a] * de[a]
     z = np.sqrt(z2)
-    rho = c0 + z * (c1 + c2 * z)
-    if fixed_up > 0.0:
-        A_up, A_lo = fixed_up, fixed_lo
-    elif A_lower > 0.0:
-        A_up, A_lo = lam_max / lo, A_lower
+    return params[Param.RHO_C0] + z * (params[Param.RHO_C1] + params[Param.RHO_C2] * z)
+
+
+@njit(cache=True)
+def robust_term(
+    e: np.ndarray,
+    r: np.ndarray,
+    rho: float,
+    phi: float,
+    spec: np.ndarray,
+    A_lower_formed: float,
+    params: np.ndarray,
+    flags: np.ndarray,
+    u_r: np.ndarray,
+    scal: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""Eq. 42 with its eigenvalue bounds, the sampled-data floor and the step's scalar diagnostics.
+
+    ``Ā = λ_max/lo``; ``A̲ = (λ_min + δλ_max)/hi`` (mass interval; near rank loss the damped
+    ``λ_min`` stands in, and the proof's bound is not claimed), the payload bound's ``A̲``
+    (from ``spec`` or ``A_lower_formed``), fixed, or given per step. With a control period
+    ``dt`` the floor ``φ ≥ dt Ā³ρ²/(g A̲ ε)`` keeps the layer's loop gain ``dt Ā κ ≤ g``.
+    ``scal`` receives the :class:`~robust_ts.kernels.abi.Diag` scalars.
+    """
+    m = e.shape[0]
+    K, eps = params[Param.K], params[Param.EPSILON]
+    lam_min, lam_max, damping = spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX], spec[SPEC_DAMPING]
+    kind = flags[Flag.BOUNDS]
+    if kind == BoundsKind.FIXED or kind == BoundsKind.GIVEN:
+        A_up, A_lo = params[Param.FIXED_UPPER], params[Param.FIXED_LOWER]
+    elif kind == BoundsKind.PAYLOAD:
+        A_up = lam_max / params[Param.MASS_LO]
+        A_lo = A_lower_formed if A_lower_formed > 0.0 else spec[SPEC_PAYLOAD_LOWER]
     else:
-        A_up, A_lo = lam_max / lo, (lam_min + damping * lam_max) / hi
-    gain = 0.0
+        A_up, A_lo = lam_max / params[Param.MASS_LO], (lam_min + damping * lam_max) / params[Param.MASS_HI]
     rr = 0.0
+    ee = 0.0
     for a in range(m):
         rr += r[a] * r[a]
+        ee += e[a] * e[a]
+    gain = 0.0
     scale = 0.0
     if rho > 0.0:
+        dt = params[Param.CONTROL_PERIOD]
         if dt > 0.0:
-            floor = dt * A_up**3 * rho**2 / (cmargin * A_lo * eps)
+            floor = dt * A_up**3 * rho**2 / (params[Param.MAX_LOOP_GAIN] * A_lo * eps)
             if floor > phi:
                 phi = floor
         gnorm = A_up * rho * np.sqrt(rr)
@@ -170,26 +243,39 @@ def robust_law(
         gain = (A_up * rho) ** 2 / (A_lo * eps * phi)
     for a in range(m):
         u_r[a] = scale * r[a]
+    scal[Diag.RHO] = rho
+    scal[Diag.PHI] = phi
+    scal[Diag.A_UPPER] = A_up
+    scal[Diag.A_LOWER] = A_lo
+    scal[Diag.V] = 0.5 * K * ee + 0.5 * rr
+    scal[Diag.GAIN] = gain
+    scal[Diag.SIGMA] = spec[SPEC_SIGMA]
+    if spec[SPEC_SIGMA] < params[Param.MIN_SIGMA]:
+        params[Param.MIN_SIGMA] = spec[SPEC_SIGMA]
+    scal[Diag.DAMPING] = damping
+
+
+@njit(cache=True)
+def joint_torque(
+    J: np.ndarray,
+    w: np.ndarray,
+    u_r: np.ndarray,
+    wn: np.ndarray,
+    tau0: np.ndarray,
+    flags: np.ndarray,
+    f: np.ndarray,
+    tau: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``f = Λ_k w + u_r`` (Eq. 18) and ``τ = Jᵀ(f − Λ_k J M_k⁻¹ τ₀) + τ₀``."""
+    n, m = J.shape[1], J.shape[0]
+    use_null = flags[Flag.NULL_SPACE] != 0
+    for a in range(m):
         f[a] = w[a] + u_r[a]
     for i in range(n):
         acc = 0.0
         for a in range(m):
             acc += J[a, i] * (f[a] - wn[a])
-        tau[i] = acc + (tau0[i] if use_null > 0.5 else 0.0)
-    ee = 0.0
-    for a in range(m):
-        vec[a] = r[a]
-        vec[m + a] = u_r[a]
-        vec[2 * m + a] = f[a]
-        ee += e[a] * e[a]
-    scal[0] = rho
-    scal[1] = phi
-    scal[2] = A_up
-    scal[3] = A_lo
-    scal[4] = 0.5 * K * ee + 0.5 * rr
-    scal[5] = gain
-    scal[6] = sigma
-    scal[7] = damping
+        tau[i] = acc + (tau0[i] if use_null else 0.0)
 
 
 @njit(cache=True)
@@ -204,12 +290,12 @@ def payload_lower_bound(
     offset: np.ndarray,
     work: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    r""":class:`~robust_ts.bounds.PayloadBounds`' ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` with no second CRBA (any armature).
+    r""":class:`~robust_ts.uncertainty.bounds.PayloadBounds`' ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` with no second CRBA.
 
     CRBA is linear in the inertias, so the heaviest model's inertia is
     ``M_up = hi (M_k − diag(armature)) + diag(armature) + m J_cᵀ J_c`` with
     ``J_c = J_lin − [R o]_× J_ω`` the Jacobian of the point mass at offset ``o``.
-    ``work``: ``n² + 3n + n m + 2m² + 2m`` floats.
+    ``work``: at least ``n² + 3n + n m + 2m² + 2m`` floats (checked).
     """
     n = M.shape[0]
     m = J.shape[0]
@@ -227,6 +313,7 @@ def payload_lower_bound(
     T = matrix_view(work, o, m, m)
     o += m * m
     lam, sub = work[o : o + m], work[o + m : o + 2 * m]
+    _check_scratch(o + 2 * m, work)
     point_jacobian(J6, R, offset, Jc)
     for i in range(n):
         for j in range(i + 1):
@@ -243,9 +330,3 @@ def payload_lower_bound(
     forward_substitute(L, X)
     gram(X, 0, m, P)
     return extreme_eigvals(P, T, lam, sub, True, False)[0]
-
-
-@njit(cache=True)
-def law_work_size(n: int, m: int) -> int:  # pragma: no cover - compiled
-    """Floats of scratch :func:`robust_law` needs."""
-    return n * n + n * (m + 5) + 3 * m * m + 7 * m + 9 + 3 * m

@@ -1,23 +1,150 @@
-"""One whole control step after Pinocchio's ``crba`` and ``nonLinearEffects``, and its packed entry point."""
+r"""One whole control step after Pinocchio's ``crba`` (world convention) and ``nonLinearEffects``.
+
+:func:`task_step` turns the Pinocchio buffers into the frame's terms
+(:mod:`~robust_ts.kernels.frames`), the task error (:mod:`~robust_ts.kernels.tasks`),
+the reference (:mod:`~robust_ts.kernels.references`) and the law
+(:mod:`~robust_ts.kernels.law`); :func:`task_step_packed` is its entry point with
+every array rebuilt from an address. Slots, flags and offsets are named in
+:mod:`~robust_ts.kernels.abi`.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import carray, farray, njit
 
-from robust_ts.kernels.abi import IC_HEAD, NP
+from robust_ts.kernels.abi import (
+    N_DIAG,
+    N_FLAGS,
+    N_PARAMS,
+    Flag,
+    Param,
+    PayloadMode,
+    PhiKind,
+    RhoKind,
+    Status,
+    constants_offsets,
+    out_offsets,
+)
+from robust_ts.kernels.derived_rho import ADDR_WIDTH, derived_rho_kernel
 from robust_ts.kernels.frames import frame_terms, point_jacobian
-from robust_ts.kernels.law import law_work_size, payload_lower_bound, robust_law
+from robust_ts.kernels.law import (
+    SPEC_LAM_MIN,
+    SPEC_SIGMA,
+    SPEC_SIZE,
+    joint_torque,
+    operational_space,
+    operational_space_work_size,
+    payload_lower_bound,
+    polynomial_rho,
+    robust_term,
+    task_acceleration,
+)
 from robust_ts.kernels.pointers import as_int_pointer, as_pointer, matrix_view
+from robust_ts.kernels.references import evaluate_packed_pose, evaluate_packed_position
 from robust_ts.kernels.tasks import apply_metric, pose_coordinates, pose_error, position_error
-from robust_ts.trajectories import evaluate_packed_pose, evaluate_packed_position
+
+
+def work_size(n: int, m: int) -> int:
+    """Floats of scratch :func:`task_step` needs (each kernel checks the part it carves)."""
+    payload = 2 * n * n + 3 * n + n * m + 2 * m * m + 2 * m
+    return (
+        6 * n
+        + m * n
+        + 4 * m
+        + 33
+        + 3 * n
+        + 18
+        + n
+        + 3 * n
+        + 2 * m
+        + SPEC_SIZE
+        + max(operational_space_work_size(n, m), payload)
+    )
 
 
 @njit(cache=True)
-def work_size(n: int, m: int) -> int:  # pragma: no cover - compiled
-    """Floats of scratch :func:`task_step` needs."""
-    bound = 2 * n * n + 3 * n + n * m + 2 * m * m + 2 * m
-    return 6 * n + m * n + 4 * m + 33 + 3 * n + 12 + 6 + n + 3 * n + max(law_work_size(n, m), bound)
+def frame_task_error(
+    t: float,
+    v: np.ndarray,
+    Ri: np.ndarray,
+    pi: np.ndarray,
+    vi: np.ndarray,
+    agf: np.ndarray,
+    Jw: np.ndarray,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    out: np.ndarray,
+    J6: np.ndarray,
+    a6: np.ndarray,
+    R: np.ndarray,
+    p: np.ndarray,
+    J: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
+    s: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """The frame's terms, the reference at ``t`` and the task error ``(e, ė, J, ẍ_d − J̇q̇)``; the task's
+    coordinates, error and Jacobian are also logged in ``out`` (before the task metric)."""
+    n, m = ic[Flag.N], ic[Flag.M]
+    rows = ic[N_FLAGS : N_FLAGS + m]
+    mask = ic[N_FLAGS + m : N_FLAGS + m + n]
+    c_rif, c_pif, c_g, _, _, _, _, c_ref = constants_offsets(n, m)
+    _, _, o_task, o_task_J, o_ref = out_offsets(n, m)
+    task = matrix_view(out, o_task, 5, m)
+    refbuf, packed, kind = out[o_ref:], fc[c_ref:], ic[Flag.REFERENCE]
+    frame_terms(Ri, pi, vi, agf, Jw, mask, matrix_view(fc, c_rif, 3, 3), fc[c_pif : c_pif + 3], fc[c_g : c_g + 3],
+                R, p, J6, a6)  # fmt: skip
+    if ic[Flag.POSE] != 0:
+        p_d, R_d, nu_d, acc_d = refbuf[0:3], matrix_view(refbuf, 3, 3, 3), refbuf[12:18], refbuf[18:24]
+        if kind > 0:
+            evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
+        L_rot = fc[Param.ROTATION_SCALE]
+        pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, s)
+        pose_coordinates(p, R, p_d, R_d, rows, L_rot, task[0], task[1], s)
+    else:
+        ref = matrix_view(refbuf, 0, 3, m)
+        if kind > 0:
+            evaluate_packed_position(kind, packed, t, ref)
+        position_error(J6, a6, p, rows, ref, v, e, de, J, drift)
+        for a in range(m):
+            task[0, a] = p[rows[a]]
+            task[1, a] = ref[0, a]
+    task_J = matrix_view(out, o_task_J, m, n)
+    for a in range(m):
+        task[2, a], task[3, a], task[4, a] = e[a], de[a], drift[a]
+        for k in range(n):
+            task_J[a, k] = J[a, k]
+
+
+@njit(cache=True)
+def posture_torque(
+    q: np.ndarray, v: np.ndarray, M: np.ndarray, fc: np.ndarray, ic: np.ndarray, tmp: np.ndarray, tau0: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``τ₀ = K_p (q_rest ⊖ q) − K_d q̇``, times ``M_k`` when inertia weighted; 0 without a null-space posture.
+
+    ``q_rest ⊖ q = q_rest − q`` when nq = nv; otherwise the caller writes it in ``q_rest``'s place
+    (:attr:`~robust_ts.kernels.abi.Flag.POSTURE_GIVEN`)."""
+    n = ic[Flag.N]
+    for k in range(n):
+        tau0[k] = 0.0
+    if ic[Flag.NULL_SPACE] == 0:
+        return
+    q_rest = fc[constants_offsets(n, ic[Flag.M])[5] :]
+    given = ic[Flag.POSTURE_GIVEN] != 0
+    for k in range(n):
+        dq = q_rest[k] if given else q_rest[k] - q[k]
+        tmp[k] = fc[Param.POSTURE_KP] * dq - fc[Param.POSTURE_KD] * v[k]
+    if ic[Flag.INERTIA_WEIGHTED] != 0:
+        for i in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += M[i, k] * tmp[k]
+            tau0[i] = acc
+    else:
+        for k in range(n):
+            tau0[k] = tmp[k]
 
 
 @njit(cache=True)
@@ -36,7 +163,12 @@ def task_step(
     ic: np.ndarray,
     out: np.ndarray,
     work: np.ndarray,
-) -> None:  # pragma: no cover - compiled
+    rho_fc: np.ndarray,
+    rho_ic: np.ndarray,
+    bodies: np.ndarray,
+    rho_work: np.ndarray,
+    rho_out: np.ndarray,
+) -> int:  # pragma: no cover - compiled
     r"""One whole control step after ``crba`` (world convention) and ``nonLinearEffects``.
 
     Args:
@@ -44,45 +176,28 @@ def task_step(
         M, h, Jw: ``data.M``, ``data.nle``, ``data.J`` (world joint Jacobians).
         Ri, pi, vi, agf: The frame's parent joint: ``oMi`` rotation and translation,
             ``data.v`` and ``data.a_gf`` (6-vectors, linear first).
-        fc: Constants: :data:`PARAMS`, then ``R_if`` (9, row-major), ``p_if`` (3), gravity (3),
-            payload offset (3), armature (n), ``q_rest`` (n), the task metric (m², row-major)
-            and the packed reference (see :func:`robust_ts.trajectories.evaluate_packed_position`).
-        ic: ``[n, m, pose, reference kind, metric, payload bound]``, task rows (m), support mask (n).
-        out: ``[τ (n) | e, ė, r, u_r, f (5m) | diagnostics (8) | x, x_d, e, ė, drift of the task (5m) |
-            its Jacobian (m × n) | reference buffer (24 or 3m)]`` (``e``, ``ė`` first in the controller's coordinates,
-            after the task metric, then in the task's); with reference kind 0 the caller writes
-            the reference buffer first.
+        fc: :class:`~robust_ts.kernels.abi.Param`, then the constants of
+            :func:`~robust_ts.kernels.abi.constants_offsets`.
+        ic: :class:`~robust_ts.kernels.abi.Flag`, the task rows (m), the support mask (n).
+        out: Laid out by :func:`~robust_ts.kernels.abi.out_offsets` (``e``, ``ė`` first in the
+            controller's coordinates, after the task metric); with reference kind 0 the caller
+            writes the reference buffer first.
         work: Scratch of :func:`work_size` floats.
+        rho_fc, rho_ic, bodies, rho_work, rho_out: The derived ρ's inputs
+            (:func:`~robust_ts.kernels.derived_rho.derived_rho_kernel`; unused unless
+            :attr:`~robust_ts.kernels.abi.RhoKind.DERIVED`).
+
+    Returns:
+        :class:`~robust_ts.kernels.abi.Status` bits.
     """
-    n, m, pose, kind, use_metric, use_payload = ic[0], ic[1], ic[2], ic[3], ic[4], ic[5]
-    rows = ic[IC_HEAD : IC_HEAD + m]
-    mask = ic[IC_HEAD + m : IC_HEAD + m + n]
-    params = fc[:NP]
-    o = NP
-    Rif = matrix_view(fc, o, 3, 3)
-    pif = fc[o + 9 : o + 12]
-    g = fc[o + 12 : o + 15]
-    offset = fc[o + 15 : o + 18]
-    o += 18
-    armature = fc[o : o + n]
-    q_rest = fc[o + n : o + 2 * n]
-    o += 2 * n
-    S = matrix_view(fc, o, m, m)
-    o += m * m
-    packed = fc[o:]
-    tau = out[:n]
-    vec = out[n : n + 5 * m]
-    scal = out[n + 5 * m : n + 5 * m + 8]
-    task = matrix_view(out, n + 5 * m + 8, 4, m)
-    task_drift = out[n + 9 * m + 8 : n + 10 * m + 8]
-    task_J = matrix_view(out, n + 10 * m + 8, m, n)
-    refbuf = out[n + 10 * m + 8 + m * n :]
-    # scratch
+    n, m = ic[Flag.N], ic[Flag.M]
+    params = fc[:N_PARAMS]
+    _, _, _, c_off, c_arm, _, c_metric, _ = constants_offsets(n, m)
+    o_vec, o_diag, _, _, _ = out_offsets(n, m)
     w = 0
     J6 = matrix_view(work, w, 6, n)
-    w += 6 * n
-    J = matrix_view(work, w, m, n)
-    w += m * n
+    J = matrix_view(work, w + 6 * n, m, n)
+    w += 6 * n + m * n
     e, de, drift, tmp = (
         work[w : w + m],
         work[w + m : w + 2 * m],
@@ -92,91 +207,91 @@ def task_step(
     w += 4 * m
     s = work[w : w + 33 + 3 * n]
     w += 33 + 3 * n
-    R = matrix_view(work, w, 3, 3)
-    p = work[w + 9 : w + 12]
-    w += 12
-    a6 = work[w : w + 6]
-    w += 6
-    tau0 = work[w : w + n]
-    w += n
-    Jc = matrix_view(work, w, 3, n)
-    w += 3 * n
-    rest = work[w:]
+    R, p, a6 = matrix_view(work, w, 3, 3), work[w + 9 : w + 12], work[w + 12 : w + 18]
+    w += 18
+    tau0, Jc = work[w : w + n], matrix_view(work, w + n, 3, n)
+    w += 4 * n
+    acc_w, acc_n, spec = work[w : w + m], work[w + m : w + 2 * m], work[w + 2 * m : w + 2 * m + SPEC_SIZE]
+    rest = work[w + 2 * m + SPEC_SIZE :]
 
-    frame_terms(Ri, pi, vi, agf, Jw, mask, Rif, pif, g, R, p, J6, a6)
-    if pose:
-        p_d, R_d, nu_d, acc_d = refbuf[0:3], matrix_view(refbuf, 3, 3, 3), refbuf[12:18], refbuf[18:24]
-        if kind > 0:
-            evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
-        pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, params[21], e, de, J, drift, s)
-        pose_coordinates(p, R, p_d, R_d, rows, params[21], task[0], task[1], s)
-    else:
-        ref = matrix_view(refbuf, 0, 3, m)
-        if kind > 0:
-            evaluate_packed_position(kind, packed, t, ref)
-        position_error(J6, a6, p, rows, ref, v, e, de, J, drift)
-        for a in range(m):
-            task[0, a] = p[rows[a]]
-            task[1, a] = ref[0, a]
-    for a in range(m):  # the task coordinates of the sample, before the task metric
-        task[2, a] = e[a]
-        task[3, a] = de[a]
-        task_drift[a] = drift[a]
-        for k in range(n):
-            task_J[a, k] = J[a, k]
-    if use_metric:
-        apply_metric(S, J, e, de, drift, tmp)
+    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, J, e, de, drift, s)
+    if ic[Flag.METRIC] != 0:
+        apply_metric(matrix_view(fc, c_metric, m, m), J, e, de, drift, tmp)
     A_lower, mu = 0.0, 0.0
-    if use_payload == 1:  # no armature: Woodbury inside the law
+    hi, mass, offset = params[Param.MASS_HI], params[Param.PAYLOAD_MASS], fc[c_off : c_off + 3]
+    if ic[Flag.PAYLOAD] == PayloadMode.WOODBURY:
         point_jacobian(J6, R, offset, Jc)
-        mu = params[19] / params[8]
-    elif use_payload == 2:
-        A_lower = payload_lower_bound(M, J, J6, R, params[8], armature, params[19], offset, rest)
-    for k in range(n):
-        tau0[k] = 0.0
-    if params[14] > 0.5:
-        for k in range(n):
-            tau[k] = params[17] * (q_rest[k] - q[k]) - params[18] * v[k]
-        if params[20] > 0.5:
-            for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += M[i, k] * tau[k]
-                tau0[i] = acc
-        else:
-            for k in range(n):
-                tau0[k] = tau[k]
-    phi = params[3]
-    if params[22] > 0.0:
-        phi = max(params[22] * np.exp(-params[23] * t), params[24])
+        mu = mass / hi
+    elif ic[Flag.PAYLOAD] == PayloadMode.FORMED:
+        A_lower = payload_lower_bound(M, J, J6, R, hi, fc[c_arm : c_arm + n], mass, offset, rest)
+    tau = out[:n]
+    posture_torque(q, v, M, fc, ic, tau, tau0)
+    phi = params[Param.PHI]
+    if ic[Flag.PHI] == PhiKind.EXPONENTIAL_DECAY:
+        phi = max(params[Param.PHI_SCALE] * np.exp(-params[Param.PHI_RATE] * t), params[Param.PHI_FLOOR])
+    vec = out[o_vec : o_vec + 5 * m]
     for a in range(m):
         vec[a] = e[a]
         vec[m + a] = de[a]
-    robust_law(M, h, J, drift, e, de, tau0, params, phi, A_lower, Jc, mu, tau, vec[2 * m :], scal, rest)
+    r, u_r, f = vec[2 * m : 3 * m], vec[3 * m : 4 * m], vec[4 * m : 5 * m]
+    task_acceleration(e, de, drift, params, ic, r, acc_w)
+    operational_space(M, h, J, tau0, Jc, mu, params, ic, acc_w, acc_n, spec, rest)
+    rho_kind = ic[Flag.RHO]
+    if rho_kind == RhoKind.POLYNOMIAL:
+        rho = polynomial_rho(e, de, params)
+    elif rho_kind == RhoKind.DERIVED:
+        rho = derived_rho_kernel(Jw, bodies, J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
+                                 spec[SPEC_LAM_MIN], rho_fc, rho_ic, rho_work, rho_out)  # fmt: skip
+    else:
+        rho = params[Param.RHO]
+    robust_term(e, r, rho, phi, spec, A_lower, params, ic, u_r, out[o_diag : o_diag + N_DIAG])
+    joint_torque(J, acc_w, u_r, acc_n, tau0, ic, f, tau)
+    return step_status(t, q, v, spec, params)
+
+
+@njit(cache=True)
+def step_status(
+    t: float, q: np.ndarray, v: np.ndarray, spec: np.ndarray, params: np.ndarray
+) -> int:  # pragma: no cover
+    """:class:`~robust_ts.kernels.abi.Status` of a step: non-finite input, σ below the singular threshold."""
+    status = Status.OK
+    finite = np.isfinite(t)
+    for k in range(q.shape[0]):
+        finite = finite and np.isfinite(q[k])
+    for k in range(v.shape[0]):
+        finite = finite and np.isfinite(v[k])
+    if not finite:
+        status |= Status.NONFINITE_INPUT
+    if spec[SPEC_SIGMA] < params[Param.SIGMA0]:
+        status |= Status.SINGULAR
+    return status
 
 
 #: Pinocchio buffers :func:`task_step_packed` reads through their addresses, in this order.
 BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
-
-
-#: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, then the sizes of ``fc`` and ``out``.
-PACKED_HEAD = len(BUFFERS) + 2
+#: Then the derived ρ's arrays: the address and size of ``rho_fc``, ``rho_ic``, the body table (rows), ``rho_work``
+#: and ``rho_out`` (see :func:`task_step`).
+RHO_ARRAYS = ("rho_fc", "rho_ic", "bodies", "rho_work", "rho_out")
+#: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, the derived ρ's arrays (address,
+#: size), then the sizes of ``fc`` and ``out``.
+PACKED_HEAD = len(BUFFERS) + 2 * len(RHO_ARRAYS) + 2
 
 
 @njit(cache=True)
 def task_step_packed(
     t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, ints: np.ndarray
-) -> None:  # pragma: no cover - compiled
-    """:func:`task_step` with its arguments packed into two arrays, so that a call unboxes 5 arguments, not 14.
+) -> int:  # pragma: no cover - compiled
+    """:func:`task_step` with its arguments packed into two arrays, so that a call unboxes 5 arguments, not 19.
 
     ``ints`` = the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
     ``J`` and ``R_i``; they live as long as the ``Data`` the caller holds and never move),
-    ``len(fc)``, ``len(out)``, then ``ic``; ``block`` = ``[fc | out | work]``. Every array
-    is rebuilt from its address: views of such arrays carry no reference count, so the
-    kernel's many small views cost no atomic increments (about 40 cycles each otherwise).
+    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), ``len(fc)``, ``len(out)``, then
+    ``ic``; ``block`` = ``[fc | out | work]``. Every array is rebuilt from its address: views of
+    such arrays carry no reference count, so the kernel's many small views cost no atomic
+    increments (about 40 cycles each otherwise).
     """
     ints = carray(as_int_pointer(ints.ctypes.data), ints.shape)
-    n = ints[PACKED_HEAD]
+    n = ints[PACKED_HEAD + Flag.N]
     M = farray(as_pointer(ints[0]), (n, n))
     h = carray(as_pointer(ints[1]), (n,))
     Jw = farray(as_pointer(ints[2]), (6, n))
@@ -184,7 +299,14 @@ def task_step_packed(
     pi = carray(as_pointer(ints[4]), (3,))
     vi = carray(as_pointer(ints[5]), (6,))
     agf = carray(as_pointer(ints[6]), (6,))
-    nf, no = ints[len(BUFFERS)], ints[len(BUFFERS) + 1]
+    o = len(BUFFERS)
+    rho_fc = carray(as_pointer(ints[o]), (ints[o + 1],))
+    rho_ic = carray(as_int_pointer(ints[o + 2]), (ints[o + 3],))
+    bodies = carray(as_int_pointer(ints[o + 4]), (ints[o + 5], ADDR_WIDTH))
+    rho_work = carray(as_pointer(ints[o + 6]), (ints[o + 7],))
+    rho_out = carray(as_pointer(ints[o + 8]), (ints[o + 9],))
+    nf, no = ints[PACKED_HEAD - 2], ints[PACKED_HEAD - 1]
     whole = carray(as_pointer(block.ctypes.data), block.shape)
     fc, out, work = whole[:nf], whole[nf : nf + no], whole[nf + no :]
-    task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work)
+    return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work, rho_fc, rho_ic, bodies,
+                     rho_work, rho_out)  # fmt: skip

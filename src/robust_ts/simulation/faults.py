@@ -43,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robust_ts._validate import positive, vector
+from robust_ts.contracts import SteppedController, TaskSpaceController
 from robust_ts.errors import InvalidArgument
 from robust_ts.plants.pinocchio import Plant
 from robust_ts.plants.switched import SwitchedPlant
@@ -241,13 +242,27 @@ class FaultyController:
         missed_probability: Probability of a missed cycle.
         torque_limit: ``τ_max`` per joint, or ``None``.
         rng: The generator every random draw comes from.
+        nv: Joint velocities of the arm (default: from the controller's model).
 
     Attributes:
         missed: ``missed[k]``: whether period ``k`` is missed.
         measured: The last ``(t, q, v)`` handed to the wrapped controller.
     """
 
-    _FORWARD = ("task", "reference", "model", "K", "alpha", "epsilon", "frame", "rho", "phi", "bounds", "robust")
+    _FORWARD = (
+        "task",
+        "reference",
+        "model",
+        "K",
+        "alpha",
+        "epsilon",
+        "frame",
+        "rho",
+        "phi",
+        "bounds",
+        "robust",
+        "task_metric",
+    )
 
     def __init__(
         self,
@@ -262,30 +277,31 @@ class FaultyController:
         missed_probability: float = 0.0,
         torque_limit: npt.ArrayLike | None = None,
         rng: np.random.Generator | None = None,
+        nv: int | None = None,
     ) -> None:
         self.controller = controller
-        self._compute = getattr(controller, "compute", None) or controller
+        self._compute = controller.compute if isinstance(controller, SteppedController) else controller
         self.period = positive(period, "period")
         duration = positive(duration, "duration")
         self.latency = int(latency)
         rng = rng if rng is not None else np.random.default_rng()
-        model = getattr(controller, "model", None)
-        nv = model.nv if model is not None else None
+        space = controller if isinstance(controller, TaskSpaceController) else None
+        model = space.model if space is not None else None
+        nv = nv if nv is not None else (model.nv if model is not None else None)
         n_periods = int(np.ceil(duration / self.period + 1e-9)) + 2
         self._q_noise: np.ndarray | None = None
         self._v_noise: np.ndarray | None = None
         self._x_noise: np.ndarray | None = None
         if encoder_std > 0 or velocity_std > 0:
             if nv is None:
-                raise InvalidArgument("encoder noise needs the controller's `model` (for nv)")
+                raise InvalidArgument("encoder noise needs `nv` (or a task-space controller, whose model gives it)")
             self._q_noise = rng.normal(0.0, 1.0, (n_periods, nv)) * encoder_std
             self._v_noise = rng.normal(0.0, 1.0, (n_periods, nv)) * velocity_std
         if task_std > 0:
-            task = getattr(controller, "task", None)
-            if task is None or model is None:
-                raise InvalidArgument("task noise needs the controller's `task` and `model`")
-            self._x_noise = rng.normal(0.0, 1.0, (n_periods, task.m)) * task_std
-            self._fid = model.frame_id(getattr(controller, "frame", None) or task.frame or model.ee_frame)
+            if space is None or model is None:
+                raise InvalidArgument("task noise needs a task-space controller (its `task`, `frame` and `model`)")
+            self._x_noise = rng.normal(0.0, 1.0, (n_periods, space.task.m)) * task_std
+            self._fid = model.frame_id(space.frame)
         self.missed = np.zeros(n_periods, dtype=bool)
         if missed_probability > 0:
             self.missed = rng.random(n_periods) < missed_probability
@@ -410,6 +426,7 @@ def apply_faults(
             missed_probability=kinds[MissedCycles].probability if MissedCycles in kinds else 0.0,  # type: ignore[attr-defined]
             torque_limit=sat.limits(plant.nv) if sat else None,  # type: ignore[attr-defined]
             rng=rng,
+            nv=plant.nv,
         )
     return replace(scenario, plant=plant, controller=controller)
 

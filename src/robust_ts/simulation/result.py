@@ -27,6 +27,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from robust_ts.contracts import RobustLaw, TaskSpaceController
+from robust_ts.control.baselines import BaselineDiagnostics
+from robust_ts.control.diagnostics import ControllerDiagnostics
+from robust_ts.control.engine import DiagnosticsLog
+
 #: Scalars a result takes from the controller's diagnostics.
 _LOGGED = ("rho", "phi", "A_upper", "A_lower")
 
@@ -142,37 +147,35 @@ class Result:
     ) -> Result:
         """Build a result from raw samples, analysing each with the true plant."""
         meta = dict(meta or {})
-        task = getattr(controller, "task", None)
-        reference = getattr(controller, "reference", None)
         n = len(t)
-        # A compiled controller's run comes as a DiagnosticsLog: columns instead of one object per sample.
-        log: Any = diagnostics if hasattr(diagnostics, "column") else None
+        # A logging controller's run comes as a DiagnosticsLog: columns instead of one object per sample.
+        log: Any = diagnostics if isinstance(diagnostics, DiagnosticsLog) else None
         sigma: np.ndarray | None
         if log is not None:
             sigma = np.array(log.column("sigma")[:n], float)
         else:
-            sig = [getattr(d, "sigma", None) for d in diagnostics[:n]]
+            sig = [
+                d.sigma if isinstance(d, ControllerDiagnostics | BaselineDiagnostics) else None for d in diagnostics[:n]
+            ]
             has_sigma = any(s is not None for s in sig)
             sigma = np.array([np.nan if s is None else s for s in sig], float) if has_sigma else None
-        if task is None or reference is None:
+        if not isinstance(controller, TaskSpaceController):
             empty = np.zeros((n, 0))
             return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta,
                        sigma=sigma, saturated=saturated)  # fmt: skip
+        task, reference = controller.task, controller.reference
         meta.update(_controller_settings(controller))
         meta["task_labels"] = list(task.labels)
         meta["position_rows"] = [int(i) for i in task.position_rows]
         meta["rotation_rows"] = [int(i) for i in task.rotation_rows]
         meta["rotation_scale"] = float(task.rotation_scale)
         robot = plant.robot
-        frame = getattr(controller, "frame", None) or task.frame or robot.ee_frame
-        fid = robot.frame_id(frame)
+        fid = robot.frame_id(controller.frame)
         m = task.m
         x, x_des, e, de = (np.zeros((n, m)) for _ in range(4))
-        K: Any = getattr(controller, "K", None)
-        alpha: Any = getattr(controller, "alpha", None)
-        epsilon = getattr(controller, "epsilon", None)
-        full = analyse and K is not None and alpha is not None
-        S = getattr(controller, "task_metric", None)
+        law = controller if isinstance(controller, RobustLaw) else None
+        full = analyse and law is not None
+        K, alpha, epsilon, S = (law.K, law.alpha, law.epsilon, law.task_metric) if law is not None else (0, 0, 0, None)
         nv = robot.nv
         size = n if full else 0  # the analysis' per-sample terms
         J, drift, M = np.zeros((size, m, nv)), np.zeros((size, m)), np.zeros((size, nv, nv))
@@ -205,9 +208,8 @@ class Result:
                     used[name][:] = log.column(name)[:n]
             else:
                 for i, d in enumerate(diagnostics[:n]):
-                    if getattr(d, "u_r", None) is not None:
+                    if isinstance(d, ControllerDiagnostics):
                         u_r[i] = d.u_r
-                    if d is not None:
                         for name in _LOGGED:
                             used[name][i] = getattr(d, name)
             opt = _analyse(e, de, J, drift, M, qdd, u_r, used, S, K, alpha, epsilon)
@@ -250,14 +252,12 @@ def _analyse(e: np.ndarray, de: np.ndarray, J: np.ndarray, drift: np.ndarray, M:
     return out
 
 
-def _controller_settings(controller: Any) -> dict[str, Any]:
+def _controller_settings(controller: TaskSpaceController) -> dict[str, Any]:
     out: dict[str, Any] = {"controller": type(controller).__name__}
-    for name in ("K", "alpha", "epsilon"):
-        if hasattr(controller, name):
-            out[name] = float(getattr(controller, name))
-    for name in ("rho", "phi", "bounds", "task"):
-        if hasattr(controller, name):
-            out[name] = repr(getattr(controller, name))
+    if isinstance(controller, RobustLaw):
+        out.update(K=float(controller.K), alpha=float(controller.alpha), epsilon=float(controller.epsilon))
+        out.update(rho=repr(controller.rho), phi=repr(controller.phi), bounds=repr(controller.bounds))
+    out["task"] = repr(controller.task)
     return out
 
 

@@ -32,6 +32,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from robust_ts._validate import positive, vector
+from robust_ts.contracts import LoggingController, SteppedController, TaskSpaceController
 from robust_ts.control.sampling import ChatteringMonitor
 from robust_ts.errors import InvalidArgument, SimulationDiverged
 from robust_ts.kernels.plant import RK4_ROWS, axpy, bad_state, rk4_begin, rk4_combine, rk4_stage
@@ -95,7 +96,7 @@ def simulate(
     model = plant.robot.model
     if any(j.nv != 1 for j in model.joints[1:]):
         raise InvalidArgument("simulate supports arms with 1-DoF joints only (no spherical/free-flyer joints)")
-    raw_compute: Controller = getattr(controller, "compute", None) or controller
+    raw_compute: Controller = controller.compute if isinstance(controller, SteppedController) else controller
     euclidean = nq == nv
     limit = plant.robot.effort_limit
     limited = np.isfinite(limit) & (limit > 0)
@@ -216,7 +217,7 @@ class _Diverged(Exception):
 
 
 def _record(controller: Controller) -> object:
-    return getattr(controller, "last", None)
+    return controller.last if isinstance(controller, SteppedController) else None
 
 
 def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TAU, diags,
@@ -284,7 +285,7 @@ class SampledLoop:
     def __init__(self, plant: Plant, controller: Controller, q0: np.ndarray, v0: np.ndarray,
                  control_period: float, n_sub: int = 1) -> None:  # fmt: skip
         self.plant = plant
-        self.compute = getattr(controller, "compute", None) or controller
+        self.compute = controller.compute if isinstance(controller, SteppedController) else controller
         model = plant.robot.model
         self._model = model
         self.euclidean = plant.nq == plant.nv
@@ -464,9 +465,9 @@ class _LoggedSamples:
         The log's task coordinates serve the result when every sample is a control instant and the
         controller's model has the plant's kinematics (else they are recomputed on the plant).
         """
-        if not hasattr(controller, "new_log"):
+        if not isinstance(controller, LoggingController) or not isinstance(controller, TaskSpaceController):
             return None
-        same = plant.robot.same_kinematics(controller.model, getattr(controller, "frame", None))
+        same = plant.robot.same_kinematics(controller.model, controller.frame)
         self.log, self.task_coordinates = controller.new_log(capacity), same and every_sample_controlled
         return self.log
 

@@ -50,6 +50,10 @@ class MassIntervalBounds:
         """``(Ā, A̲)`` from the extreme eigenvalues of ``J M_k⁻¹ Jᵀ``."""
         return eig_max / self.lo, eig_min / self.hi
 
+    def at_state(self, q: np.ndarray, J: np.ndarray, eig_min: float, eig_max: float) -> tuple[float, float]:
+        """The :class:`~robust_ts.contracts.InertiaBounds` contract (no state needed)."""
+        return self(eig_min, eig_max)
+
 
 class PayloadBounds:
     r"""Eigenvalue bounds for a mass-factor interval *and* an unknown payload.
@@ -130,4 +134,8 @@ class FixedBounds:
             raise InvalidArgument(f"need lower ≤ upper, got lower={self.lower}, upper={self.upper}")
 
     def __call__(self, eig_min: float, eig_max: float) -> tuple[float, float]:
+        return self.upper, self.lower
+
+    def at_state(self, q: np.ndarray, J: np.ndarray, eig_min: float, eig_max: float) -> tuple[float, float]:
+        """The :class:`~robust_ts.contracts.InertiaBounds` contract (constant)."""
         return self.upper, self.lower

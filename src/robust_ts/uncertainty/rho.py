@@ -37,6 +37,10 @@ class PolynomialBound:
         z = float(np.sqrt(Z @ Z))
         return self.c0 + z * (self.c1 + self.c2 * z)
 
+    def at(self, ctx: BoundContext) -> float:
+        """ρ at the step ``ctx`` (the :class:`~robust_ts.contracts.RhoBound` contract)."""
+        return self(np.concatenate((ctx.task.e, ctx.task.de)), ctx.t)
+
 
 @dataclass(frozen=True)
 class BoundContext:
@@ -155,3 +159,26 @@ class DerivedRho(StateDependentBound):
 
     def __repr__(self) -> str:
         return f"DerivedRho({self.uncertainty!r}, margin={self.margin})"
+
+
+@dataclass(frozen=True)
+class CallableRho:
+    """A user's function ``ρ(Z, t)`` as a :class:`~robust_ts.contracts.RhoBound` (evaluated in Python)."""
+
+    function: Any
+
+    def at(self, ctx: BoundContext) -> float:
+        return float(self.function(np.concatenate((ctx.task.e, ctx.task.de)), ctx.t))
+
+    def __repr__(self) -> str:
+        return f"CallableRho({getattr(self.function, '__qualname__', self.function)!r})"
+
+
+def as_rho_bound(rho: Any) -> Any:
+    """``rho`` as a :class:`~robust_ts.contracts.RhoBound`: a bound with ``.at(ctx)`` as it is, a function
+    ``ρ(Z, t)`` wrapped in :class:`CallableRho`, a number ``c₀ ≥ 0`` as ``PolynomialBound(c₀)``."""
+    if hasattr(type(rho), "at"):
+        return rho
+    if callable(rho):
+        return CallableRho(rho)
+    return PolynomialBound(positive(rho, "rho", allow_zero=True))

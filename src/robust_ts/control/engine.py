@@ -1,0 +1,521 @@
+r"""The law's engine: every task-space controller runs Eq. 18 + 42 through it, compiled.
+
+A :class:`LawSpec` says what to run (the model, task, reference, gains, ρ, the
+bounds, the posture...). :class:`LawEngine` packs it once into the kernel's
+arrays (named in :mod:`robust_ts.kernels.abi`) and then runs a step as
+
+1. ``pin.crba`` in the world convention: ``M_k``, every joint placement and the
+   world joint Jacobians ``data.J``;
+2. ``pin.nonLinearEffects``: ``h_k``, and on the way each joint's velocity and
+   bias acceleration;
+3. :func:`~robust_ts.kernels.step.task_step_packed` on those buffers: the frame's
+   terms, the reference, φ(t), the task error and metric, the payload bound, the
+   posture and the law, into preallocated buffers.
+
+A piece with no compiled form (a user's own task, reference, φ, ρ or bounds) runs
+in Python on that piece only — the law itself stays compiled — and the engine
+says so once, with a :class:`PythonPathWarning` naming the piece.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from robust_ts.contracts import InertiaBounds, Reference, RhoBound
+from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
+from robust_ts.control.phi import ExponentialDecay
+from robust_ts.control.posture import Posture
+from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.abi import (
+    DIAG_NAMES,
+    N_FLAGS,
+    N_PARAMS,
+    POSE_REF_ACC,
+    POSE_REF_NU,
+    POSE_REF_P,
+    POSE_REF_R,
+    BoundsKind,
+    Diag,
+    Flag,
+    Gains,
+    OutLayout,
+    Param,
+    PayloadMode,
+    PhiKind,
+    RhoKind,
+    Status,
+    constants_offsets,
+)
+from robust_ts.kernels.derived_rho import DerivedRhoKernel
+from robust_ts.kernels.law import (
+    SPEC_LAM_MAX,
+    SPEC_LAM_MIN,
+    SPEC_SIZE,
+    joint_torque,
+    operational_space,
+    operational_space_work_size,
+    polynomial_rho,
+    robust_term,
+    task_acceleration,
+)
+from robust_ts.kernels.references import POSE_KINDS, POSITION_KINDS
+from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_packed, work_size
+from robust_ts.model.robot import RobotModel
+from robust_ts.tasks.base import Task, TaskState
+from robust_ts.tasks.pose import PoseTask
+from robust_ts.tasks.position import PositionTask
+from robust_ts.uncertainty.bounds import FixedBounds, MassIntervalBounds, PayloadBounds
+from robust_ts.uncertainty.rho import BoundContext, DerivedRho, PolynomialBound
+
+
+class PythonPathWarning(RuntimeWarning):
+    """A piece of a controller has no compiled form and runs in Python (slower); the warning names it."""
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """What a task-space controller runs: everything :class:`LawEngine` packs.
+
+    ``gains`` selects the task acceleration (:class:`~robust_ts.kernels.abi.Gains`):
+    the robust law's ``αė + Ke + αr`` or the operational-space baseline's ``K_d ė + K_p e``.
+    """
+
+    model: RobotModel
+    task: Task
+    reference: Reference
+    frame: str
+    K: float
+    alpha: float
+    epsilon: float
+    phi: Callable[[float], float]
+    rho: RhoBound
+    bounds: InertiaBounds
+    known_dynamics: bool
+    posture: Posture | None
+    singular_threshold: float
+    max_damping: float
+    task_metric: np.ndarray | None
+    control_period: float | None
+    max_loop_gain: float
+    gains: Gains = Gains.ROBUST
+    osc_kp: float = 0.0
+    osc_kd: float = 0.0
+
+
+def _rho_kind(rho: RhoBound, model: RobotModel, m: int) -> RhoKind:
+    if isinstance(rho, PolynomialBound):
+        return RhoKind.POLYNOMIAL
+    derived = isinstance(rho, DerivedRho) and m == model.nv
+    if derived and rho.model.nv == model.nv and rho.model.njoints == model.model.njoints:
+        return RhoKind.DERIVED
+    return RhoKind.GIVEN
+
+
+def _bounds_kind(bounds: InertiaBounds) -> BoundsKind:
+    if isinstance(bounds, FixedBounds):
+        return BoundsKind.FIXED
+    if isinstance(bounds, PayloadBounds):
+        return BoundsKind.PAYLOAD
+    if isinstance(bounds, MassIntervalBounds):
+        return BoundsKind.MASS_INTERVAL
+    return BoundsKind.GIVEN
+
+
+class LawEngine:
+    """The compiled step of a :class:`LawSpec`.
+
+    ``compute(t, q, v)`` (no input checks) returns the τ buffer, reused by the next call;
+    ``status`` holds the :class:`~robust_ts.kernels.abi.Status` bits of the last step.
+    """
+
+    def __init__(self, spec: LawSpec) -> None:
+        self.spec = spec
+        robot, task = spec.model, spec.task
+        model = robot.model
+        self._model, self._data = model, model.createData()
+        self._fid = robot.frame_id(spec.frame)
+        n, m = robot.nv, task.m
+        self.n, self.m = n, m
+        self.pose = isinstance(task, PoseTask)
+        self.layout = OutLayout(n, m, self.pose)
+        self._rho_kind = _rho_kind(spec.rho, robot, m)
+        kind, packed = self._packed_reference()
+        self.python_pieces = self._python_pieces(kind)
+        #: Whether the whole step is one compiled call (else: a task, ρ or bounds in Python, the law compiled).
+        self.fused = fused = not any(p in self.python_pieces for p in ("task", "rho", "bounds"))
+        fc = self._constants(packed)
+        ic = self._flags(kind)
+        nf, no = fc.size, self.layout.size
+        self._block = np.concatenate((fc, np.zeros(no + work_size(n, m))))
+        self._fc, self._params = self._block[:nf], self._block[:N_PARAMS]
+        self._out = self._block[nf : nf + no]
+        self._work = self._block[nf + no :]
+        self._tau = self._out[:n]
+        self._buffers = self._pinocchio_buffers()
+        addresses = [buf.ctypes.data for buf in self._buffers]
+        self._rho_arrays = self._derived_rho_arrays()
+        for a in self._rho_arrays:
+            addresses += [a.ctypes.data, a.shape[0]]
+        self._ints = np.concatenate((np.array([*addresses, nf, no], dtype=np.int64), ic))
+        self._ic = self._ints[PACKED_HEAD:]
+        self.status = 0
+        self._t: float | None = None
+        self._singular_warned = False
+        self.compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray] = (
+            self._fused_compute() if fused else self._python_compute
+        )
+        if self.python_pieces:
+            pieces = ", ".join(f"{k} {v}" for k, v in self.python_pieces.items())
+            warnings.warn(f"no compiled form for the {pieces}: evaluated in Python at every step (slower)",
+                          PythonPathWarning, stacklevel=3)  # fmt: skip
+
+    # ------------------------------------------------------------------ packing
+    def _packed_reference(self) -> tuple[int, np.ndarray]:
+        packed = getattr(self.spec.reference, "packed", None)
+        kind, constants = packed() if callable(packed) else (0, np.zeros(0))
+        if kind not in (POSE_KINDS if self.pose else POSITION_KINDS):
+            return 0, np.zeros(0)
+        return int(kind), np.asarray(constants, float)
+
+    def _python_pieces(self, kind: int) -> dict[str, str]:
+        """The pieces that run in Python, by role (empty: everything compiled)."""
+        s, out = self.spec, {}
+        if not isinstance(s.task, (PositionTask, PoseTask)) or self._data.J.shape[1] != self.n:
+            out["task"] = repr(s.task)
+        if kind == 0:
+            out["reference"] = repr(s.reference)
+        if not isinstance(s.phi, ExponentialDecay):
+            out["phi"] = repr(s.phi)
+        if self._rho_kind == RhoKind.GIVEN:
+            out["rho"] = repr(s.rho)
+        if _bounds_kind(s.bounds) == BoundsKind.GIVEN:
+            out["bounds"] = repr(s.bounds)
+        return out
+
+    def _constants(self, packed: np.ndarray) -> np.ndarray:
+        """``fc``: the :class:`Param` block, then the constants of :func:`constants_offsets`."""
+        s, n, m = self.spec, self.n, self.m
+        bounds, rho, phi, posture = s.bounds, s.rho, s.phi, s.posture
+        c_rif, c_pif, c_g, c_off, c_arm, c_rest, c_metric, c_ref = constants_offsets(n, m)
+        fc = np.zeros(c_ref + packed.size)
+        P = fc[:N_PARAMS]
+        P[Param.K], P[Param.ALPHA], P[Param.EPSILON] = s.K, s.alpha, s.epsilon
+        if isinstance(rho, PolynomialBound):
+            P[Param.RHO_C0], P[Param.RHO_C1], P[Param.RHO_C2] = rho.c0, rho.c1, rho.c2
+        if isinstance(bounds, (MassIntervalBounds, PayloadBounds)):
+            P[Param.MASS_LO], P[Param.MASS_HI] = bounds.lo, bounds.hi
+        if isinstance(bounds, FixedBounds):
+            P[Param.FIXED_UPPER], P[Param.FIXED_LOWER] = bounds.upper, bounds.lower
+        if isinstance(bounds, PayloadBounds):
+            P[Param.PAYLOAD_MASS] = bounds.payload.mass
+            fc[c_off : c_off + 3] = bounds.payload.offset
+        P[Param.SIGMA0], P[Param.MAX_DAMPING] = s.singular_threshold, s.max_damping
+        P[Param.CONTROL_PERIOD], P[Param.MAX_LOOP_GAIN] = s.control_period or 0.0, s.max_loop_gain
+        if posture is not None:
+            P[Param.POSTURE_KP], P[Param.POSTURE_KD] = posture.stiffness, posture.damping
+            q_rest = self._q_rest = np.asarray(posture.q_rest, float)
+            if q_rest.size == n:
+                fc[c_rest : c_rest + n] = q_rest
+        P[Param.ROTATION_SCALE] = s.task.rotation_scale if isinstance(s.task, PoseTask) else 1.0
+        if isinstance(phi, ExponentialDecay):
+            P[Param.PHI_SCALE], P[Param.PHI_RATE], P[Param.PHI_FLOOR] = phi.scale, phi.rate, phi.floor
+        P[Param.OSC_KP], P[Param.OSC_KD] = s.osc_kp, s.osc_kd
+        P[Param.MIN_SIGMA] = np.inf
+        frame = self._model.frames[self._fid]
+        fc[c_rif : c_rif + 9] = frame.placement.rotation.ravel()
+        fc[c_pif : c_pif + 3] = frame.placement.translation
+        fc[c_g : c_g + 3] = self._model.gravity.linear
+        armature = np.asarray(self._model.armature, float)
+        if armature.size == n:
+            fc[c_arm : c_arm + n] = armature
+        if s.task_metric is not None:
+            fc[c_metric : c_metric + m * m] = np.asarray(s.task_metric, float).ravel()
+        fc[c_ref:] = packed
+        return fc
+
+    def _flags(self, kind: int) -> np.ndarray:
+        """``ic``: the :class:`Flag` block, the task rows and the frame's support mask."""
+        s, n, m = self.spec, self.n, self.m
+        flags = np.zeros(N_FLAGS + m + n, dtype=np.int64)
+        bounds = s.bounds
+        payload = PayloadMode.NONE
+        if isinstance(bounds, PayloadBounds):
+            payload = PayloadMode.FORMED if np.any(np.asarray(self._model.armature) != 0.0) else PayloadMode.WOODBURY
+        flags[Flag.N], flags[Flag.M], flags[Flag.POSE], flags[Flag.REFERENCE] = n, m, int(self.pose), kind
+        flags[Flag.METRIC], flags[Flag.PAYLOAD] = int(s.task_metric is not None), payload
+        flags[Flag.KNOWN_DYNAMICS] = int(s.known_dynamics)
+        flags[Flag.NULL_SPACE] = int(m < n and s.posture is not None)
+        flags[Flag.INERTIA_WEIGHTED] = int(s.posture is not None and s.posture.inertia_weighted)
+        flags[Flag.POSTURE_GIVEN] = int(flags[Flag.NULL_SPACE] != 0 and s.model.nq != n)
+        flags[Flag.PHI] = PhiKind.EXPONENTIAL_DECAY if isinstance(s.phi, ExponentialDecay) else PhiKind.GIVEN
+        flags[Flag.RHO], flags[Flag.BOUNDS], flags[Flag.GAINS] = self._rho_kind, _bounds_kind(bounds), s.gains
+        rows = getattr(s.task, "rows", range(m))
+        flags[N_FLAGS : N_FLAGS + m] = np.asarray(rows, dtype=np.int64)
+        joint = self._model.frames[self._fid].parentJoint
+        for j in self._model.supports[joint]:
+            start = self._model.idx_vs[j]
+            flags[N_FLAGS + m + start : N_FLAGS + m + start + self._model.nvs[j]] = 1
+        return flags
+
+    def _derived_rho_arrays(self) -> tuple[np.ndarray, ...]:
+        """The inputs of the compiled derived ρ (:data:`~robust_ts.kernels.step.RHO_ARRAYS`); placeholders
+        when ρ is of another kind (the kernel does not read them)."""
+        if self._rho_kind != RhoKind.DERIVED:
+            self._rho_kernel = None
+            return (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros((1, 4), dtype=np.int64), np.zeros(1),
+                    np.zeros(1))  # fmt: skip
+        k = self._rho_kernel = DerivedRhoKernel(self.spec.rho, self._data)
+        return k.fc, k.ic, k.bodies, k.work, k.out
+
+    def _pinocchio_buffers(self) -> tuple[np.ndarray, ...]:
+        """Views into Data that Pinocchio updates in place: the kernel reads them by address (Data never
+        reallocates them while ``self._data`` lives; ``tests/test_compiled.py`` checks it)."""
+        data = self._data
+        joint = self._model.frames[self._fid].parentJoint
+        oMi = data.oMi[joint]
+        buffers = (data.M, data.nle, data.J, oMi.rotation, oMi.translation, data.v[joint].vector,
+                   data.a_gf[joint].vector)  # fmt: skip
+        for name, buf, order in zip(BUFFERS, buffers, ("F", "C", "F", "F", "C", "C", "C"), strict=True):
+            if not buf.flags[order + "_CONTIGUOUS"] or buf.dtype != np.float64:
+                raise InvalidArgument(f"the compiled law expects data.{name} {order}-contiguous float64")
+        return buffers
+
+    def buffer_addresses(self) -> list[int]:
+        """The addresses of the Pinocchio buffers the kernel reads (:data:`~robust_ts.kernels.step.BUFFERS`)."""
+        return [buf.ctypes.data for buf in self._buffers]
+
+    def buffers_in_place(self) -> bool:
+        """Whether the engine's ``Data`` still keeps those buffers where the kernel reads them."""
+        data, joint = self._data, self._model.frames[self._fid].parentJoint
+        live = (data.M, data.nle, data.J, data.oMi[joint].rotation, data.oMi[joint].translation,
+                data.v[joint].vector, data.a_gf[joint].vector)  # fmt: skip
+        return [buf.ctypes.data for buf in live] == self.buffer_addresses()
+
+    # ------------------------------------------------------------------ stepping
+    def _fused_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """The hot path as a closure (no attribute lookups): ``crba``, ``nonLinearEffects``, one kernel call."""
+        crba, nle, kernel = pin.crba, pin.nonLinearEffects, task_step_packed
+        model, data, world, block, ints, tau, params = (self._model, self._data, pin.Convention.WORLD, self._block,
+                                                        self._ints, self._tau, self._params)  # fmt: skip
+        phi = None if isinstance(self.spec.phi, ExponentialDecay) else self.spec.phi
+        fill = self._fill_reference if "reference" in self.python_pieces else None
+        posture = self._posture_difference if self._ic[Flag.POSTURE_GIVEN] else None
+        contiguous = np.ascontiguousarray
+        me = self
+
+        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            """One step, no input checks (hot path); returns the reused τ buffer."""
+            if not (q.flags.c_contiguous and v.flags.c_contiguous):  # e.g. a column of an ODE solution
+                q, v = contiguous(q), contiguous(v)
+            me._t = t
+            if phi is not None:
+                params[Param.PHI] = phi(t)
+            crba(model, data, q, world)
+            nle(model, data, q, v)
+            if fill is not None:
+                fill(t)
+            if posture is not None:
+                posture(q)
+            status = kernel(t, q, v, block, ints)
+            me.status = status
+            if status & Status.SINGULAR:
+                me._warn_singular(t)
+            return tau
+
+        return compute
+
+    def _posture_difference(self, q: np.ndarray) -> None:
+        """``q_rest ⊖ q`` for the kernel's posture (a configuration space with nq ≠ nv, e.g. continuous joints)."""
+        c_rest = constants_offsets(self.n, self.m)[5]
+        self._fc[c_rest : c_rest + self.n] = pin.difference(self._model, q, self._q_rest)
+
+    def _fill_reference(self, t: float) -> None:
+        """Evaluate a reference with no compiled form into the kernel's reference buffer."""
+        ref = self._out[self.layout.reference :]
+        if self.pose:
+            X_d, nu_d, acc_d = self.spec.reference(t)
+            ref[POSE_REF_P : POSE_REF_P + 3] = X_d.translation
+            ref[POSE_REF_R : POSE_REF_R + 9] = np.asarray(X_d.rotation).ravel()
+            ref[POSE_REF_NU : POSE_REF_NU + 6] = nu_d
+            ref[POSE_REF_ACC : POSE_REF_ACC + 6] = acc_d
+        else:
+            sample = ref.reshape(3, self.m)
+            sample[0], sample[1], sample[2] = self.spec.reference(t)
+
+    def _python_compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """A task, ρ or bounds with no compiled form: that piece in Python, the law compiled."""
+        s, n, m, params, ic, L = self.spec, self.n, self.m, self._params, self._ic, self.layout
+        self._t = t
+        if not isinstance(s.phi, ExponentialDecay):
+            params[Param.PHI] = s.phi(t)
+        phi = float(s.phi(t))
+        terms = s.model._terms(q, v, self._fid)
+        ts = s.task.state(terms, v, s.reference(t))
+        e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
+        if s.task_metric is not None:
+            S = s.task_metric
+            e, de, J, drift = S @ e, S @ de, S @ J, S @ drift
+        e, de, J, drift = (np.ascontiguousarray(a, dtype=float) for a in (e, de, J, drift))
+        M, h = np.ascontiguousarray(terms.M), np.ascontiguousarray(terms.h)
+        out = self._out
+        vec = out[L.vector(0) : L.vector(5)]
+        vec[:m], vec[m : 2 * m] = e, de
+        r, u_r, f = vec[2 * m : 3 * m], vec[3 * m : 4 * m], vec[4 * m :]
+        w, wn, spec = np.zeros(m), np.zeros(m), np.zeros(SPEC_SIZE)
+        tau0 = np.zeros(n)
+        if s.posture is not None and m < n:
+            tau0 = np.asarray(s.posture.torque(self._model, q, v, M), float)
+        work = np.zeros(operational_space_work_size(n, m))
+        task_acceleration(e, de, drift, params, ic, r, w)
+        no_payload = ic.copy()  # the payload bound's A̲ comes from PayloadBounds.at_state on this path
+        no_payload[Flag.PAYLOAD] = PayloadMode.NONE
+        operational_space(M, h, J, tau0, np.zeros((3, n)), 0.0, params, no_payload, w, wn, spec, work)
+        lam_min, lam_max = spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX]
+        if self._rho_kind == RhoKind.POLYNOMIAL:
+            rho = polynomial_rho(e, de, params)
+        else:
+            ctx = BoundContext(t, q, v, terms, TaskState(x=ts.x, e=e, de=de, J=J, drift=drift), r.copy(), s.K,
+                               s.alpha, lam_min)  # fmt: skip
+            rho = float(s.rho.at(ctx))
+        bounds_flags = no_payload
+        if _bounds_kind(s.bounds) in (BoundsKind.GIVEN, BoundsKind.PAYLOAD):
+            damping = spec[3]
+            A_up, A_lo = s.bounds.at_state(q, J, lam_min + damping * lam_max, lam_max)
+            params[Param.FIXED_UPPER], params[Param.FIXED_LOWER] = A_up, A_lo
+            bounds_flags = no_payload.copy()
+            bounds_flags[Flag.BOUNDS] = BoundsKind.GIVEN
+        scal = out[L.diag : L.diag + len(Diag)]
+        robust_term(e, r, rho, phi, spec, 0.0, params, bounds_flags, u_r, scal)
+        joint_torque(J, w, u_r, wn, tau0, ic, f, self._tau)
+        self.status = Status.SINGULAR if scal[Diag.SIGMA] < s.singular_threshold else Status.OK
+        if not (np.isfinite(t) and np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            self.status |= Status.NONFINITE_INPUT
+        if self.status & Status.SINGULAR:
+            self._warn_singular(t)
+        return self._tau
+
+    def _warn_singular(self, t: float) -> None:
+        if self._singular_warned:
+            return
+        self._singular_warned = True
+        sigma = float(self._out[self.layout.diag + Diag.SIGMA])
+        warnings.warn(
+            f"task Jacobian near singular at t = {t:.4g} s: sigma = {sigma:.3g} < singular_threshold = "
+            f"{self.spec.singular_threshold:g}; damping the operational-space inertia",
+            SingularityWarning,
+            stacklevel=4,
+        )
+
+    # ------------------------------------------------------------------ results
+    @property
+    def min_sigma(self) -> float:
+        """The smallest ``σ`` seen so far (``inf`` before the first step)."""
+        return float(self._params[Param.MIN_SIGMA])
+
+    @property
+    def rho_terms(self) -> dict[str, float]:
+        """The terms of a :class:`~robust_ts.uncertainty.rho.DerivedRho` at the last step (A_u, inertia, ξ_c,
+        ξ_g, ξ_f + ξ_t, ρ); empty for other bounds."""
+        if self._rho_kernel is not None:
+            return self._rho_kernel.last
+        return dict(self.spec.rho.last) if isinstance(self.spec.rho, DerivedRho) else {}
+
+    @property
+    def last(self) -> ControllerDiagnostics | None:
+        """Diagnostics of the last step (fresh arrays), ``None`` before the first."""
+        if self._t is None:
+            return None
+        return diagnostics_from_row(self._t, self._out, self.layout)
+
+    @property
+    def task_coordinates_logged(self) -> bool:
+        """Whether a step logs the task's own ``x, x_d, e, ė, drift, J`` (the compiled step does)."""
+        return self.fused
+
+
+def diagnostics_from_row(t: float, row: np.ndarray, layout: OutLayout) -> ControllerDiagnostics:
+    """A :class:`ControllerDiagnostics` (fresh arrays) from a row of the out buffer."""
+    m = layout.m
+    vec, s = row[layout.vector(0) : layout.vector(5)], row[layout.diag : layout.diag + len(Diag)]
+    return ControllerDiagnostics(
+        t=float(t), e=vec[:m].copy(), de=vec[m : 2 * m].copy(), r=vec[2 * m : 3 * m].copy(),
+        u_r=vec[3 * m : 4 * m].copy(), f=vec[4 * m :].copy(), tau=row[: layout.n].copy(),
+        **{name: float(s[i]) for i, name in enumerate(DIAG_NAMES)},
+    )  # fmt: skip
+
+
+class DiagnosticsLog:
+    """The diagnostics of many steps of a :class:`LawEngine`, as rows of one array.
+
+    :func:`~robust_ts.simulation.simulate.simulate` appends one row per control step
+    (τ, ``e, ė, r, u_r, f``, the :class:`~robust_ts.kernels.abi.Diag` scalars and, for
+    compiled tasks, the task coordinates ``x, x_d, e, ė, drift, J``) instead of building a
+    :class:`ControllerDiagnostics` per step. Indexing gives those objects on demand;
+    :meth:`column` gives one quantity for all rows.
+    """
+
+    def __init__(self, engine: LawEngine, capacity: int) -> None:
+        self.layout = engine.layout
+        self._row = engine._out[: self.layout.row]
+        self._data = np.empty((int(capacity), self.layout.row))
+        self._t = np.empty(int(capacity))
+        self._count = 0
+        self.has_task_coordinates = engine.task_coordinates_logged
+
+    def append(self, t: float) -> None:
+        """Copy the engine's last step as row ``len(self)`` (time ``t``)."""
+        k = self._count
+        self._data[k] = self._row
+        self._t[k] = t
+        self._count = k + 1
+
+    def take(self, index: Any) -> DiagnosticsLog:
+        """The rows ``index`` (an integer array or slice) as a new log."""
+        out = object.__new__(DiagnosticsLog)
+        out.layout, out._row, out.has_task_coordinates = self.layout, self._row, self.has_task_coordinates
+        out._data = self._data[: self._count][index]
+        out._t = self._t[: self._count][index]
+        out._count = out._data.shape[0]
+        return out
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, i: Any) -> Any:
+        if isinstance(i, slice):
+            return self.take(i)
+        if not -self._count <= i < self._count:
+            raise IndexError(f"row {i} of a log of {self._count}")
+        return diagnostics_from_row(self._t[i], self._data[i], self.layout)
+
+    def column(self, name: str) -> np.ndarray:
+        """One quantity for every row: ``"t"``, ``"tau"``, ``"e"``, ``"de"``, ``"r"``, ``"u_r"``, ``"f"``, a name
+        of :data:`~robust_ts.kernels.abi.DIAG_NAMES`, or the task's ``"x"``, ``"x_des"``, ``"task_e"``,
+        ``"task_de"``, ``"task_drift"`` and ``"task_J"`` (rows × m × n) before the task metric."""
+        L, d = self.layout, self._data[: self._count]
+        if name == "t":
+            return self._t[: self._count]
+        if name == "tau":
+            return d[:, : L.n]
+        if name == "task_J":
+            return d[:, L.task_J : L.task_J + L.m * L.n].reshape(-1, L.m, L.n)
+        controller = ("e", "de", "r", "u_r", "f")
+        task = ("x", "x_des", "task_e", "task_de", "task_drift")
+        if name in controller:
+            start = L.vector(controller.index(name))
+        elif name in task:
+            start = L.task(task.index(name))
+        elif name in DIAG_NAMES:
+            return d[:, L.diag + DIAG_NAMES.index(name)]
+        else:
+            raise KeyError(f"no column {name!r}")
+        return d[:, start : start + L.m]
+
+
+__all__ = ["DiagnosticsLog", "LawEngine", "LawSpec", "PythonPathWarning"]

@@ -1,0 +1,461 @@
+r"""A numba kernel of :class:`~robust_ts.uncertainty.rho.DerivedRho` (paper Eq. 26–27) on the hot path's buffers.
+
+:meth:`DerivedRho.at <robust_ts.uncertainty.rho.DerivedRho.at>` calls
+``pin.computeJointTorqueRegressor`` twice and solves with numpy at every step.
+The compiled control step already calls ``pin.crba(model, data, q,
+pin.Convention.WORLD)`` then ``pin.nonLinearEffects(model, data, q, v)``; after
+them ``data`` holds, for every joint ``i``, its placement ``oMi[i] = (R_i, p_i)``,
+its local velocity ``v_i = data.v[i]``, its local acceleration with gravity
+``a_gf,i = data.a_gf[i]`` (with q̈ = 0) and the world joint Jacobians ``data.J``.
+That is all a body's share of the inverse dynamics needs, so
+:func:`derived_rho_kernel` computes the same ρ and terms as ``DerivedRho.at``
+from those buffers, with no Pinocchio call and no allocation.
+
+Use::
+
+    fc, ic = derived_rho_constants(rho)          # once: inertias, supports, bounds, c_M, margin
+    bodies = body_addresses(model, data)         # once: where data keeps oMi, v, a_gf of each joint
+    Jw = data.J                                  # once: a view, Pinocchio writes into it in place
+    work = np.empty(derived_rho_work_size(nv, nb)); out = np.empty(len(TERMS))
+    # every step, after crba(WORLD) + nonLinearEffects at (q, v):
+    rho_value = derived_rho_kernel(Jw, bodies, J, e, de, drift, r, v, K, alpha, eig_min, fc, ic, work, out)
+
+``crba`` must use ``pin.Convention.WORLD``: in Pinocchio's default (local) convention it leaves
+``data.J`` unset and ρ comes out wrong *without an error* (:meth:`DerivedRhoKernel.consistent`
+detects it). ``pin.computeAllTerms`` (the reference controller's ``RobotModel._terms``) also fills
+every buffer the kernel reads. :class:`DerivedRhoKernel` bundles those buffers. ``tests/test_derived_rho_kernel.py``
+checks every term against ``DerivedRho.at`` and each body's share against the regressor.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import carray, farray, njit
+
+from robust_ts.kernels.linalg import extreme_eigvals
+from robust_ts.kernels.pointers import as_pointer as _as_pointer
+
+__all__ = [
+    "ADDR_ACCELERATION", "ADDR_ROTATION", "ADDR_TRANSLATION", "ADDR_VELOCITY", "ADDR_WIDTH", "BODY_INERTIA",
+    "BODY_LEVER", "BODY_MASS", "BODY_SIZE", "F_C_M", "F_GRAVITY", "F_HEAD", "F_MARGIN", "I_HEAD", "I_NB", "I_NV",
+    "OUT_A_U", "OUT_INERTIA", "OUT_RHO", "OUT_XI_C", "OUT_XI_F_T", "OUT_XI_G", "TERMS", "DerivedRhoKernel",
+    "body_addresses", "body_shares", "derived_rho_constants", "derived_rho_kernel", "derived_rho_work_size",
+    "friction_offset",
+]  # fmt: skip
+
+# ------------------------------------------------------------------------------------------------ layouts
+#: The kernel's output ``out``, in the order (and with the names) of :attr:`DerivedRho.last`.
+TERMS = ("A_u", "inertia", "xi_c", "xi_g", "xi_f_t", "rho")
+OUT_A_U, OUT_INERTIA, OUT_XI_C, OUT_XI_G, OUT_XI_F_T, OUT_RHO = range(6)
+
+#: Float constants ``fc``: head ``[c_M, margin, g_x, g_y, g_z]`` (g: the model's gravity, world frame) ...
+F_C_M = 0
+F_MARGIN = 1
+F_GRAVITY = 2
+F_HEAD = 5
+#: ... then one block of :data:`BODY_SIZE` floats per moving body (joints 1..nb): mass, lever ``c`` (the COM in
+#: the joint frame) and the rotational inertia about the COM (3 × 3, row-major) ...
+BODY_MASS = 0
+BODY_LEVER = 1
+BODY_INERTIA = 4
+BODY_SIZE = 13
+#: ... then, from :func:`friction_offset`, the per-joint bounds ``b_fd``, ``b_fs``, ``b_td`` (nv each).
+
+#: Integer constants ``ic``: ``[nv, nb]``, then the support masks (nb × nv, row-major): ``mask[b, k] = 1`` if
+#: velocity ``k`` belongs to a joint supporting body ``b + 1`` (``model.supports``).
+I_NV = 0
+I_NB = 1
+I_HEAD = 2
+
+#: Columns of :func:`body_addresses`' table: the addresses of joint ``b + 1``'s ``data.oMi`` rotation
+#: (3 × 3, column-major), ``data.oMi`` translation, ``data.v`` and ``data.a_gf`` (6-vectors, linear first).
+ADDR_ROTATION = 0
+ADDR_TRANSLATION = 1
+ADDR_VELOCITY = 2
+ADDR_ACCELERATION = 3
+ADDR_WIDTH = 4
+
+
+def friction_offset(nb: int) -> int:
+    """Index in ``fc`` of ``b_fd`` (``b_fs`` and ``b_td`` follow, nv floats each)."""
+    return F_HEAD + nb * BODY_SIZE
+
+
+@njit(cache=True)
+def derived_rho_work_size(nv: int, nb: int) -> int:  # pragma: no cover - compiled
+    """Floats of scratch :func:`derived_rho_kernel` needs: ``H, G`` (nb × nv each), the right-hand sides
+    (nv × 2nb), the LU factors (nv × nv), ``J Jᵀ`` and its tridiagonal scratch (2 nv² + 2 nv)."""
+    return 2 * nb * nv + 2 * nb * nv + 3 * nv * nv + 2 * nv
+
+
+# --------------------------------------------------------------------------------------- constant inputs
+def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The constant inputs ``(fc, ic)`` of :func:`derived_rho_kernel` for a :class:`~robust_ts.uncertainty.rho.DerivedRho`.
+
+    Args:
+        rho: The bound; its ``model`` (the known model) gives the inertias and supports,
+            its uncertainty set ``c_M`` and the friction/disturbance bounds.
+
+    Returns:
+        ``fc`` (float64): ``[c_M, margin, gravity (3)]`` (offsets :data:`F_C_M`, :data:`F_MARGIN`,
+        :data:`F_GRAVITY`), then per body ``[mass, lever (3), inertia about the COM (9, row-major)]``
+        (:data:`BODY_MASS`, :data:`BODY_LEVER`, :data:`BODY_INERTIA`, stride :data:`BODY_SIZE`), then
+        ``b_fd, b_fs, b_td`` from :func:`friction_offset`. ``ic`` (int64): ``[nv, nb]`` (:data:`I_NV`,
+        :data:`I_NB`), then the support masks, nb × nv row-major, from :data:`I_HEAD`.
+    """
+    model = rho.model
+    nv, nb = model.nv, model.njoints - 1
+    fc = np.zeros(friction_offset(nb) + 3 * nv)
+    fc[F_C_M] = rho.uncertainty.mass_deviation
+    fc[F_MARGIN] = rho.margin
+    fc[F_GRAVITY : F_GRAVITY + 3] = model.gravity.linear
+    if np.any(model.gravity.angular != 0.0):
+        raise ValueError("derived_rho_constants: the model's gravity has an angular part")
+    ic = np.zeros(I_HEAD + nb * nv, dtype=np.int64)
+    ic[I_NV], ic[I_NB] = nv, nb
+    for b in range(nb):
+        inertia = model.inertias[b + 1]
+        o = F_HEAD + b * BODY_SIZE
+        fc[o + BODY_MASS] = inertia.mass
+        fc[o + BODY_LEVER : o + BODY_LEVER + 3] = inertia.lever
+        fc[o + BODY_INERTIA : o + BODY_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
+        mask = ic[I_HEAD + b * nv : I_HEAD + (b + 1) * nv]
+        for j in model.supports[b + 1]:
+            mask[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = 1
+    o = friction_offset(nb)
+    fc[o : o + nv], fc[o + nv : o + 2 * nv], fc[o + 2 * nv : o + 3 * nv] = rho._b_fd, rho._b_fs, rho._b_td
+    return fc, ic
+
+
+def body_addresses(model: Any, data: Any) -> np.ndarray:
+    """The ``(nb, ADDR_WIDTH)`` int64 table of where ``data`` keeps each moving joint's ``oMi``, ``v`` and ``a_gf``.
+
+    Pinocchio updates those buffers in place and never reallocates them, so the table holds
+    while ``data`` lives: **keep ``data`` alive** as long as the table is used (the kernel reads
+    through the addresses). Checks the layouts the kernel assumes (column-major rotation,
+    contiguous float64 vectors).
+    """
+    nb = model.njoints - 1
+    table = np.zeros((nb, ADDR_WIDTH), dtype=np.int64)
+    for b in range(nb):
+        placement = data.oMi[b + 1]
+        buffers = (placement.rotation, placement.translation, data.v[b + 1].vector, data.a_gf[b + 1].vector)
+        for col, (buf, order, size) in enumerate(zip(buffers, "FCCC", (9, 3, 6, 6), strict=True)):
+            if buf.dtype != np.float64 or buf.size != size or not buf.flags[order + "_CONTIGUOUS"]:
+                raise ValueError(f"body_addresses: joint {b + 1}'s buffer {col} is not {order}-contiguous float64")
+            table[b, col] = buf.ctypes.data
+    return table
+
+
+def body_shares(work: np.ndarray, nv: int, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """Views ``(H, G)`` of the body shares ``h_i(q, q̇)`` and ``g_i(q)`` (nb × nv each) the kernel left in ``work``."""
+    return work[: nb * nv].reshape(nb, nv), work[nb * nv : 2 * nb * nv].reshape(nb, nv)
+
+
+# ------------------------------------------------------------------------------------------------ the kernel
+@njit(cache=True, inline="always")
+def _view(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarray:  # pragma: no cover - compiled
+    """A C-ordered ``(rows, cols)`` view of the contiguous ``buf[offset : offset + rows·cols]`` (no refcount)."""
+    return carray(_as_pointer(buf.ctypes.data + 8 * offset), (rows, cols))
+
+
+@njit(cache=True)
+def _body_torques(
+    Jw: np.ndarray,
+    mask: np.ndarray,
+    fl0: float,
+    fl1: float,
+    fl2: float,
+    fa0: float,
+    fa1: float,
+    fa2: float,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``out[k] = J_w[:, k] · (f, n)`` on the support (``mask[k] = 1``), 0 elsewhere, for a world wrench ``(f, n)``."""
+    for k in range(Jw.shape[1]):
+        if mask[k]:
+            out[k] = (Jw[0, k] * fl0 + Jw[1, k] * fl1 + Jw[2, k] * fl2
+                      + Jw[3, k] * fa0 + Jw[4, k] * fa1 + Jw[5, k] * fa2)  # fmt: skip
+        else:
+            out[k] = 0.0
+
+
+@njit(cache=True)
+def derived_rho_kernel(
+    Jw: np.ndarray,
+    bodies: np.ndarray,
+    J: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
+    r: np.ndarray,
+    v: np.ndarray,
+    K: float,
+    alpha: float,
+    eig_min: float,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    r"""ρ of :class:`~robust_ts.uncertainty.rho.DerivedRho` (paper Eq. 26–27) after ``crba`` (WORLD) and ``nonLinearEffects``.
+
+    **Body shares.** Body ``i`` (spatial inertia ``I_i``: mass ``m``, lever ``c``, rotational
+    inertia ``I_c`` about its COM) with the RNEA's local velocity ``v_i = (ν, ω)`` and
+    acceleration ``a_gf,i`` (q̈ = 0, gravity included) needs the local wrench
+
+    .. math::
+        f_i = I_i a_{gf,i} + v_i \times^{*} (I_i v_i),\qquad
+        I (\nu, \omega) = \big(m(\nu - c\times\omega),\; I_c\omega + c\times m(\nu - c\times\omega)\big),\\
+        (\nu, \omega)\times^{*}(f, n) = (\omega\times f,\; \omega\times n + \nu\times f),
+
+    in the world frame ``(R_i f, R_i n + p_i × R_i f)``, and its joint torques are
+    ``h_i[k] = J_w[:, k] · ᵒf_i`` for the velocities ``k`` of the joints supporting ``i``, 0 elsewhere
+    (``h = Σ_i h_i``; ``h_i`` is column ``i`` of ``Y(q, q̇, 0) P`` with the regressor ``Y`` and body
+    ``i``'s parameters in ``P``). The gravity share ``g_i`` takes ``a = (−R_iᵀ g, 0)``, ``v = 0``:
+    ``ᵒf = −m g`` applied at the world COM ``p_i + R_i c``.
+
+    **Bound.** With ``c_M`` the mass deviation, for a square task Jacobian ``J`` (m = n):
+
+    .. math::
+        A_u = c_M/\lambda_{min}(J M_k^{-1} J^\top),\quad
+        \text{kin} = \|\ddot x_d - \dot J\dot q\| + \alpha\|\dot e\| + K\|e\| + \alpha\|r\|,\\
+        \xi_c = c_M \sum_i \|J^{-\top}(h_i - g_i)\|,\quad \xi_g = c_M \sum_i \|J^{-\top} g_i\|,\quad
+        \xi_f + \xi_t = \|b\|/\sigma_{min}(J),\ b_k = b_{fd,k}|\dot q_k| + b_{fs,k} + b_{td,k},\\
+        \rho = \text{margin}\,(A_u\,\text{kin} + \xi_c + \xi_g + \xi_f + \xi_t)
+
+    (Eq. 27's terms, see :class:`~robust_ts.uncertainty.rho.DerivedRho`). ``J⁻ᵀ`` is applied to all
+    2nb vectors at once by an LU factorisation of ``Jᵀ`` with partial pivoting (as ``numpy.linalg.solve``);
+    ``σ_min(J)² = λ_min(J Jᵀ)`` by :func:`~robust_ts.control.kernels.extreme_eigvals`.
+
+    Args:
+        Jw: ``data.J``, the world joint Jacobians (6 × nv, column-major in Pinocchio's ``data``).
+        bodies: :func:`body_addresses` of the same ``data``, ``(nb, ADDR_WIDTH)`` int64.
+        J: The square task Jacobian as the controller uses it (after any task metric). ``(nv, nv)``
+        e, de, drift, r: The task error, its rate, ``ẍ_d − J̇q̇`` and ``r = αe + ė``. ``(nv,)`` each
+        v: Joint velocity ``q̇`` (the one ``nonLinearEffects`` was called with). ``(nv,)``
+        K, alpha: The controller's gains.
+        eig_min: λ_min of ``J M_k⁻¹ Jᵀ`` (:attr:`BoundContext.eig_min`).
+        fc, ic: :func:`derived_rho_constants`.
+        work: Scratch of :func:`derived_rho_work_size` floats; on return its head holds the
+            body shares (:func:`body_shares`).
+        out: The terms of :data:`TERMS` (6 floats): ``A_u, A_u·kin, ξ_c, ξ_g, ξ_f+ξ_t, ρ``.
+
+    Returns:
+        ρ (also ``out[OUT_RHO]``).
+    """
+    n, nb = ic[I_NV], ic[I_NB]
+    if J.shape[0] != n or J.shape[1] != n:
+        raise ValueError("derived_rho_kernel needs a square task Jacobian (m = n = nv)")
+    c_M, margin = fc[F_C_M], fc[F_MARGIN]
+    gx, gy, gz = fc[F_GRAVITY], fc[F_GRAVITY + 1], fc[F_GRAVITY + 2]
+    o = 0
+    H = _view(work, o, nb, n)
+    o += nb * n
+    G = _view(work, o, nb, n)
+    o += nb * n
+    X = _view(work, o, n, 2 * nb)  # right-hand sides [h_i − g_i | g_i], then J⁻ᵀ of them
+    o += 2 * nb * n
+    A = _view(work, o, n, n)  # Jᵀ, then its LU factors
+    o += n * n
+    JJ = _view(work, o, n, n)
+    o += n * n
+    T = _view(work, o, n, n)
+    o += n * n
+    d, sub = work[o : o + n], work[o + n : o + 2 * n]
+
+    # ---- body shares h_i (with v) and g_i (gravity only)
+    for b in range(nb):
+        R = farray(_as_pointer(bodies[b, ADDR_ROTATION]), (3, 3))
+        p = carray(_as_pointer(bodies[b, ADDR_TRANSLATION]), (3,))
+        vel = carray(_as_pointer(bodies[b, ADDR_VELOCITY]), (6,))
+        agf = carray(_as_pointer(bodies[b, ADDR_ACCELERATION]), (6,))
+        mask = ic[I_HEAD + b * n : I_HEAD + (b + 1) * n]
+        ob = F_HEAD + b * BODY_SIZE
+        mass = fc[ob + BODY_MASS]
+        cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
+        Ic = _view(fc, ob + BODY_INERTIA, 3, 3)
+        # I v
+        nx, ny, nz, wx, wy, wz = vel[0], vel[1], vel[2], vel[3], vel[4], vel[5]
+        ux = mass * (nx - (cy * wz - cz * wy))
+        uy = mass * (ny - (cz * wx - cx * wz))
+        uz = mass * (nz - (cx * wy - cy * wx))
+        Lx = Ic[0, 0] * wx + Ic[0, 1] * wy + Ic[0, 2] * wz + (cy * uz - cz * uy)
+        Ly = Ic[1, 0] * wx + Ic[1, 1] * wy + Ic[1, 2] * wz + (cz * ux - cx * uz)
+        Lz = Ic[2, 0] * wx + Ic[2, 1] * wy + Ic[2, 2] * wz + (cx * uy - cy * ux)
+        # I a_gf
+        ax, ay, az, bx, by, bz = agf[0], agf[1], agf[2], agf[3], agf[4], agf[5]
+        fx = mass * (ax - (cy * bz - cz * by))
+        fy = mass * (ay - (cz * bx - cx * bz))
+        fz = mass * (az - (cx * by - cy * bx))
+        tx = Ic[0, 0] * bx + Ic[0, 1] * by + Ic[0, 2] * bz + (cy * fz - cz * fy)
+        ty = Ic[1, 0] * bx + Ic[1, 1] * by + Ic[1, 2] * bz + (cz * fx - cx * fz)
+        tz = Ic[2, 0] * bx + Ic[2, 1] * by + Ic[2, 2] * bz + (cx * fy - cy * fx)
+        # + v ×* (I v) = (ω × u, ω × L + ν × u)
+        fx += wy * uz - wz * uy
+        fy += wz * ux - wx * uz
+        fz += wx * uy - wy * ux
+        tx += wy * Lz - wz * Ly + ny * uz - nz * uy
+        ty += wz * Lx - wx * Lz + nz * ux - nx * uz
+        tz += wx * Ly - wy * Lx + nx * uy - ny * ux
+        # to the world frame: (R f, R n + p × R f)
+        Fx = R[0, 0] * fx + R[0, 1] * fy + R[0, 2] * fz
+        Fy = R[1, 0] * fx + R[1, 1] * fy + R[1, 2] * fz
+        Fz = R[2, 0] * fx + R[2, 1] * fy + R[2, 2] * fz
+        Nx = R[0, 0] * tx + R[0, 1] * ty + R[0, 2] * tz + (p[1] * Fz - p[2] * Fy)
+        Ny = R[1, 0] * tx + R[1, 1] * ty + R[1, 2] * tz + (p[2] * Fx - p[0] * Fz)
+        Nz = R[2, 0] * tx + R[2, 1] * ty + R[2, 2] * tz + (p[0] * Fy - p[1] * Fx)
+        _body_torques(Jw, mask, Fx, Fy, Fz, Nx, Ny, Nz, H[b])
+        # gravity: the world force −m g at the world COM p + R c
+        Fx, Fy, Fz = -mass * gx, -mass * gy, -mass * gz
+        px = p[0] + R[0, 0] * cx + R[0, 1] * cy + R[0, 2] * cz
+        py = p[1] + R[1, 0] * cx + R[1, 1] * cy + R[1, 2] * cz
+        pz = p[2] + R[2, 0] * cx + R[2, 1] * cy + R[2, 2] * cz
+        _body_torques(Jw, mask, Fx, Fy, Fz, py * Fz - pz * Fy, pz * Fx - px * Fz, px * Fy - py * Fx, G[b])
+
+    # ---- J Jᵀ (before the LU overwrites Jᵀ) and the right-hand sides
+    for a in range(n):
+        for c in range(a + 1):
+            s = 0.0
+            for k in range(n):
+                s += J[a, k] * J[c, k]
+            JJ[a, c] = s
+            JJ[c, a] = s
+        for c in range(n):
+            A[a, c] = J[c, a]
+    for k in range(n):
+        for b in range(nb):
+            X[k, b] = H[b, k] - G[b, k]
+            X[k, nb + b] = G[b, k]
+
+    # ---- Jᵀ X = B by Gaussian elimination with partial pivoting (row swaps applied to B as they come)
+    ncol = 2 * nb
+    for k in range(n):
+        piv = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                piv = i
+        if big == 0.0:
+            raise ValueError("derived_rho_kernel: the task Jacobian is singular")
+        if piv != k:
+            for c in range(n):
+                A[k, c], A[piv, c] = A[piv, c], A[k, c]
+            for c in range(ncol):
+                X[k, c], X[piv, c] = X[piv, c], X[k, c]
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            lik = A[i, k] * inv
+            if lik != 0.0:
+                for c in range(k + 1, n):
+                    A[i, c] -= lik * A[k, c]
+                for c in range(ncol):
+                    X[i, c] -= lik * X[k, c]
+    for i in range(n - 1, -1, -1):
+        inv = 1.0 / A[i, i]
+        for c in range(ncol):
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= A[i, k] * X[k, c]
+            X[i, c] = s * inv
+
+    # ---- the terms
+    sum_c, sum_g = 0.0, 0.0
+    for b in range(nb):
+        sc, sg = 0.0, 0.0
+        for k in range(n):
+            sc += X[k, b] * X[k, b]
+            sg += X[k, nb + b] * X[k, nb + b]
+        sum_c += np.sqrt(sc)
+        sum_g += np.sqrt(sg)
+    xi_c = c_M * sum_c
+    xi_g = c_M * sum_g
+    of = F_HEAD + nb * BODY_SIZE
+    bb = 0.0
+    for k in range(n):
+        bk = fc[of + k] * abs(v[k]) + fc[of + n + k] + fc[of + 2 * n + k]
+        bb += bk * bk
+    lam_min = extreme_eigvals(JJ, T, d, sub, True, False)[0]
+    xi_ft = np.sqrt(bb) / np.sqrt(lam_min)  # ‖J⁻ᵀ‖₂ ‖b‖, ‖J⁻ᵀ‖₂ = 1/σ_min(J)
+    s_drift, s_de, s_e, s_r = 0.0, 0.0, 0.0, 0.0
+    for k in range(n):
+        s_drift += drift[k] * drift[k]
+        s_de += de[k] * de[k]
+        s_e += e[k] * e[k]
+        s_r += r[k] * r[k]
+    kin = np.sqrt(s_drift) + alpha * np.sqrt(s_de) + K * np.sqrt(s_e) + alpha * np.sqrt(s_r)
+    A_u = c_M / eig_min
+    rho = margin * (A_u * kin + xi_c + xi_g + xi_ft)
+    out[OUT_A_U] = A_u
+    out[OUT_INERTIA] = A_u * kin
+    out[OUT_XI_C] = xi_c
+    out[OUT_XI_G] = xi_g
+    out[OUT_XI_F_T] = xi_ft
+    out[OUT_RHO] = rho
+    return rho
+
+
+# -------------------------------------------------------------------------------------------- a small holder
+class DerivedRhoKernel:
+    """:func:`derived_rho_kernel`'s buffers for one :class:`~robust_ts.uncertainty.rho.DerivedRho` and one ``data``.
+
+    Args:
+        rho: The bound (its ``model`` must be the model ``data`` belongs to).
+        data: The ``pin.Data`` the caller fills with ``crba`` (WORLD) and ``nonLinearEffects``
+            before each :meth:`evaluate`; it is kept alive here (the kernel reads it by address).
+
+    ``out`` holds the terms of :data:`TERMS` after each call (:attr:`last` as a dict).
+    """
+
+    def __init__(self, rho: Any, data: Any) -> None:
+        model = rho.model
+        self.rho, self.data = rho, data
+        self.nv, self.nb = model.nv, model.njoints - 1
+        if data.J.shape != (6, self.nv) or len(data.oMi) != model.njoints:
+            raise ValueError("DerivedRhoKernel: `data` does not belong to the bound's model")
+        self.fc, self.ic = derived_rho_constants(rho)
+        self.bodies = body_addresses(model, data)
+        self.Jw = data.J  # a view of data's buffer (Pinocchio writes it in place)
+        if not self.Jw.flags.f_contiguous:
+            raise ValueError("DerivedRhoKernel: data.J is not column-major")
+        self.work = np.zeros(derived_rho_work_size(self.nv, self.nb))
+        self.out = np.zeros(len(TERMS))
+
+    def evaluate(self, J: np.ndarray, e: np.ndarray, de: np.ndarray, drift: np.ndarray, r: np.ndarray,
+                 v: np.ndarray, K: float, alpha: float, eig_min: float) -> float:  # fmt: skip
+        """ρ at the state ``data`` was last filled at (see :func:`derived_rho_kernel` for the arguments)."""
+        return derived_rho_kernel(self.Jw, self.bodies, J, e, de, drift, r, v, K, alpha, eig_min, self.fc, self.ic,
+                                  self.work, self.out)  # fmt: skip
+
+    def at(self, ctx: Any) -> float:
+        """:meth:`evaluate` on a :class:`~robust_ts.uncertainty.rho.BoundContext` (``data`` filled at ``ctx.q, ctx.v``)."""
+        ts = ctx.task
+        contiguous = np.ascontiguousarray
+        return self.evaluate(contiguous(ts.J, dtype=float), contiguous(ts.e, dtype=float),
+                             contiguous(ts.de, dtype=float), contiguous(ts.drift, dtype=float),
+                             contiguous(ctx.r, dtype=float), contiguous(ctx.v, dtype=float), float(ctx.K),
+                             float(ctx.alpha), float(ctx.eig_min))  # fmt: skip
+
+    @property
+    def last(self) -> dict[str, float]:
+        """The terms of the last call, keyed as :attr:`DerivedRho.last`."""
+        return {name: float(x) for name, x in zip(TERMS, self.out, strict=True)}
+
+    def consistent(self, rtol: float = 1e-9) -> bool:
+        """Whether the last call's shares add up to ``data.nle`` (``Σ_i h_i = h``), to ``rtol`` of their scale.
+
+        A cheap check that ``data`` was filled as the kernel assumes: ``crba`` in the *local*
+        convention (Pinocchio's default) leaves ``data.J`` unset or stale, and ρ comes out
+        wrong without any error.
+        """
+        H, _ = body_shares(self.work, self.nv, self.nb)
+        scale = max(float(np.abs(H).max()), float(np.abs(self.data.nle).max()), 1e-300)
+        return bool(np.abs(H.sum(axis=0) - self.data.nle).max() <= rtol * scale)
+
+    def shares(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the body shares ``(h_i, g_i)`` of the last call (nb × nv each)."""
+        H, G = body_shares(self.work, self.nv, self.nb)
+        return H.copy(), G.copy()
