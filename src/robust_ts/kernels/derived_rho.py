@@ -36,6 +36,7 @@ from numba import carray, farray, njit
 
 from robust_ts.kernels.linalg import extreme_eigvals
 from robust_ts.kernels.pointers import as_pointer as _as_pointer
+from robust_ts.kernels.pointers import matrix_view
 
 __all__ = [
     "ADDR_ACCELERATION", "ADDR_ROTATION", "ADDR_TRANSLATION", "ADDR_VELOCITY", "ADDR_WIDTH", "BODY_INERTIA",
@@ -92,7 +93,8 @@ def derived_rho_work_size(nv: int, nb: int) -> int:  # pragma: no cover - compil
 
 # --------------------------------------------------------------------------------------- constant inputs
 def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The constant inputs ``(fc, ic)`` of :func:`derived_rho_kernel` for a :class:`~robust_ts.uncertainty.rho.DerivedRho`.
+    """The constant inputs ``(fc, ic)`` of :func:`derived_rho_kernel` for a
+    :class:`~robust_ts.uncertainty.rho.DerivedRho`.
 
     Args:
         rho: The bound; its ``model`` (the known model) gives the inertias and supports,
@@ -155,12 +157,6 @@ def body_shares(work: np.ndarray, nv: int, nb: int) -> tuple[np.ndarray, np.ndar
 
 
 # ------------------------------------------------------------------------------------------------ the kernel
-@njit(cache=True, inline="always")
-def _view(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarray:  # pragma: no cover - compiled
-    """A C-ordered ``(rows, cols)`` view of the contiguous ``buf[offset : offset + rows·cols]`` (no refcount)."""
-    return carray(_as_pointer(buf.ctypes.data + 8 * offset), (rows, cols))
-
-
 @njit(cache=True)
 def _body_torques(
     Jw: np.ndarray,
@@ -183,90 +179,17 @@ def _body_torques(
 
 
 @njit(cache=True)
-def derived_rho_kernel(
-    Jw: np.ndarray,
-    bodies: np.ndarray,
-    J: np.ndarray,
-    e: np.ndarray,
-    de: np.ndarray,
-    drift: np.ndarray,
-    r: np.ndarray,
-    v: np.ndarray,
-    K: float,
-    alpha: float,
-    eig_min: float,
-    fc: np.ndarray,
-    ic: np.ndarray,
-    work: np.ndarray,
-    out: np.ndarray,
-) -> float:  # pragma: no cover - compiled
-    r"""ρ of :class:`~robust_ts.uncertainty.rho.DerivedRho` (paper Eq. 26–27) after ``crba`` (WORLD) and ``nonLinearEffects``.
+def body_shares_into(
+    Jw: np.ndarray, bodies: np.ndarray, fc: np.ndarray, ic: np.ndarray, H: np.ndarray, G: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""Every body's share ``h_i(q, q̇)`` (row ``i`` of ``H``) and ``g_i(q)`` (of ``G``) of the known inverse dynamics.
 
-    **Body shares.** Body ``i`` (spatial inertia ``I_i``: mass ``m``, lever ``c``, rotational
-    inertia ``I_c`` about its COM) with the RNEA's local velocity ``v_i = (ν, ω)`` and
-    acceleration ``a_gf,i`` (q̈ = 0, gravity included) needs the local wrench
-
-    .. math::
-        f_i = I_i a_{gf,i} + v_i \times^{*} (I_i v_i),\qquad
-        I (\nu, \omega) = \big(m(\nu - c\times\omega),\; I_c\omega + c\times m(\nu - c\times\omega)\big),\\
-        (\nu, \omega)\times^{*}(f, n) = (\omega\times f,\; \omega\times n + \nu\times f),
-
-    in the world frame ``(R_i f, R_i n + p_i × R_i f)``, and its joint torques are
-    ``h_i[k] = J_w[:, k] · ᵒf_i`` for the velocities ``k`` of the joints supporting ``i``, 0 elsewhere
-    (``h = Σ_i h_i``; ``h_i`` is column ``i`` of ``Y(q, q̇, 0) P`` with the regressor ``Y`` and body
-    ``i``'s parameters in ``P``). The gravity share ``g_i`` takes ``a = (−R_iᵀ g, 0)``, ``v = 0``:
-    ``ᵒf = −m g`` applied at the world COM ``p_i + R_i c``.
-
-    **Bound.** With ``c_M`` the mass deviation, for a square task Jacobian ``J`` (m = n):
-
-    .. math::
-        A_u = c_M/\lambda_{min}(J M_k^{-1} J^\top),\quad
-        \text{kin} = \|\ddot x_d - \dot J\dot q\| + \alpha\|\dot e\| + K\|e\| + \alpha\|r\|,\\
-        \xi_c = c_M \sum_i \|J^{-\top}(h_i - g_i)\|,\quad \xi_g = c_M \sum_i \|J^{-\top} g_i\|,\quad
-        \xi_f + \xi_t = \|b\|/\sigma_{min}(J),\ b_k = b_{fd,k}|\dot q_k| + b_{fs,k} + b_{td,k},\\
-        \rho = \text{margin}\,(A_u\,\text{kin} + \xi_c + \xi_g + \xi_f + \xi_t)
-
-    (Eq. 27's terms, see :class:`~robust_ts.uncertainty.rho.DerivedRho`). ``J⁻ᵀ`` is applied to all
-    2nb vectors at once by an LU factorisation of ``Jᵀ`` with partial pivoting (as ``numpy.linalg.solve``);
-    ``σ_min(J)² = λ_min(J Jᵀ)`` by :func:`~robust_ts.control.kernels.extreme_eigvals`.
-
-    Args:
-        Jw: ``data.J``, the world joint Jacobians (6 × nv, column-major in Pinocchio's ``data``).
-        bodies: :func:`body_addresses` of the same ``data``, ``(nb, ADDR_WIDTH)`` int64.
-        J: The square task Jacobian as the controller uses it (after any task metric). ``(nv, nv)``
-        e, de, drift, r: The task error, its rate, ``ẍ_d − J̇q̇`` and ``r = αe + ė``. ``(nv,)`` each
-        v: Joint velocity ``q̇`` (the one ``nonLinearEffects`` was called with). ``(nv,)``
-        K, alpha: The controller's gains.
-        eig_min: λ_min of ``J M_k⁻¹ Jᵀ`` (:attr:`BoundContext.eig_min`).
-        fc, ic: :func:`derived_rho_constants`.
-        work: Scratch of :func:`derived_rho_work_size` floats; on return its head holds the
-            body shares (:func:`body_shares`).
-        out: The terms of :data:`TERMS` (6 floats): ``A_u, A_u·kin, ξ_c, ξ_g, ξ_f+ξ_t, ρ``.
-
-    Returns:
-        ρ (also ``out[OUT_RHO]``).
+    The local wrench ``f_i = I_i a_{gf,i} + v_i ×* (I_i v_i)`` in the world frame, through the world
+    joint Jacobians of the joints supporting body ``i``; gravity alone is ``−m g`` at the world COM
+    (see :func:`derived_rho_kernel`).
     """
     n, nb = ic[I_NV], ic[I_NB]
-    if J.shape[0] != n or J.shape[1] != n:
-        raise ValueError("derived_rho_kernel needs a square task Jacobian (m = n = nv)")
-    c_M, margin = fc[F_C_M], fc[F_MARGIN]
     gx, gy, gz = fc[F_GRAVITY], fc[F_GRAVITY + 1], fc[F_GRAVITY + 2]
-    o = 0
-    H = _view(work, o, nb, n)
-    o += nb * n
-    G = _view(work, o, nb, n)
-    o += nb * n
-    X = _view(work, o, n, 2 * nb)  # right-hand sides [h_i − g_i | g_i], then J⁻ᵀ of them
-    o += 2 * nb * n
-    A = _view(work, o, n, n)  # Jᵀ, then its LU factors
-    o += n * n
-    JJ = _view(work, o, n, n)
-    o += n * n
-    T = _view(work, o, n, n)
-    o += n * n
-    d, sub = work[o : o + n], work[o + n : o + 2 * n]
-
-    # ---- body shares h_i (with v) and g_i (gravity only)
     for b in range(nb):
         R = farray(_as_pointer(bodies[b, ADDR_ROTATION]), (3, 3))
         p = carray(_as_pointer(bodies[b, ADDR_TRANSLATION]), (3,))
@@ -276,7 +199,7 @@ def derived_rho_kernel(
         ob = F_HEAD + b * BODY_SIZE
         mass = fc[ob + BODY_MASS]
         cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
-        Ic = _view(fc, ob + BODY_INERTIA, 3, 3)
+        Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
         # I v
         nx, ny, nz, wx, wy, wz = vel[0], vel[1], vel[2], vel[3], vel[4], vel[5]
         ux = mass * (nx - (cy * wz - cz * wy))
@@ -315,23 +238,15 @@ def derived_rho_kernel(
         pz = p[2] + R[2, 0] * cx + R[2, 1] * cy + R[2, 2] * cz
         _body_torques(Jw, mask, Fx, Fy, Fz, py * Fz - pz * Fy, pz * Fx - px * Fz, px * Fy - py * Fx, G[b])
 
-    # ---- J Jᵀ (before the LU overwrites Jᵀ) and the right-hand sides
+
+@njit(cache=True)
+def solve_transposed(J: np.ndarray, A: np.ndarray, X: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``X ← J⁻ᵀ X`` for a square ``J`` by Gaussian elimination with partial pivoting on ``A = Jᵀ`` (scratch,
+    overwritten by its LU factors; the row swaps are applied to ``X`` as they come, as ``numpy.linalg.solve``)."""
+    n, ncol = J.shape[0], X.shape[1]
     for a in range(n):
-        for c in range(a + 1):
-            s = 0.0
-            for k in range(n):
-                s += J[a, k] * J[c, k]
-            JJ[a, c] = s
-            JJ[c, a] = s
         for c in range(n):
             A[a, c] = J[c, a]
-    for k in range(n):
-        for b in range(nb):
-            X[k, b] = H[b, k] - G[b, k]
-            X[k, nb + b] = G[b, k]
-
-    # ---- Jᵀ X = B by Gaussian elimination with partial pivoting (row swaps applied to B as they come)
-    ncol = 2 * nb
     for k in range(n):
         piv = k
         big = abs(A[k, k])
@@ -361,6 +276,107 @@ def derived_rho_kernel(
             for k in range(i + 1, n):
                 s -= A[i, k] * X[k, c]
             X[i, c] = s * inv
+
+
+@njit(cache=True)
+def derived_rho_kernel(
+    Jw: np.ndarray,
+    bodies: np.ndarray,
+    J: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
+    r: np.ndarray,
+    v: np.ndarray,
+    K: float,
+    alpha: float,
+    eig_min: float,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    r"""ρ of :class:`~robust_ts.uncertainty.rho.DerivedRho` (paper Eq. 26–27) after ``crba`` (WORLD) and
+    ``nonLinearEffects``.
+
+    **Body shares.** Body ``i`` (spatial inertia ``I_i``: mass ``m``, lever ``c``, rotational
+    inertia ``I_c`` about its COM) with the RNEA's local velocity ``v_i = (ν, ω)`` and
+    acceleration ``a_gf,i`` (q̈ = 0, gravity included) needs the local wrench
+
+    .. math::
+        f_i = I_i a_{gf,i} + v_i \times^{*} (I_i v_i),\qquad
+        I (\nu, \omega) = \big(m(\nu - c\times\omega),\; I_c\omega + c\times m(\nu - c\times\omega)\big),\\
+        (\nu, \omega)\times^{*}(f, n) = (\omega\times f,\; \omega\times n + \nu\times f),
+
+    in the world frame ``(R_i f, R_i n + p_i × R_i f)``, and its joint torques are
+    ``h_i[k] = J_w[:, k] · ᵒf_i`` for the velocities ``k`` of the joints supporting ``i``, 0 elsewhere
+    (``h = Σ_i h_i``; ``h_i`` is column ``i`` of ``Y(q, q̇, 0) P`` with the regressor ``Y`` and body
+    ``i``'s parameters in ``P``). The gravity share ``g_i`` takes ``a = (−R_iᵀ g, 0)``, ``v = 0``:
+    ``ᵒf = −m g`` applied at the world COM ``p_i + R_i c``.
+
+    **Bound.** With ``c_M`` the mass deviation, for a square task Jacobian ``J`` (m = n):
+
+    .. math::
+        A_u = c_M/\lambda_{min}(J M_k^{-1} J^\top),\quad
+        \text{kin} = \|\ddot x_d - \dot J\dot q\| + \alpha\|\dot e\| + K\|e\| + \alpha\|r\|,\\
+        \xi_c = c_M \sum_i \|J^{-\top}(h_i - g_i)\|,\quad \xi_g = c_M \sum_i \|J^{-\top} g_i\|,\quad
+        \xi_f + \xi_t = \|b\|/\sigma_{min}(J),\ b_k = b_{fd,k}|\dot q_k| + b_{fs,k} + b_{td,k},\\
+        \rho = \text{margin}\,(A_u\,\text{kin} + \xi_c + \xi_g + \xi_f + \xi_t)
+
+    (Eq. 27's terms, see :class:`~robust_ts.uncertainty.rho.DerivedRho`). ``J⁻ᵀ`` is applied to all
+    2nb vectors at once by an LU factorisation of ``Jᵀ`` with partial pivoting (as ``numpy.linalg.solve``);
+    ``σ_min(J)² = λ_min(J Jᵀ)`` by :func:`~robust_ts.kernels.linalg.extreme_eigvals`.
+
+    Args:
+        Jw: ``data.J``, the world joint Jacobians (6 × nv, column-major in Pinocchio's ``data``).
+        bodies: :func:`body_addresses` of the same ``data``, ``(nb, ADDR_WIDTH)`` int64.
+        J: The square task Jacobian as the controller uses it (after any task metric). ``(nv, nv)``
+        e, de, drift, r: The task error, its rate, ``ẍ_d − J̇q̇`` and ``r = αe + ė``. ``(nv,)`` each
+        v: Joint velocity ``q̇`` (the one ``nonLinearEffects`` was called with). ``(nv,)``
+        K, alpha: The controller's gains.
+        eig_min: λ_min of ``J M_k⁻¹ Jᵀ`` (:attr:`BoundContext.eig_min`).
+        fc, ic: :func:`derived_rho_constants`.
+        work: Scratch of :func:`derived_rho_work_size` floats; on return its head holds the
+            body shares (:func:`body_shares`).
+        out: The terms of :data:`TERMS` (6 floats): ``A_u, A_u·kin, ξ_c, ξ_g, ξ_f+ξ_t, ρ``.
+
+    Returns:
+        ρ (also ``out[OUT_RHO]``).
+    """
+    n, nb = ic[I_NV], ic[I_NB]
+    if J.shape[0] != n or J.shape[1] != n:
+        raise ValueError("derived_rho_kernel needs a square task Jacobian (m = n = nv)")
+    c_M, margin = fc[F_C_M], fc[F_MARGIN]
+    o = 0
+    H = matrix_view(work, o, nb, n)
+    o += nb * n
+    G = matrix_view(work, o, nb, n)
+    o += nb * n
+    X = matrix_view(work, o, n, 2 * nb)  # right-hand sides [h_i − g_i | g_i], then J⁻ᵀ of them
+    o += 2 * nb * n
+    A = matrix_view(work, o, n, n)  # Jᵀ, then its LU factors
+    o += n * n
+    JJ = matrix_view(work, o, n, n)
+    o += n * n
+    T = matrix_view(work, o, n, n)
+    o += n * n
+    d, sub = work[o : o + n], work[o + n : o + 2 * n]
+    if o + 2 * n > work.shape[0]:
+        raise ValueError("derived_rho_kernel: scratch too small")
+    body_shares_into(Jw, bodies, fc, ic, H, G)
+    # ---- J Jᵀ (for σ_min) and the right-hand sides [h_i − g_i | g_i]
+    for a in range(n):
+        for c in range(a + 1):
+            s = 0.0
+            for k in range(n):
+                s += J[a, k] * J[c, k]
+            JJ[a, c] = s
+            JJ[c, a] = s
+    for k in range(n):
+        for b in range(nb):
+            X[k, b] = H[b, k] - G[b, k]
+            X[k, nb + b] = G[b, k]
+    solve_transposed(J, A, X)
 
     # ---- the terms
     sum_c, sum_g = 0.0, 0.0
@@ -431,7 +447,8 @@ class DerivedRhoKernel:
                                   self.work, self.out)  # fmt: skip
 
     def at(self, ctx: Any) -> float:
-        """:meth:`evaluate` on a :class:`~robust_ts.uncertainty.rho.BoundContext` (``data`` filled at ``ctx.q, ctx.v``)."""
+        """:meth:`evaluate` on a :class:`~robust_ts.uncertainty.rho.BoundContext` (``data`` filled at ``ctx.q``,
+        ``ctx.v``)."""
         ts = ctx.task
         contiguous = np.ascontiguousarray
         return self.evaluate(contiguous(ts.J, dtype=float), contiguous(ts.e, dtype=float),
