@@ -95,6 +95,9 @@ class OperationalSpaceController:
         singular_threshold, max_damping: As for the robust controller.
     """
 
+    #: :meth:`__call__` without input checks: the engine's compiled step.
+    compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
     def __init__(
         self,
         model: RobotModel,
@@ -138,10 +141,6 @@ class OperationalSpaceController:
         if self._engine.status & Status.NONFINITE_INPUT:
             raise_not_finite(t, q, v)
         return tau
-
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:  # replaced per instance
-        """:meth:`__call__` without input checks."""
-        return self._engine.compute(t, q, v)
 
     @property
     def last(self) -> BaselineDiagnostics | None:

@@ -111,8 +111,7 @@ class LawSpec:
 def _rho_kind(rho: RhoBound, model: RobotModel, m: int) -> RhoKind:
     if isinstance(rho, PolynomialBound):
         return RhoKind.POLYNOMIAL
-    derived = isinstance(rho, DerivedRho) and m == model.nv
-    if derived and rho.model.nv == model.nv and rho.model.njoints == model.model.njoints:
+    if isinstance(rho, DerivedRho) and m == model.nv == rho.model.nv and rho.model.njoints == model.model.njoints:
         return RhoKind.DERIVED
     return RhoKind.GIVEN
 

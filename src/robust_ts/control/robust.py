@@ -102,6 +102,9 @@ class RobustTaskSpaceController:
     full-rank J, so its eigenvalue bound is not claimed while ``damping > 0``.
     """
 
+    #: :meth:`__call__` without input checks (for simulators that already checked): the engine's compiled step.
+    compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
     def __init__(
         self,
         model: RobotModel,
@@ -190,10 +193,6 @@ class RobustTaskSpaceController:
         if self._engine.status & Status.NONFINITE_INPUT:
             raise_not_finite(t, q, v)
         return tau
-
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:  # replaced per instance
-        """:meth:`__call__` without input checks (for simulators that already checked)."""
-        return self._engine.compute(t, q, v)
 
     @property
     def last(self) -> ControllerDiagnostics | None:

@@ -93,7 +93,7 @@ def predict_chattering(
     for i, t in enumerate(times):
         if not isinstance(controller, SteppedController) or not isinstance(controller, RobustLaw):
             raise InvalidArgument("predict_chattering needs a RobustTaskSpaceController (with .last.gain)")
-        controller(float(t), q, v)
+        controller(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float))
         last = controller.last
         index[i] = chattering_index(dt, last.A_upper, last.gain)
     above = np.nonzero(index > CHATTER_LIMIT)[0]

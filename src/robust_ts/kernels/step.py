@@ -254,7 +254,7 @@ def step_status(
     t: float, q: np.ndarray, v: np.ndarray, spec: np.ndarray, params: np.ndarray
 ) -> int:  # pragma: no cover
     """:class:`~robust_ts.kernels.abi.Status` of a step: non-finite input, σ below the singular threshold."""
-    status = Status.OK
+    status = 0
     finite = np.isfinite(t)
     for k in range(q.shape[0]):
         finite = finite and np.isfinite(q[k])
