@@ -148,10 +148,9 @@ def test_a_diverged_sample_is_a_row():
 
 
 def _diverging_factory(plant=None):
-    """The tuned case with a destabilising (negative) position gain inside the controller."""
+    """The tuned case with gains far too high for its 1 kHz loop: the sampled loop is unstable."""
     sc = rts.scenarios.tuned_two_link(duration=0.5, plant=plant)
-    sc.controller.K = -4000.0
-    return sc
+    return sc.with_controller(sc.controller.replace(K=1e8, alpha=1e4))
 
 
 def test_sweep_checks_its_arguments(tmp_path):

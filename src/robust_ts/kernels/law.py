@@ -209,8 +209,8 @@ def robust_term(
     r"""Eq. 42 with its eigenvalue bounds, the sampled-data floor and the step's scalar diagnostics.
 
     ``Ā = λ_max/lo``; ``A̲ = (λ_min + δλ_max)/hi`` (mass interval; near rank loss the damped
-    ``λ_min`` stands in, and the proof's bound is not claimed), the payload bound's ``A̲``
-    (from ``spec`` or ``A_lower_formed``), fixed, or given per step. With a control period
+    ``λ_min`` stands in, and the proof's bound is not claimed), the payload bound's
+    ``λ_min(J M_up⁻¹ Jᵀ) + δλ_max/hi`` (from ``spec`` or ``A_lower_formed``), fixed, or given per step. With a control period
     ``dt`` the floor ``φ ≥ dt Ā³ρ²/(g A̲ ε)`` keeps the layer's loop gain ``dt Ā κ ≤ g``.
     ``scal`` receives the :class:`~robust_ts.kernels.abi.Diag` scalars.
     """
@@ -220,9 +220,11 @@ def robust_term(
     kind = flags[Flag.BOUNDS]
     if kind == BoundsKind.FIXED or kind == BoundsKind.GIVEN:
         A_up, A_lo = params[Param.FIXED_UPPER], params[Param.FIXED_LOWER]
-    elif kind == BoundsKind.PAYLOAD:
+    elif kind == BoundsKind.PAYLOAD:  # near rank loss the mass interval's damping shift δλ_max/hi keeps A̲ > 0
         A_up = lam_max / params[Param.MASS_LO]
-        A_lo = A_lower_formed if A_lower_formed > 0.0 else spec[SPEC_PAYLOAD_LOWER]
+        A_lo = (A_lower_formed if A_lower_formed > 0.0 else spec[SPEC_PAYLOAD_LOWER]) + damping * lam_max / params[
+            Param.MASS_HI
+        ]
     else:
         A_up, A_lo = lam_max / params[Param.MASS_LO], (lam_min + damping * lam_max) / params[Param.MASS_HI]
     rr = 0.0

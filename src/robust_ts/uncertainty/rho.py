@@ -167,8 +167,13 @@ class CallableRho:
 
     function: Any
 
+    def __call__(self, Z: np.ndarray, t: float) -> float:
+        """The user's ``ρ(Z, t)``."""
+        return float(self.function(Z, t))
+
     def at(self, ctx: BoundContext) -> float:
-        return float(self.function(np.concatenate((ctx.task.e, ctx.task.de)), ctx.t))
+        """ρ at the step ``ctx``: the function at ``Z = [e; ė]`` and ``t``."""
+        return self(np.concatenate((ctx.task.e, ctx.task.de)), ctx.t)
 
     def __repr__(self) -> str:
         return f"CallableRho({getattr(self.function, '__qualname__', self.function)!r})"
