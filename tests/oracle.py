@@ -45,12 +45,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.uncertainty.rho import DerivedRho, PolynomialBound
-from robust_ts.control.phi import ExponentialDecay
-from robust_ts.uncertainty.bounds import FixedBounds, MassIntervalBounds, PayloadBounds
 from robust_ts.control.baselines import OperationalSpaceController
+from robust_ts.control.phi import ExponentialDecay
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.tasks.position import PositionTask
+from robust_ts.uncertainty.bounds import FixedBounds, MassIntervalBounds, PayloadBounds
+from robust_ts.uncertainty.rho import DerivedRho, PolynomialBound
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 _POSITION_AXES = {"x": 0, "y": 1, "z": 2}

@@ -90,7 +90,11 @@ def _arm(name: str) -> tuple[rts.RobotModel, np.ndarray]:
 
 
 def _eigs(
-    robot: rts.RobotModel, task: rts.tasks.Task, ref: Any, q: np.ndarray, S: np.ndarray | None = None
+    robot: rts.RobotModel,
+    task: rts.tasks.Task,
+    ref: Any,
+    q: np.ndarray,
+    S: np.ndarray | None = None,
 ) -> np.ndarray:
     J = task.state(robot.terms(q, np.zeros(robot.nv)), np.zeros(robot.nv), ref(0.0)).J
     J = J if S is None else S @ J

@@ -210,8 +210,8 @@ def robust_term(
 
     ``Ā = λ_max/lo``; ``A̲ = (λ_min + δλ_max)/hi`` (mass interval; near rank loss the damped
     ``λ_min`` stands in, and the proof's bound is not claimed), the payload bound's
-    ``λ_min(J M_up⁻¹ Jᵀ) + δλ_max/hi`` (from ``spec`` or ``A_lower_formed``), fixed, or given per step. With a control period
-    ``dt`` the floor ``φ ≥ dt Ā³ρ²/(g A̲ ε)`` keeps the layer's loop gain ``dt Ā κ ≤ g``.
+    ``λ_min(J M_up⁻¹ Jᵀ) + δλ_max/hi`` (from ``spec`` or ``A_lower_formed``), fixed, or given per
+    step. With a control period ``dt`` the floor ``φ ≥ dt Ā³ρ²/(g A̲ ε)`` keeps the layer's loop gain ``dt Ā κ ≤ g``.
     ``scal`` receives the :class:`~robust_ts.kernels.abi.Diag` scalars.
     """
     m = e.shape[0]
