@@ -120,7 +120,7 @@ def operational_space(
             X[i, m + 2], X[i, m + 3], X[i, m + 4] = Jc[0, i], Jc[1, i], Jc[2, i]
     forward_substitute(L, X)
     gram(X, 0, m, Phi)
-    lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True)
+    lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True, True)
     lam_min = max(lam_min, 0.0)
     spec[SPEC_PAYLOAD_LOWER] = (
         _woodbury_lower(X, Phi, mu, params[Param.MASS_HI], Lp, T, lam, sub, work[o:]) if mu > 0.0 else 0.0

@@ -292,7 +292,7 @@ def task_step_packed(
     """
     ints = carray(as_int_pointer(ints.ctypes.data), ints.shape)
     n = ints[PACKED_HEAD + Flag.N]
-    M = farray(as_pointer(ints[0]), (n, n))
+    M = carray(as_pointer(ints[0]), (n, n))  # symmetric (crba fills both triangles): its C view is itself
     h = carray(as_pointer(ints[1]), (n,))
     Jw = farray(as_pointer(ints[2]), (6, n))
     Ri = farray(as_pointer(ints[3]), (3, 3))
