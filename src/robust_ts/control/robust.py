@@ -65,9 +65,11 @@ class RobustTaskSpaceController:
             :class:`~robust_ts.uncertainty.bounds.MassIntervalBounds` (default ``[0.5, 1.5]``)
             :class:`~robust_ts.uncertainty.bounds.PayloadBounds` (mass interval plus an
             unknown payload; state dependent) or :class:`~robust_ts.uncertainty.bounds.FixedBounds`.
-        known_dynamics: ``False`` is the paper's "no model" case
-            ``Λ_k = I, μ_k = 0`` (the model is then used for kinematics and
-            the bounds only).
+        known_dynamics: ``False`` is the paper's "no model" case ``Λ_k = I``
+            with no known ``h_k``: ``f = ẍ_d − J̇q̇ + αė + Ke + αr + u_r`` (``J̇q̇``
+            is kinematics, so it stays). The model still gives the kinematics,
+            the eigenvalue bounds and, for m < n, the null-space projector and
+            an inertia-weighted posture.
         posture: Null-space posture task for m < n; default a PD towards the
             model's neutral configuration.
         singular_threshold: ``σ₀``: below it ``J M_k⁻¹ Jᵀ`` is damped and a
