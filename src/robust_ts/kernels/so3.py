@@ -62,7 +62,7 @@ def hlog3_apply(th: np.ndarray, dth: np.ndarray, x: np.ndarray, out: np.ndarray)
     r"""``out = (d/dt J_log(θ(t))) x``, with ``[a][b] = b aᵀ − (a·b) I``:
 
     ``½ θ̇×x + ċ(θ(θ·x) − ‖θ‖² x) + c(θ(θ̇·x) + θ̇(θ·x) − 2(θ·θ̇) x)``, ``ċ = c'(‖θ‖) θ·θ̇/‖θ‖``;
-    below 1e-3 rad ``c = 1/12`` and ``ċ = 0`` (the series of the reference path).
+    below 1e-3 rad ``c = 1/12`` and ``ċ = 0`` (the series :meth:`~robust_ts.tasks.PoseTask.state` uses).
     """
     t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
     td = th[0] * dth[0] + th[1] * dth[1] + th[2] * dth[2]
