@@ -307,6 +307,7 @@ class LawEngine:
         fill = self._fill_reference if "reference" in self.python_pieces else None
         posture = self._posture_difference if self._ic[Flag.POSTURE_GIVEN] else None
         contiguous = np.ascontiguousarray
+        singular = int(Status.SINGULAR)  # a plain int: `int & IntEnum member` looks the member up every step
         me = self
 
         def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -322,9 +323,8 @@ class LawEngine:
                 fill(t)
             if posture is not None:
                 posture(q)
-            status = kernel(t, q, v, block, ints)
-            me.status = status
-            if status & Status.SINGULAR:
+            me.status = status = kernel(t, q, v, block, ints)
+            if status & singular:
                 me._warn_singular(t)
             return tau
 

@@ -45,6 +45,9 @@ from robust_ts.uncertainty.rho import PolynomialBound, as_rho_bound
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
 
+# The hot path's checks compare against these (attribute and enum lookups cost more than the tests).
+_NDARRAY, _FLOAT64, _NONFINITE_INPUT = np.ndarray, np.dtype(np.float64), int(Status.NONFINITE_INPUT)
+
 
 class RobustTaskSpaceController:
     r"""The paper's robust task-space controller (Eq. 18 and 42), generalised to m ≤ n.
@@ -182,12 +185,13 @@ class RobustTaskSpaceController:
         Raises:
             InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
         """
-        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._nq:
+        # Identity tests (module constants, no enum lookup): anything else takes vector()'s full check.
+        if type(q) is not _NDARRAY or q.dtype is not _FLOAT64 or q.shape != self._nq:
             q = vector(q, self.model.nq, "q")
-        if type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != self._nv:
+        if type(v) is not _NDARRAY or v.dtype is not _FLOAT64 or v.shape != self._nv:
             v = vector(v, self.model.nv, "v")
         tau = self.compute(float(t), q, v)
-        if self._engine.status & Status.NONFINITE_INPUT:
+        if self._engine.status & _NONFINITE_INPUT:
             raise_not_finite(t, q, v)
         return tau
 
