@@ -1,40 +1,87 @@
-"""pytest-benchmark suite: the control step, the plant step, a 1 kHz tick and a 10 s run.
+"""pytest-benchmark suite: each configuration's ``ctrl(t, q, v)``, the plant step, a 1 kHz tick and a 10 s run.
 
 Each arm's floor (the Pinocchio calls a task-space step needs) is timed in the
 same run; compare ratios, not absolute times. ``robust-ts bench`` prints the
-same cases as a table. CI runs this once with ``--benchmark-disable``.
+same cases as a table, with the targets. CI runs this once with
+``--benchmark-disable``; nothing here asserts a wall-clock time.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import pytest
 
 from robust_ts import bench
+from robust_ts.control.sampling import ChatteringWarning
 
 ARMS = ("two_link", "ur5", "panda")
-CASES = ("floor", "robust step", "robust step, rho = 0", "plant RK4 step (1 ms)", "1 kHz tick (control + RK4)")
+_BUILT: dict[str, tuple[bench.Arm, dict[str, bench.Case]]] = {}
 
 
-@pytest.fixture(scope="module", params=ARMS)
-def arm_cases(request):
-    arm = bench.make_arm(request.param)
-    return arm, bench.cases(arm)
+def _built(name: str) -> tuple[bench.Arm, dict[str, bench.Case]]:
+    """Each arm and its cases, built once for the module (the cases share the arm's buffers)."""
+    if name not in _BUILT:
+        arm = bench.make_arm(name)
+        _BUILT[name] = arm, bench.cases(arm)
+    return _BUILT[name]
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_case(benchmark, arm_cases, case):
-    arm, cases = arm_cases
-    benchmark.group = arm.name
+def _wrapped(ctrl):
+    """The controller inside a fault wrapper, else ``None``."""
+    return getattr(ctrl, "controller", None)
+
+
+@pytest.mark.parametrize(("name", "case"), [(name, case) for name in ARMS for case in bench.case_names(name)])
+def test_case(benchmark, name, case):
+    arm, cases = _built(name)
+    timed = cases[case]
+    benchmark.group = name
     benchmark.name = case
-    out = benchmark(cases[case])
-    if case.startswith("robust step"):
-        assert out.shape == (arm.robot.nv,) and np.all(np.isfinite(out))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no configuration here may fall back to Python (PythonPathWarning)
+        out = benchmark(timed.run)
+    nv = arm.robot.nv
+    if timed.controller is not None:
+        ctrl = timed.controller
+        inner = _wrapped(ctrl)
+        engine = (inner if inner is not None else ctrl).engine
+        assert engine.fused and not engine.python_pieces, engine.python_pieces
+        assert out.shape == (nv,) and np.all(np.isfinite(out))
+        if inner is None:  # the case is the public call, checks included: the τ of calling it here
+            np.testing.assert_array_equal(out.copy(), ctrl(bench.T_CALL, arm.q, list(arm.v)))
+        else:  # what the wrapper applies is the wrapped law's τ, clipped
+            assert np.all(np.abs(out) <= ctrl.torque_limit)
+    elif case == "floor":
+        assert out.vector.shape == (6,) and np.all(np.isfinite(out.vector))
+    else:  # plant step (the velocity reached) or tick (the torque held)
+        assert out.shape == (nv,) and np.all(np.isfinite(out))
+
+
+def test_targets_are_the_issues():
+    """The targets the table checks: panda_pose ≤ 1.5×, the Panda's other configurations ≤ 2.0×
+    (fault-wrapped ≤ 2.2×), its tick ≤ 5×, the tuned two-link ≤ 2.0×, the Panda's 10 s run ≥ 60×."""
+    _, panda = _built("panda")
+    targets = {case: c.target for case, c in panda.items()}
+    assert targets.pop("floor") is None and targets.pop(bench.PLANT) is None
+    assert targets.pop("pose + payload + null space (panda_pose)") == 1.5
+    assert targets.pop(bench.TICK) == 5.0
+    assert targets.pop(bench.FAULTY) == 2.2
+    assert len(targets) == 6 and set(targets.values()) == {2.0}
+    assert _built("two_link")[1][bench.TUNED].target == 2.0
+    assert all(c.target is None for c in _built("ur5")[1].values())
+    assert bench.RUN_TARGETS == {"panda": 60.0}
 
 
 @pytest.mark.parametrize("name", ["panda"])
 def test_10s_run_at_1khz(benchmark, name):
-    arm = bench.make_arm(name)
+    arm, _ = _built(name)
     benchmark.group = name
-    wall = benchmark.pedantic(bench.run_10s, args=(arm,), rounds=1, iterations=1)
-    assert wall > 0
+    benchmark.name = bench.RUN_CASE
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ChatteringWarning)
+        result = benchmark.pedantic(bench.simulate_10s, args=(arm,), rounds=1, iterations=1)
+    assert result.t.shape == (10001,) and result.t[-1] == pytest.approx(10.0)
+    assert np.all(np.isfinite(result.q)) and np.all(np.isfinite(result.tau))
+    assert np.sqrt(np.mean(result.e[1000:, :3] ** 2)) < 0.01  # it tracks (RMS position error < 1 cm after 1 s)

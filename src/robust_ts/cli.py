@@ -190,26 +190,45 @@ def _is_robust(scenario: Any) -> bool:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Time the control step, plant step, tick and a 10 s run, as µs and as ratios to the floor."""
+    """Time each case as µs and as a ratio to the floor, with its target; then where a step's time goes."""
     from robust_ts import bench
 
     arms = tuple(args.arms.split(","))
-    print(f"robust-ts bench: median per call over {arms}; ratio to the same arm's floor, measured in this process")
-    rows = bench.report(arms, with_runs=not args.quick)
+    with warnings.catch_warnings(record=True) as caught:  # printed after the tables, not inside them
+        warnings.simplefilter("default")
+        rows = bench.report(arms, with_runs=not args.quick)
+        parts = {name: bench.step_breakdown(bench.make_arm(name)) for name in arms}
+    stat = f"{bench.QUANTILE:.0%} quantile"
+    print(f"robust-ts bench: {arms}; per call, the {stat} of interleaved batches; ratio to the same arm's floor, "
+          "measured in this process")  # fmt: skip
     width = max(len(r["case"]) for r in rows)
+    print(f"\n  {'case'.ljust(width)}  {'time':>12}  {'ratio':>16}  {'target':>8}  met")
     current = None
     for r in rows:
         if r["arm"] != current:
             current = r["arm"]
-            print(f"\n{current}")
-        if r["case"].startswith("10 s run"):
-            print(f"  {r['case'].ljust(width)}  {r['us'] / 1e6:9.3f} s   {r['ratio']:7.1f}x real time")
+            print(f"{current}")
+        run = r["case"] == bench.RUN_CASE
+        target = "" if r["target"] is None else f"{'>=' if run else '<='} {r['target']:g}x"
+        met = "" if r["met"] is None else ("yes" if r["met"] else "NO")
+        if run:
+            time, ratio = f"{r['us'] / 1e6:9.3f} s ", f"{r['ratio']:7.1f}x real time"
         else:
-            print(f"  {r['case'].ljust(width)}  {r['us']:9.2f} us  {r['ratio']:7.2f}x floor")
-    print("\nwhere the compiled step's time goes [us] (median per call)")
+            time, ratio = f"{r['us']:9.2f} us", f"{r['ratio']:7.2f}x floor    "
+        print(f"  {r['case'].ljust(width)}  {time:>12}  {ratio:>16}  {target:>8}  {met}")
+    print(f"\nwhere ctrl(t, q, v)'s time goes [us] ({stat} per call; a residual within its noise says so)")
     for name in arms:
-        parts = bench.step_breakdown(bench.make_arm(name))
-        print(f"  {name:9s} " + ", ".join(f"{k} {x:.2f}" for k, x in parts.items()))
+        if not parts[name]:
+            print(f"{name}: not one compiled step (a piece runs in Python)")
+            continue
+        print(name)
+        for p in parts[name]:
+            value = f"{p['us']:6.2f}" if not p["within_noise"] else f"noise (|{p['us']:.2f}| <= {p['noise']:.2f})"
+            print(f"  {p['part']:38s} {value:>8}   {p['how']}, +- {p['noise']:.2f}")
+    if caught:
+        print("\nwarnings during the measurement:")
+        for text in sorted({f"{w.category.__name__}: {w.message}" for w in caught}):
+            print(f"  {text}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
