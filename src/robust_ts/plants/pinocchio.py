@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import per_joint, vector
+from robust_ts.errors import InvalidArgument
 from robust_ts.kernels.plant import friction_input
 from robust_ts.model.robot import RobotModel
 from robust_ts.plants.friction import Disturbance, Friction
@@ -32,7 +35,7 @@ class Plant:
         disturbance: float | npt.ArrayLike | Disturbance | None = None,
     ) -> None:
         self.robot = robot
-        self.friction = friction
+        self._friction = friction
         nv = robot.nv
         self._disturbance_fn: Disturbance | None
         if disturbance is None:
@@ -54,6 +57,36 @@ class Plant:
     @property
     def nv(self) -> int:
         return self.robot.nv
+
+    @property
+    def friction(self) -> Friction | None:
+        """The joint friction ``F_d q̇ + F_s(q̇)`` as given (``None`` for none); read-only."""
+        return self._friction
+
+    @property
+    def disturbance_spec(self) -> Disturbance | np.ndarray:
+        """``T_d`` as given: its function of time, or the per-joint constant ``(nv,)`` in [N·m]
+        (zeros for none; a read-only view). ``Plant(robot, p.friction, p.disturbance_spec)``
+        has ``p``'s friction and disturbance."""
+        if self._disturbance_fn is not None:
+            return self._disturbance_fn
+        out = self._disturbance_const.view()
+        out.flags.writeable = False
+        return out
+
+    def with_robot(self, robot: RobotModel) -> Plant:
+        """A copy of this plant on another rigid-body model (e.g. with a payload): the same
+        friction and the same disturbance object (a function of time is shared, not called again).
+
+        Raises:
+            InvalidArgument: if ``robot`` has another number of joints.
+        """
+        if robot.nq != self.nq or robot.nv != self.nv:
+            raise InvalidArgument(f"`robot` must have nq = {self.nq}, nv = {self.nv} like the plant's")
+        out = copy.copy(self)  # shares the (never written) friction and disturbance arrays
+        out.robot = robot
+        out._net = np.zeros(self.nv)
+        return out
 
     def disturbance(self, t: float) -> np.ndarray:
         """``T_d(t)`` in [N·m]."""
@@ -79,4 +112,4 @@ class Plant:
 
     def __repr__(self) -> str:
         disturbance = self._disturbance_fn or self._disturbance_const
-        return f"Plant({self.robot!r}, friction={self.friction}, disturbance={disturbance})"
+        return f"Plant({self.robot!r}, friction={self._friction}, disturbance={disturbance})"

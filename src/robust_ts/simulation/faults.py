@@ -219,9 +219,7 @@ def _with_payload(plant: Plant, change: PayloadChange) -> Plant:
     """A copy of ``plant`` holding the payload (same friction and disturbance)."""
     offset = (float(change.offset[0]), float(change.offset[1]), float(change.offset[2]))
     robot = Perturbation(payload=Payload(change.mass, offset)).apply(plant.robot)
-    out = Plant(robot, plant.friction, None)
-    out._disturbance_fn, out._disturbance_const = plant._disturbance_fn, plant._disturbance_const
-    return out
+    return plant.with_robot(robot)
 
 
 class FaultyController:
