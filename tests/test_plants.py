@@ -1,12 +1,126 @@
-"""The Pinocchio plant's public accessors and its copy on another robot model."""
+"""The Plant contract: a plant offering only it simulates like the Pinocchio plant's own compiled substep."""
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import robust_ts as rts
-from robust_ts.plants import Friction
+from robust_ts.contracts import Plant as PlantContract
+from robust_ts.contracts import SteppingPlant, Substepper
+from robust_ts.plants import Friction, SinusoidalDisturbance, SwitchedPlant
+from robust_ts.simulation.simulate import SampledLoop
+
+
+class OnlyContract:
+    """A plant with nothing but the :class:`~robust_ts.contracts.Plant` protocol, delegating to another."""
+
+    def __init__(self, plant: rts.Plant) -> None:
+        self._plant = plant
+
+    @property
+    def robot(self) -> rts.RobotModel:
+        return self._plant.robot
+
+    @property
+    def nq(self) -> int:
+        return self._plant.nq
+
+    @property
+    def nv(self) -> int:
+        return self._plant.nv
+
+    def acceleration(self, t, q, v, tau):
+        return self._plant.acceleration(t, q, v, tau)
+
+    def external_torque(self, t, v):
+        return self._plant.external_torque(t, v)
+
+
+def _pd_gravity(robot: rts.RobotModel, q_ref: np.ndarray):
+    """A smooth controller (no chattering term to amplify rounding): PD to ``q_ref`` plus gravity."""
+    model, data = robot.model, robot.model.createData()  # its own workspace, not the plant's
+
+    def ctrl(t, q, v):
+        g = pin.computeGeneralizedGravity(model, data, q)
+        return g + 40.0 * (q_ref - q) - 8.0 * v + 3.0 * np.sin(5.0 * t)
+
+    return ctrl
+
+
+DISTURBANCES = {
+    "sinusoid (compiled)": lambda nv: SinusoidalDisturbance(1.0, 2.0, 3.0, 0.4, nv=nv),
+    "constant": lambda nv: np.linspace(-1.0, 1.0, nv),
+    "python function": lambda nv: lambda t: np.full(nv, np.cos(2.0 * t)),
+}
+
+
+@pytest.mark.parametrize("disturbance", list(DISTURBANCES))
+@pytest.mark.parametrize("substep", [1e-3, 2.5e-4])
+def test_a_plant_with_only_the_contract_follows_the_compiled_substep(two_link, disturbance, substep):
+    """Generic RK4 over ``acceleration`` and the plant's compiled substep integrate the same ODE."""
+    fast = rts.Plant(two_link, Friction(viscous=[2.0, 1.0], coulomb=0.5, width=0.02), DISTURBANCES[disturbance](2))
+    generic = OnlyContract(fast)
+    assert isinstance(fast, SteppingPlant) and isinstance(generic, PlantContract)
+    assert not isinstance(generic, SteppingPlant)
+    q0, v0 = np.array([0.3, -0.6]), np.array([0.5, -0.2])
+    ctrl = _pd_gravity(two_link, np.array([0.8, -1.0]))
+    kw = {"control_period": 1e-3, "substep": substep, "analyse": False}
+    a = rts.simulate(fast, ctrl, q0, v0, 1.0, **kw)
+    b = rts.simulate(generic, ctrl, q0, v0, 1.0, **kw)
+    assert np.ptp(a.q[:, 0]) > 0.1  # it moves
+    np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.v, a.v, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(b.tau[:1], a.tau[:1])
+
+
+def test_the_panda_through_the_contract_matches_its_compiled_substep(panda):
+    plant = rts.Plant(panda, Friction(0.5, 0.2), SinusoidalDisturbance(0.3, 0.2, 2.0, nv=panda.nv))
+    q0 = pin.neutral(panda.model)
+    ctrl = _pd_gravity(panda, q0 + 0.2)
+    a = rts.simulate(plant, ctrl, q0, np.zeros(panda.nv), 0.3, control_period=1e-3, analyse=False)
+    b = rts.simulate(OnlyContract(plant), ctrl, q0, np.zeros(panda.nv), 0.3, control_period=1e-3, analyse=False)
+    np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.v, a.v, rtol=0, atol=1e-10)
+
+
+def test_which_plants_step_themselves(two_link):
+    plant = rts.Plant(two_link)
+    assert isinstance(plant, SteppingPlant)
+    stepper = plant.substepper(np.zeros(2), np.zeros(2), 1e-3)
+    assert isinstance(stepper, Substepper) and stepper.h == 1e-3
+    assert not isinstance(SwitchedPlant(plant, plant, 0.5), SteppingPlant)  # integrated by the loop
+    continuous = rts.RobotModel.from_example_robot_data("double_pendulum_continuous")
+    p = rts.Plant(continuous)
+    assert isinstance(p, SteppingPlant) and p.substepper(pin.neutral(continuous.model), np.zeros(2), 1e-3) is None
+    loop = SampledLoop(p, lambda t, q, v: np.zeros(2), pin.neutral(continuous.model), np.zeros(2), 1e-3)
+    assert loop.delta.shape == (2,) and loop.q.shape == (4,)  # q = q₀ ⊕ δ on the generic path
+
+
+def test_the_loop_state_is_the_plant_steppers(two_link):
+    """SampledLoop's ``delta``, ``v``, ``tau`` are the substepper's views: writing them resets the plant."""
+    loop = SampledLoop(rts.Plant(two_link), lambda t, q, v: np.ones(2), np.zeros(2), np.zeros(2), 1e-3, n_sub=2)
+    loop.tick()
+    assert loop.t == pytest.approx(1e-3) and np.all(loop.tau == 1.0) and np.any(loop.delta != 0)
+    first = (loop.delta.copy(), loop.v.copy())
+    loop.delta[:], loop.v[:], loop.t = 0.0, 0.0, 0.0
+    loop.tick()
+    np.testing.assert_array_equal(loop.delta, first[0])
+    np.testing.assert_array_equal(loop.v, first[1])
+
+
+def test_a_short_torque_is_broadcast_on_both_paths_not_read_past(two_link):
+    """The compiled copy of τ reads the checked buffer: a 1-element τ acts as numpy assignment on both paths."""
+    plant = rts.Plant(two_link)
+    runs = []
+    for p in (plant, OnlyContract(plant)):
+        loop = SampledLoop(p, lambda t, q, v: np.array([5.0]), np.zeros(2), np.zeros(2), 1e-3)
+        for _ in range(20):
+            loop.tick()
+        runs.append(loop.delta.copy())
+        np.testing.assert_array_equal(loop.tau, [5.0, 5.0])
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-12)
 
 
 def test_with_robot_keeps_friction_and_the_disturbance_object(two_link):

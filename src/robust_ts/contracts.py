@@ -18,7 +18,9 @@ see :mod:`robust_ts.control.robust`).
 - :class:`Controller`: ``controller(t, q, v) -> τ``; :class:`SteppedController`,
   :class:`LoggingController`, :class:`TaskSpaceController` and :class:`RobustLaw` say
   what more a simulator or the analysis can use.
-- :class:`Plant`: the true robot the simulator integrates.
+- :class:`Plant`: the true robot the simulator integrates; a :class:`SteppingPlant` also
+  integrates itself over a zero-order-hold substep (a :class:`Substepper`), which the
+  sampled-data loop then uses instead of RK4 over ``acceleration``.
 """
 
 from __future__ import annotations
@@ -131,4 +133,52 @@ class Plant(Protocol):
 
     def external_torque(self, t: float, v: np.ndarray) -> np.ndarray:
         """The torques the controller does not know: ``F_d q̇ + F_s(q̇) + T_d(t)``."""
+        ...
+
+
+@runtime_checkable
+class Substepper(Protocol):
+    r"""A plant's own integrator of one zero-order-hold substep ``[t, t + h]``.
+
+    It owns the state: ``(q, v)`` advance in place under the held ``τ`` by one step of
+    ``(q̇, v̇) = (v, q̈(t, q, v, τ))`` (the Pinocchio plant's is classical RK4, see
+    :class:`~robust_ts.plants.pinocchio.PinocchioSubstepper`). The caller keeps the clock
+    and passes ``t``.
+
+    Attributes:
+        q: The configuration ``(nq,)``, written in place by :meth:`step`; the caller reads
+            it (a view: copy to keep) and may write it, except between :meth:`hold` and the
+            :meth:`step` that follows.
+        v: The velocity ``(nv,)``, likewise.
+        tau: The held torque ``(nv,)``.
+        h: The substep length in [s].
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    h: float
+
+    def hold(self, t: float, tau: np.ndarray) -> None:
+        """Hold ``tau`` from time ``t`` until the next call (it may also prepare the first stage
+        of the next :meth:`step` from the current state)."""
+        ...
+
+    def step(self, t: float) -> None:
+        """One substep over ``[t, t + h]`` with the held torque."""
+        ...
+
+
+@runtime_checkable
+class SteppingPlant(Plant, Protocol):
+    r"""A :class:`Plant` that integrates itself over zero-order-hold substeps (optional capability).
+
+    ``substepper(q0, v0, h)`` returns its :class:`Substepper` from ``(q0, v0)`` with substep
+    ``h``, or ``None`` when it has none for this plant (e.g. the Pinocchio plant when
+    nq ≠ nv); a simulator then integrates :meth:`Plant.acceleration` itself. Both must give
+    the same motion up to rounding.
+    """
+
+    def substepper(self, q0: np.ndarray, v0: np.ndarray, h: float) -> Substepper | None:
+        """The plant's integrator from ``(q0, v0)`` with substep ``h`` [s], or ``None``."""
         ...

@@ -1,4 +1,10 @@
-"""The true robot on Pinocchio's dynamics: ``M q̈ + h + F_d q̇ + F_s(q̇) + T_d = τ``."""
+r"""The true robot on Pinocchio's dynamics: ``M q̈ + h + F_d q̇ + F_s(q̇) + T_d = τ``.
+
+:class:`Plant` is a :class:`~robust_ts.contracts.SteppingPlant`: besides ``acceleration``
+it offers its own compiled RK4 substep (:class:`PinocchioSubstepper`), which
+:class:`~robust_ts.simulation.simulate.SampledLoop` uses instead of integrating
+``acceleration`` in Python.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +16,12 @@ import pinocchio as pin
 
 from robust_ts._validate import per_joint, vector
 from robust_ts.errors import InvalidArgument
-from robust_ts.kernels.plant import friction_input
+from robust_ts.kernels.plant import RK4_ROWS, friction_input, rk4_begin, rk4_stage
 from robust_ts.model.robot import RobotModel
-from robust_ts.plants.friction import Disturbance, Friction
+from robust_ts.plants.friction import Disturbance, Friction, SinusoidalDisturbance
+
+_FLOAT64 = np.dtype(np.float64)
+_NOT_HELD = float("nan")  # no time equals it: stage 0 is not prepared
 
 
 class Plant:
@@ -110,6 +119,114 @@ class Plant:
         net = friction_input(tau, v, self._viscous, self._coulomb, self._width, td, self._net)
         return pin.aba(rob.model, rob.data, q, v, net)
 
+    def substepper(self, q0: np.ndarray, v0: np.ndarray, h: float) -> PinocchioSubstepper | None:
+        """This plant's compiled RK4 substep of length ``h`` from ``(q0, v0)``
+        (:class:`PinocchioSubstepper`), or ``None`` when nq ≠ nv (the caller integrates
+        :meth:`acceleration` on ``q₀ ⊕ δ`` itself)."""
+        if self.nq != self.nv:
+            return None
+        return PinocchioSubstepper(self, q0, v0, h)
+
     def __repr__(self) -> str:
         disturbance = self._disturbance_fn or self._disturbance_const
         return f"Plant({self.robot!r}, friction={self._friction}, disturbance={disturbance})"
+
+
+class PinocchioSubstepper:
+    r"""The compiled RK4 substep of a :class:`Plant` with nq = nv (a :class:`~robust_ts.contracts.Substepper`).
+
+    With τ held (zero-order hold) over ``[t, t + h]``, one substep integrates
+
+    .. math::  \dot q = v, \qquad \dot v = \ddot q(t, q, v, τ)
+               = \mathrm{aba}\big(q, v, τ − F_d v − f_s \tanh(v / w) − T_d(t)\big)
+
+    with classical RK4: stages ``k_i = (v_i, a_i)`` at ``(t, q, v)``,
+    ``(t + h/2, q + h/2 v₁, v + h/2 a₁)``, ``(t + h/2, q + h/2 v₂, v + h/2 a₂)``,
+    ``(t + h, q + h v₃, v + h a₃)``, then ``q += h/6 (v₁ + 2v₂ + 2v₃ + v₄)`` and
+    ``v += h/6 (a₁ + 2a₂ + 2a₃ + a₄)``. ``q̇ = v`` holds exactly because nq = nv
+    (the position state is ``q`` itself).
+
+    All state lives in one block ``X`` (rows :data:`~robust_ts.kernels.plant.RK4_ROWS`) so a
+    substep is four ``pin.aba`` calls and four compiled :func:`~robust_ts.kernels.plant.rk4_stage`
+    calls, each reading ``aba``'s result from ``data.ddq`` by address. A
+    :class:`~robust_ts.plants.SinusoidalDisturbance` or a constant ``T_d`` is evaluated in the
+    compiled stage; any other function of time is called three times per substep
+    (at ``t``, ``t + h/2``, ``t + h``).
+
+    :meth:`hold` also prepares stage 0 from the current state (one compiled call with the
+    copy of τ), and the :meth:`step` that follows at the same ``t`` reuses it (unless ``T_d`` is a
+    Python function, whose rows each step fills first): write ``q`` or ``v`` only before
+    :meth:`hold`, or between substeps.
+
+    Args:
+        plant: The plant (nq = nv); its ``robot.data`` is the workspace of ``aba``.
+        q0, v0: Initial state.
+        h: Substep length in [s].
+
+    Attributes:
+        q, v: The state ``(nv,)``: views of ``X``, updated in place (copy to keep them).
+        tau: The held torque ``(nv,)``.
+        h: The substep length in [s].
+    """
+
+    def __init__(self, plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float) -> None:
+        if plant.nq != plant.nv:
+            raise InvalidArgument("the compiled RK4 substep needs nq = nv (1-DoF joints that are not `continuous`)")
+        nv = plant.nv
+        self.h = float(h)
+        self._X = X = np.zeros((len(RK4_ROWS), max(nv, 4)))
+        self.q, self.v, self.tau = X[0, :nv], X[1, :nv], X[5, :nv]
+        self.q[:], self.v[:] = q0, v0
+        X[8, :nv], X[9, :nv] = plant._viscous, plant._coulomb
+        X[10, :nv] = X[11, :nv] = X[12, :nv] = plant._disturbance_const
+        fn = plant._disturbance_fn
+        sinusoid = isinstance(fn, SinusoidalDisturbance)
+        if isinstance(fn, SinusoidalDisturbance):  # evaluated in the compiled stage (isinstance: for mypy)
+            X[13, :nv], X[14, :nv], X[15, :nv], X[16, :nv] = fn.offset, fn.amplitude, fn.omega, fn.phase
+            fn = None
+        self._disturbance_fn = fn  # a Python T_d(t), or None
+        self._nv = nv
+        X[17, :4] = 0.0, self.h, float(plant._width), float(sinusoid)
+        robot = plant.robot
+        data = robot.data
+        self._ddq = data.ddq  # rk4_stage reads aba's result here, by address (Data never reallocates it)
+        self._sizes = np.array([nv, self._ddq.ctypes.data], dtype=np.int64)
+        # Everything a substep touches, in one tuple (one attribute load): aba's arguments are rows of X.
+        self._views = (X, self._sizes, pin.aba, robot.model, data, X[2, :nv], X[3, :nv], X[4, :nv])
+        self._held_at = _NOT_HELD  # the time of the hold() whose stage 0 is prepared
+        self._shape = self.tau.shape
+
+    def hold(self, t: float, tau: np.ndarray) -> None:
+        """Hold ``tau`` from time ``t`` on and prepare stage 0 at the current state, in one compiled call.
+
+        ``tau``: any array-like assignable to ``(nv,)`` (as ``self.tau[:] = tau``; a wrong shape raises).
+        """
+        X = self._X
+        X[17, 0] = t
+        if type(tau) is not np.ndarray or tau.dtype is not _FLOAT64 or tau.shape != self._shape:
+            self.tau[:] = tau  # any array-like τ; the compiled copy then reads the checked buffer
+            tau = self.tau
+        rk4_begin(X, self._sizes, tau)
+        # Stage 0 is ready unless T_d is a Python function (its rows are filled per step).
+        self._held_at = t if self._disturbance_fn is None else _NOT_HELD
+
+    def step(self, t: float) -> None:
+        """One RK4 substep over ``[t, t + h]`` of ``(q̇, v̇) = (v, q̈)`` with the held τ (``q``, ``v`` in place)."""
+        X, sizes, aba, model, data, q_stage, v_stage, net = self._views
+        if self._held_at == t:  # hold() set the clock and prepared stage 0 from this state
+            self._held_at = _NOT_HELD
+        else:
+            fn = self._disturbance_fn
+            if fn is not None:  # T_d at the stage times t, t + h/2, t + h
+                h, nv = self.h, self._nv
+                X[10, :nv], X[11, :nv], X[12, :nv] = fn(t), fn(t + 0.5 * h), fn(t + h)
+            X[17, 0] = t
+            rk4_stage(-1, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(0, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(1, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(2, X, sizes)
+        aba(model, data, q_stage, v_stage, net)
+        rk4_stage(3, X, sizes)

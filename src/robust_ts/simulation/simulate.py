@@ -8,7 +8,10 @@ Two modes:
   setting of the paper's proof.
 - **sampled data** (``control_period=dt``): the torque is computed at
   ``t_k = k dt`` and held (zero-order hold) while the plant is integrated with
-  fixed-step RK4 substeps: what a robot running at ``1/dt`` Hz sees.
+  fixed-step RK4 substeps: what a robot running at ``1/dt`` Hz sees. A plant
+  that integrates itself (:class:`~robust_ts.contracts.SteppingPlant`, e.g. the
+  Pinocchio plant's compiled substep) does the substeps; any other
+  :class:`~robust_ts.contracts.Plant` is integrated here through ``acceleration``.
 
 The configuration is integrated in the tangent space, ``q = q₀ ⊕ δ`` with
 ``δ̇ = q̇``, exact for the 1-DoF joints of fixed-base arms (revolute,
@@ -32,12 +35,10 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from robust_ts._validate import positive, vector
-from robust_ts.contracts import LoggingController, SteppedController, TaskSpaceController
+from robust_ts.contracts import LoggingController, Plant, SteppedController, SteppingPlant, TaskSpaceController
 from robust_ts.control.sampling import ChatteringMonitor
 from robust_ts.errors import InvalidArgument, SimulationDiverged
-from robust_ts.kernels.plant import RK4_ROWS, axpy, bad_state, rk4_begin, rk4_combine, rk4_stage
-from robust_ts.plants.friction import SinusoidalDisturbance
-from robust_ts.plants.pinocchio import Plant
+from robust_ts.kernels.plant import axpy, bad_state, rk4_combine
 from robust_ts.simulation.result import Result
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
@@ -267,19 +268,35 @@ def _store_continuous(compute, controller, config, nv, Q, V, TAU, diags, diverge
 
 
 class SampledLoop:
-    """The sampled-data closed loop, one control period at a time.
+    r"""The sampled-data closed loop, one control period at a time.
 
-    ``tick()`` computes τ at the current state, holds it, and integrates the
-    plant over one control period with ``n_sub`` RK4 substeps. Buffers are
-    preallocated and the stage arithmetic is compiled, so a tick costs one
-    controller call and four ``aba`` calls per substep.
+    ``tick()`` computes τ at the current state, holds it (zero-order hold), and
+    integrates the plant over one control period with ``n_sub`` RK4 substeps of
+    ``h = dt / n_sub``: with τ constant over the substep, RK4 on the position state
+    ``δ`` (``q = q₀ ⊕ δ``) and ``v``,
+
+    .. math::  \dot δ = v, \qquad \dot v = \ddot q(t, q₀ ⊕ δ, v, τ),
+
+    ``k₁ = f(t, y)``, ``k₂ = f(t + h/2, y + h/2 k₁)``, ``k₃ = f(t + h/2, y + h/2 k₂)``,
+    ``k₄ = f(t + h, y + h k₃)``, ``y ← y + h/6 (k₁ + 2k₂ + 2k₃ + k₄)``.
+
+    A :class:`~robust_ts.contracts.SteppingPlant` does the substep itself (its
+    ``substepper``; the Pinocchio plant's is compiled, a tick then costs one controller
+    call and four ``aba`` calls per substep); any other plant, or one whose
+    ``substepper`` returns ``None``, is integrated here through ``plant.acceleration``.
 
     Args:
-        plant: The true robot.
+        plant: The true robot (:class:`~robust_ts.contracts.Plant`).
         controller: ``controller(t, q, v) -> tau`` (its ``compute`` is used if present).
         q0, v0: Initial state.
         control_period: ``dt`` in [s].
         n_sub: RK4 substeps per control period.
+
+    Attributes:
+        delta: The position state: the configuration itself when nq = nv or the plant steps
+            itself, else ``δ`` with ``q = q₀ ⊕ δ`` (a view, updated in place).
+        v, tau: Velocity and held torque (views, updated in place).
+        t: The time of the state in [s].
     """
 
     def __init__(self, plant: Plant, controller: Controller, q0: np.ndarray, v0: np.ndarray,
@@ -295,84 +312,44 @@ class SampledLoop:
         self.dt = control_period
         nv = plant.nv
         self.t = 0.0
-        # One block of rows (RK4_ROWS) so that a substep is 4 `aba` calls and 5 compiled calls.
-        self._X = X = np.zeros((len(RK4_ROWS), max(nv, 4)))
-        self.delta = X[0, :nv]  # position state: q itself when nq = nv (q̇ = v exactly), else δ with q = q₀ ⊕ δ
-        if self.euclidean:
-            self.delta[:] = self.q0
-        self.v = X[1, :nv]
-        self.v[:] = v0
-        self.tau = X[5, :nv]
-        # The fast substep needs a plain Plant (its friction and disturbance known here) and nq = nv.
-        self._fast = self.euclidean and type(plant) is Plant
-        if self._fast:
-            X[8, :nv], X[9, :nv] = plant._viscous, plant._coulomb
-            X[10, :nv] = X[11, :nv] = X[12, :nv] = plant._disturbance_const
-            fn = plant._disturbance_fn
-            sinusoid = isinstance(fn, SinusoidalDisturbance)
-            if isinstance(fn, SinusoidalDisturbance):  # evaluated in the compiled stage
-                X[13, :nv], X[14, :nv], X[15, :nv], X[16, :nv] = fn.offset, fn.amplitude, fn.omega, fn.phase
-                fn = None
-            self._disturbance_fn = fn
-            X[17, :4] = 0.0, self.h, float(plant._width), float(sinusoid)
-            data = plant.robot.data
-            self._ddq = data.ddq  # rk4_stage reads aba's result here, by address (Data never reallocates it)
-            self._sizes = np.array([nv, self._ddq.ctypes.data], dtype=np.int64)
-            self._stage_views = (plant.robot.model, data, X[2, :nv], X[3, :nv], X[4, :nv])
-        self._prepared = False
-        self._d = [np.zeros(nv) for _ in range(3)]
-        self._w = [np.zeros(nv) for _ in range(3)]
+        stepper = plant.substepper(self.q0, v0, self.h) if isinstance(plant, SteppingPlant) else None
+        self._stepper = stepper
+        if stepper is not None:  # the plant's own substep: its state is the loop's
+            self.delta, self.v, self.tau = stepper.q, stepper.v, stepper.tau
+            self._hold, self._step = stepper.hold, stepper.step
+        else:
+            self.delta, self.v, self.tau = np.zeros(nv), np.zeros(nv), np.zeros(nv)
+            if self.euclidean:
+                self.delta[:] = self.q0
+            self.v[:] = v0
+            self._d = [np.zeros(nv) for _ in range(3)]
+            self._w = [np.zeros(nv) for _ in range(3)]
+        self._q_is_state = self.euclidean or stepper is not None
 
     @property
     def q(self) -> np.ndarray:
         """The configuration ``q₀ ⊕ δ`` (a view of the state when nq = nv: copy to keep it)."""
-        return self.config(self.delta)
+        return self.delta if self._q_is_state else pin.integrate(self._model, self.q0, self.delta)
 
     def config(self, delta: np.ndarray) -> np.ndarray:
         """Configuration of a position state (identity when nq = nv)."""
-        return delta if self.euclidean else pin.integrate(self._model, self.q0, delta)
+        return delta if self._q_is_state else pin.integrate(self._model, self.q0, delta)
 
     def control(self) -> np.ndarray:
         """τ at the current state, held until the next call."""
-        tau = self.tau
-        if self._fast:  # hold τ and prepare the first RK4 stage in one compiled call
-            X = self._X
-            X[17, 0] = self.t
-            out = self.compute(self.t, self.delta, self.v)
-            if type(out) is not np.ndarray or out.dtype != np.float64 or out.shape != tau.shape:
-                out = np.array(out, dtype=float)  # any array-like τ; a wrong shape raises here, as before
-                tau[:] = out
-            rk4_begin(X, self._sizes, out)
-            self._prepared = True
+        if self._stepper is not None:  # the plant holds τ (and may prepare its first stage)
+            self._hold(self.t, self.compute(self.t, self.delta, self.v))
         else:
-            tau[:] = self.compute(self.t, self.q, self.v)
-        return tau
+            self.tau[:] = self.compute(self.t, self.q, self.v)
+        return self.tau
 
     def plant_step(self) -> None:
         """One RK4 substep of ``(δ̇, v̇) = (v, q̈)`` with τ held."""
-        if not self._fast:
+        if self._stepper is None:
             return self._plant_step_generic()
-        X, h, t = self._X, self.h, self.t
-        fn = self._disturbance_fn
-        if fn is not None:  # T_d at the stage times t, t + h/2, t + h
-            nv = self.plant.nv
-            X[10, :nv], X[11, :nv], X[12, :nv] = fn(t), fn(t + 0.5 * h), fn(t + h)
-        model, data, q_stage, v_stage, net = self._stage_views
-        sizes = self._sizes
-        X[17, 0] = t
-        aba = pin.aba
-        if not (self._prepared and fn is None):  # else control() held τ and prepared stage 0 from this state
-            rk4_stage(-1, X, sizes)
-        self._prepared = False
-        aba(model, data, q_stage, v_stage, net)
-        rk4_stage(0, X, sizes)
-        aba(model, data, q_stage, v_stage, net)
-        rk4_stage(1, X, sizes)
-        aba(model, data, q_stage, v_stage, net)
-        rk4_stage(2, X, sizes)
-        aba(model, data, q_stage, v_stage, net)
-        rk4_stage(3, X, sizes)
-        self.t = t + h
+        t = self.t
+        self._step(t)
+        self.t = t + self.h
 
     def _plant_step_generic(self) -> None:
         """:meth:`plant_step` through ``plant.acceleration`` (any plant, any configuration space)."""
@@ -396,6 +373,18 @@ class SampledLoop:
 
     def tick(self) -> None:
         """One control period: a controller call, then ``n_sub`` plant substeps."""
+        if self._stepper is not None:  # control() and plant_step() without their own calls (hot loop)
+            t, h, step = self.t, self.h, self._step
+            self._hold(t, self.compute(t, self.delta, self.v))
+            if self.n_sub == 1:
+                step(t)
+                self.t = t + h
+                return
+            for _ in range(self.n_sub):
+                step(t)
+                t = t + h
+            self.t = t
+            return
         self.control()
         if self.n_sub == 1:
             self.plant_step()
