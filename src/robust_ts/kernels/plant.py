@@ -55,7 +55,7 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
     return False
 
 
-#: Rows of :class:`~robust_ts.simulation.simulate.SampledLoop`'s state block used by :func:`rk4_stage`.
+#: Rows of the state block of :class:`~robust_ts.plants.pinocchio.PinocchioSubstepper` used by :func:`rk4_stage`.
 RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", "viscous", "coulomb",
             "td_start", "td_mid", "td_end", "td_offset", "td_amplitude", "td_omega", "td_phase",
             "constants")  # fmt: skip

@@ -97,105 +97,68 @@ def simulate(
     model = plant.robot.model
     if any(j.nv != 1 for j in model.joints[1:]):
         raise InvalidArgument("simulate supports arms with 1-DoF joints only (no spherical/free-flyer joints)")
-    raw_compute: Controller = controller.compute if isinstance(controller, SteppedController) else controller
-    euclidean = nq == nv
     limit = plant.robot.effort_limit
-    limited = np.isfinite(limit) & (limit > 0)
-    lim = np.where(limited, limit, np.inf)
-    compute: Controller = raw_compute
-    if saturate:
-
-        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return np.clip(raw_compute(t, q, v), -lim, lim)
+    lim = np.where(np.isfinite(limit) & (limit > 0), limit, np.inf)
+    compute = _applied_torque(controller, lim if saturate else None)
 
     def config(delta: np.ndarray) -> np.ndarray:
-        return q0 + delta if euclidean else pin.integrate(model, q0, delta)
-
-    n_samples = int(np.floor(duration / sample_period + 1e-9)) + 1
-    t_grid = np.arange(n_samples) * sample_period
-    Q = np.full((n_samples, nq), np.nan)
-    V = np.full((n_samples, nv), np.nan)
-    TAU = np.full((n_samples, nv), np.nan)
-    diags: _LoggedSamples = _LoggedSamples()
-    wall = time.perf_counter()
-    message = ""
-    k_done = 0
+        return q0 + delta if nq == nv else pin.integrate(model, q0, delta)
 
     def diverged(q: np.ndarray, v: np.ndarray) -> bool:
         return bool(bad_state(q, v, max_velocity))
 
+    n_samples = int(np.floor(duration / sample_period + 1e-9)) + 1
+    t_grid = np.arange(n_samples) * sample_period
+    Q, V, TAU = np.full((n_samples, nq), np.nan), np.full((n_samples, nv), np.nan), np.full((n_samples, nv), np.nan)
+    diags: _LoggedSamples = _LoggedSamples()
+    wall = time.perf_counter()
+    message = ""
     try:
         if control_period is None:
-            k_done = _run_continuous(
-                plant,
-                compute,
-                controller,
-                config,
-                q0,
-                v0,
-                t_grid,
-                Q,
-                V,
-                TAU,
-                diags,
-                method,
-                rtol,
-                atol,
-                max_step,
-                diverged,
-            )
+            k_done = _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TAU, diags, method,
+                                     rtol, atol, max_step, diverged)  # fmt: skip
         else:
             dt = positive(control_period, "control_period")
-            k_done = _run_sampled(
-                plant,
-                compute,
-                controller,
-                config,
-                nv,
-                v0,
-                dt,
-                t_grid,
-                sample_period,
-                substep,
-                Q,
-                V,
-                TAU,
-                diags,
-                diverged,
-            )
+            k_done = _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_period, substep, Q,
+                                  V, TAU, diags, diverged)  # fmt: skip
     except _Diverged as exc:
         k_done, message = exc.k, str(exc)
     except (np.linalg.LinAlgError, FloatingPointError) as exc:  # NaN reached a factorisation
         k_done, message = len(diags), f"{type(exc).__name__}: {exc}"
 
     n = min(k_done, len(diags))
-    model_limits = _limits(plant.robot)
+    meta = {
+        "mode": "continuous" if control_period is None else "sampled",
+        "control_period": control_period,
+        "sample_period": sample_period,
+        "duration": duration,
+        "method": method if control_period is None else "rk4-zoh",
+        "wall_time": time.perf_counter() - wall,
+        "status": "diverged" if message else "ok",
+        "message": message,
+        "saturate": bool(saturate),
+        **_limits(plant.robot),
+    }
     result = Result.from_samples(
-        t=t_grid[:n],
-        q=Q[:n],
-        v=V[:n],
-        tau=TAU[:n],
-        diagnostics=diags[:n],
-        plant=plant,
-        controller=controller,
-        analyse=analyse,
-        meta={
-            "mode": "continuous" if control_period is None else "sampled",
-            "control_period": control_period,
-            "sample_period": sample_period,
-            "duration": duration,
-            "method": method if control_period is None else "rk4-zoh",
-            "wall_time": time.perf_counter() - wall,
-            "status": "diverged" if message else "ok",
-            "message": message,
-            "saturate": bool(saturate),
-            **model_limits,
-        },
-        saturated=(np.abs(TAU[:n]) >= lim * (1 - 1e-12)) if saturate else None,
-    )
+        t=t_grid[:n], q=Q[:n], v=V[:n], tau=TAU[:n], diagnostics=diags[:n], plant=plant, controller=controller,
+        analyse=analyse, meta=meta, saturated=(np.abs(TAU[:n]) >= lim * (1 - 1e-12)) if saturate else None,
+    )  # fmt: skip
     if message:
         raise SimulationDiverged(f"simulation diverged at t = {result.t[-1] if n else 0.0:.4f} s: {message}", result)
     return result
+
+
+def _applied_torque(controller: Controller, limit: np.ndarray | None) -> Controller:
+    """The torque the plant receives: the controller's (unchecked ``compute`` when it has one), clipped to
+    ``±limit`` when given."""
+    raw: Controller = controller.compute if isinstance(controller, SteppedController) else controller
+    if limit is None:
+        return raw
+
+    def clipped(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.clip(raw(t, q, v), -limit, limit)
+
+    return clipped
 
 
 def _limits(robot: object) -> dict[str, list[float]]:
