@@ -39,3 +39,50 @@ def test_result_roundtrip_keeps_new_fields(tmp_path, two_link):
     np.testing.assert_array_equal(back.sigma, res.sigma)
     assert back.meta["task_labels"] == ["x", "z"] and back.meta["effort_limit"] == [5000.0, 5000.0]
     assert rts.summary(back)["limits"] == rts.summary(res)["limits"]
+
+
+SUBPACKAGES = ("model", "plants", "tasks", "uncertainty", "control", "simulation", "analysis")
+
+
+@pytest.mark.parametrize("name", SUBPACKAGES)
+def test_every_name_of_each_subpackage_exists(name):
+    module = getattr(rts, name)
+    assert module.__all__, name
+    for item in module.__all__:
+        assert getattr(module, item) is not None, f"{name}.{item}"
+
+
+def test_the_top_package_stays_small():
+    """The names a first hour needs, not every class (the issue asks for about 30)."""
+    assert 25 <= len(rts.__all__) <= 40
+
+
+def test_the_library_satisfies_its_contracts(two_link):
+    """runtime_checkable Protocols: the library's pieces are what they claim to be (mypy checks the signatures)."""
+    c = rts.contracts
+    sc = rts.scenarios.panda_pose(duration=1.0)
+    ctrl = sc.controller
+    assert isinstance(ctrl, c.RobustLaw) and isinstance(ctrl, c.LoggingController)
+    assert isinstance(ctrl.reference, c.Reference) and isinstance(ctrl.rho, c.RhoBound)
+    assert isinstance(ctrl.bounds, c.InertiaBounds)
+    for bounds in (rts.MassIntervalBounds(), rts.FixedBounds(1.0, 0.5)):
+        assert isinstance(bounds, c.InertiaBounds)
+    assert isinstance(rts.DerivedRho(two_link, rts.UncertaintySet()), c.RhoBound)
+    assert isinstance(rts.PolynomialBound(1.0), c.RhoBound)
+    osc = rts.OperationalSpaceController(ctrl.model, ctrl.task, ctrl.reference)
+    assert isinstance(osc, c.TaskSpaceController) and not isinstance(osc, c.RobustLaw)
+    assert isinstance(sc.plant, c.Plant) and isinstance(sc.plant, c.SteppingPlant)
+    faulty = rts.apply_faults(sc, [rts.simulation.Latency(1)], np.random.default_rng(0)).controller
+    assert isinstance(faulty, c.RobustLaw) and isinstance(faulty, c.SteppedController)
+
+
+def test_kernels_import_nothing_above_them():
+    """The numba kernels sit at the bottom of the data path: they import no other part of robust_ts."""
+    import ast
+    import pathlib
+
+    root = pathlib.Path(rts.__file__).parent / "kernels"
+    for path in root.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("robust_ts"):
+                assert node.module.startswith("robust_ts.kernels"), f"{path.name} imports {node.module}"
