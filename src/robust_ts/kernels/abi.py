@@ -205,3 +205,42 @@ def constants_offsets(n: int, m: int) -> tuple[int, int, int, int, int, int, int
     ``q_rest`` (n), the task metric (m², row-major), then the packed reference (to the end)."""
     o = N_PARAMS
     return o, o + 9, o + 12, o + 15, o + 18, o + 18 + n, o + 18 + 2 * n, o + 18 + 2 * n + m * m
+
+
+class RK4Row(IntEnum):
+    """Rows of the RK4 state block ``X`` of :func:`~robust_ts.kernels.plant.rk4_stage` (one per joint column)."""
+
+    DELTA = 0  #: position state (q itself when nq = nv)
+    V = 1  #: velocity
+    Q_STAGE = 2  #: the stage's position, then velocity: aba's inputs
+    V_STAGE = 3
+    NET = 4  #: the stage's net torque τ − F_d v − f_s tanh(v/w) − T_d: aba's torque
+    TAU = 5  #: the held τ
+    SUM_V = 6  #: v₁ + 2v₂ + 2v₃ + v₄ so far
+    SUM_A = 7  #: a₁ + 2a₂ + 2a₃ + a₄ so far
+    VISCOUS = 8  #: F_d per joint
+    COULOMB = 9  #: f_s per joint
+    TD_START = 10  #: T_d at t, t + h/2, t + h (a constant, or a Python function's values)
+    TD_MID = 11
+    TD_END = 12
+    TD_OFFSET = 13  #: a SinusoidalDisturbance c + a sin(ω t + ψ), evaluated in the stage
+    TD_AMPLITUDE = 14
+    TD_OMEGA = 15
+    TD_PHASE = 16
+    CONSTANTS = 17  #: the columns of :class:`RK4Constant`
+
+
+class RK4Constant(IntEnum):
+    """Columns of the row :attr:`RK4Row.CONSTANTS` (the block has at least 4 columns)."""
+
+    T = 0  #: time at the substep's start [s]
+    H = 1  #: substep length [s]
+    WIDTH = 2  #: the Coulomb term's smoothing width w [rad/s]
+
+
+class RK4Int(IntEnum):
+    """Slots of the int64 ``sizes`` array of :func:`~robust_ts.kernels.plant.rk4_stage`."""
+
+    N = 0  #: nv
+    DDQ_ADDRESS = 1  #: address of the plant's ``data.ddq`` (aba's result)
+    SINUSOID = 2  #: 1: T_d from the sinusoid rows, 0: from TD_START/MID/END

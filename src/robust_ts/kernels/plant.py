@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import carray, njit
 
+from robust_ts.kernels.abi import RK4Constant, RK4Int, RK4Row
 from robust_ts.kernels.pointers import as_pointer
 
 
@@ -55,12 +56,6 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
     return False
 
 
-#: Rows of the state block of :class:`~robust_ts.plants.pinocchio.PinocchioSubstepper` used by :func:`rk4_stage`.
-RK4_ROWS = ("delta", "v", "q_stage", "v_stage", "net", "tau", "sum_v", "sum_a", "viscous", "coulomb",
-            "td_start", "td_mid", "td_end", "td_offset", "td_amplitude", "td_omega", "td_phase",
-            "constants")  # fmt: skip
-
-
 @njit(cache=True)
 def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover
     r"""Finish RK4 stage ``k`` with its acceleration ``a`` (the plant's ``data.ddq``) and prepare stage ``k + 1``.
@@ -73,43 +68,48 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
     torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``, with ``T_d`` at the stage time from the
     rows ``td_start/mid/end`` or, if ``sinusoid``, ``c + a sin(ω t + ψ)`` from the rows
     ``td_offset, …`` (:class:`~robust_ts.plants.SinusoidalDisturbance`).
-    ``X`` holds the rows of :data:`RK4_ROWS` (``X.shape[1] ≥ max(n, 4)``), the last one
-    ``[t, h, w, sinusoid]`` with ``t`` the time at the substep's start; ``sizes = [n, address
-    of data.ddq]`` (few arguments: each costs a call ~60 ns).
+    ``X`` holds the rows of :class:`~robust_ts.kernels.abi.RK4Row` (``X.shape[1] ≥ max(n, len(RK4Constant))``), the
+    last one the constants :class:`~robust_ts.kernels.abi.RK4Constant`; ``sizes`` the ints
+    :class:`~robust_ts.kernels.abi.RK4Int` (few arguments: each costs a call ~60 ns).
     """
-    n = sizes[0]
-    a = carray(as_pointer(sizes[1]), (n,))
-    t, h, width, sinusoid = X[17, 0], X[17, 1], X[17, 2], X[17, 3] > 0.5
+    R, C = RK4Row, RK4Constant
+    n = sizes[RK4Int.N]
+    a = carray(as_pointer(sizes[RK4Int.DDQ_ADDRESS]), (n,))
+    t, h, width = X[R.CONSTANTS, C.T], X[R.CONSTANTS, C.H], X[R.CONSTANTS, C.WIDTH]
+    sinusoid = sizes[RK4Int.SINUSOID] != 0
     if k >= 0:
         wk = 1.0 if (k == 0 or k == 3) else 2.0
         step = 0.5 * h if k < 2 else h
         for i in range(n):
-            X[6, i] = (0.0 if k == 0 else X[6, i]) + wk * X[3, i]
-            X[7, i] = (0.0 if k == 0 else X[7, i]) + wk * a[i]
+            X[R.SUM_V, i] = (0.0 if k == 0 else X[R.SUM_V, i]) + wk * X[R.V_STAGE, i]
+            X[R.SUM_A, i] = (0.0 if k == 0 else X[R.SUM_A, i]) + wk * a[i]
             if k < 3:
-                X[2, i] = X[0, i] + step * X[3, i]
-                X[3, i] = X[1, i] + step * a[i]
+                X[R.Q_STAGE, i] = X[R.DELTA, i] + step * X[R.V_STAGE, i]
+                X[R.V_STAGE, i] = X[R.V, i] + step * a[i]
             else:
-                X[0, i] += h / 6.0 * X[6, i]
-                X[1, i] += h / 6.0 * X[7, i]
+                X[R.DELTA, i] += h / 6.0 * X[R.SUM_V, i]
+                X[R.V, i] += h / 6.0 * X[R.SUM_A, i]
         if k == 3:
             return
     else:
         for i in range(n):
-            X[2, i] = X[0, i]
-            X[3, i] = X[1, i]
+            X[R.Q_STAGE, i] = X[R.DELTA, i]
+            X[R.V_STAGE, i] = X[R.V, i]
     nxt = k + 1
-    row = 10 if nxt == 0 else (12 if nxt == 3 else 11)
+    row = R.TD_START if nxt == 0 else (R.TD_END if nxt == 3 else R.TD_MID)
     ts = t + (0.0 if nxt == 0 else (h if nxt == 3 else 0.5 * h))
     for i in range(n):
-        vi = X[3, i]
-        td = X[13, i] + X[14, i] * np.sin(X[15, i] * ts + X[16, i]) if sinusoid else X[row, i]
-        X[4, i] = X[5, i] - (X[8, i] * vi + X[9, i] * np.tanh(vi / width) + td)
+        vi = X[R.V_STAGE, i]
+        if sinusoid:
+            td = X[R.TD_OFFSET, i] + X[R.TD_AMPLITUDE, i] * np.sin(X[R.TD_OMEGA, i] * ts + X[R.TD_PHASE, i])
+        else:
+            td = X[row, i]
+        X[R.NET, i] = X[R.TAU, i] - (X[R.VISCOUS, i] * vi + X[R.COULOMB, i] * np.tanh(vi / width) + td)
 
 
 @njit(cache=True)
 def rk4_begin(X: np.ndarray, sizes: np.ndarray, tau: np.ndarray) -> None:  # pragma: no cover - compiled
     """Hold ``tau`` (row ``tau`` of ``X``) and prepare RK4 stage 0: :func:`rk4_stage` ``(−1, …)`` after the copy."""
-    for i in range(sizes[0]):
-        X[5, i] = tau[i]
+    for i in range(sizes[RK4Int.N]):
+        X[RK4Row.TAU, i] = tau[i]
     rk4_stage(-1, X, sizes)

@@ -16,7 +16,8 @@ import pinocchio as pin
 
 from robust_ts._validate import per_joint, vector
 from robust_ts.errors import InvalidArgument
-from robust_ts.kernels.plant import RK4_ROWS, friction_input, rk4_begin, rk4_stage
+from robust_ts.kernels.abi import RK4Constant, RK4Int, RK4Row
+from robust_ts.kernels.plant import friction_input, rk4_begin, rk4_stage
 from robust_ts.model.robot import RobotModel
 from robust_ts.plants.friction import Disturbance, Friction, SinusoidalDisturbance
 
@@ -146,7 +147,7 @@ class PinocchioSubstepper:
     ``v += h/6 (a₁ + 2a₂ + 2a₃ + a₄)``. ``q̇ = v`` holds exactly because nq = nv
     (the position state is ``q`` itself).
 
-    All state lives in one block ``X`` (rows :data:`~robust_ts.kernels.plant.RK4_ROWS`) so a
+    All state lives in one block ``X`` (rows :class:`~robust_ts.kernels.abi.RK4Row`) so a
     substep is four ``pin.aba`` calls and four compiled :func:`~robust_ts.kernels.plant.rk4_stage`
     calls, each reading ``aba``'s result from ``data.ddq`` by address. A
     :class:`~robust_ts.plants.SinusoidalDisturbance` or a constant ``T_d`` is evaluated in the
@@ -174,25 +175,29 @@ class PinocchioSubstepper:
             raise InvalidArgument("the compiled RK4 substep needs nq = nv (1-DoF joints that are not `continuous`)")
         nv = plant.nv
         self.h = float(h)
-        self._X = X = np.zeros((len(RK4_ROWS), max(nv, 4)))
-        self.q, self.v, self.tau = X[0, :nv], X[1, :nv], X[5, :nv]
+        R = RK4Row
+        self._X = X = np.zeros((len(RK4Row), max(nv, len(RK4Constant))))
+        self.q, self.v, self.tau = X[R.DELTA, :nv], X[R.V, :nv], X[R.TAU, :nv]
         self.q[:], self.v[:] = q0, v0
-        X[8, :nv], X[9, :nv] = plant._viscous, plant._coulomb
-        X[10, :nv] = X[11, :nv] = X[12, :nv] = plant._disturbance_const
+        X[R.VISCOUS, :nv], X[R.COULOMB, :nv] = plant._viscous, plant._coulomb
+        X[R.TD_START, :nv] = X[R.TD_MID, :nv] = X[R.TD_END, :nv] = plant._disturbance_const
         fn = plant._disturbance_fn
         sinusoid = isinstance(fn, SinusoidalDisturbance)
         if isinstance(fn, SinusoidalDisturbance):  # evaluated in the compiled stage (isinstance: for mypy)
-            X[13, :nv], X[14, :nv], X[15, :nv], X[16, :nv] = fn.offset, fn.amplitude, fn.omega, fn.phase
+            X[R.TD_OFFSET, :nv], X[R.TD_AMPLITUDE, :nv] = fn.offset, fn.amplitude
+            X[R.TD_OMEGA, :nv], X[R.TD_PHASE, :nv] = fn.omega, fn.phase
             fn = None
         self._disturbance_fn = fn  # a Python T_d(t), or None
         self._nv = nv
-        X[17, :4] = 0.0, self.h, float(plant._width), float(sinusoid)
+        X[R.CONSTANTS, RK4Constant.H], X[R.CONSTANTS, RK4Constant.WIDTH] = self.h, float(plant._width)
         robot = plant.robot
         data = robot.data
         self._ddq = data.ddq  # rk4_stage reads aba's result here, by address (Data never reallocates it)
-        self._sizes = np.array([nv, self._ddq.ctypes.data], dtype=np.int64)
+        self._sizes = np.zeros(len(RK4Int), dtype=np.int64)
+        self._sizes[RK4Int.N], self._sizes[RK4Int.DDQ_ADDRESS] = nv, self._ddq.ctypes.data
+        self._sizes[RK4Int.SINUSOID] = int(sinusoid)
         # Everything a substep touches, in one tuple (one attribute load): aba's arguments are rows of X.
-        self._views = (X, self._sizes, pin.aba, robot.model, data, X[2, :nv], X[3, :nv], X[4, :nv])
+        self._views = (X, self._sizes, pin.aba, robot.model, data, X[R.Q_STAGE, :nv], X[R.V_STAGE, :nv], X[R.NET, :nv])
         self._held_at = _NOT_HELD  # the time of the hold() whose stage 0 is prepared
         self._shape = self.tau.shape
 
@@ -202,7 +207,7 @@ class PinocchioSubstepper:
         ``tau``: any array-like assignable to ``(nv,)`` (as ``self.tau[:] = tau``; a wrong shape raises).
         """
         X = self._X
-        X[17, 0] = t
+        X[RK4Row.CONSTANTS, RK4Constant.T] = t
         if type(tau) is not np.ndarray or tau.dtype is not _FLOAT64 or tau.shape != self._shape:
             self.tau[:] = tau  # any array-like τ; the compiled copy then reads the checked buffer
             tau = self.tau
@@ -219,8 +224,9 @@ class PinocchioSubstepper:
             fn = self._disturbance_fn
             if fn is not None:  # T_d at the stage times t, t + h/2, t + h
                 h, nv = self.h, self._nv
-                X[10, :nv], X[11, :nv], X[12, :nv] = fn(t), fn(t + 0.5 * h), fn(t + h)
-            X[17, 0] = t
+                X[RK4Row.TD_START, :nv], X[RK4Row.TD_MID, :nv] = fn(t), fn(t + 0.5 * h)
+                X[RK4Row.TD_END, :nv] = fn(t + h)
+            X[RK4Row.CONSTANTS, RK4Constant.T] = t
             rk4_stage(-1, X, sizes)
         aba(model, data, q_stage, v_stage, net)
         rk4_stage(0, X, sizes)
