@@ -179,3 +179,206 @@ def test_parse_faults():
         parse_faults("jitter=3")
     with pytest.raises(rts.InvalidArgument, match="bad value"):
         parse_faults("latency=two")
+
+
+# ---------------------------------------------------------------- the compiled wrapper = the previous one
+class _PreviousFaultyController:
+    """``FaultyController`` as it was before its step was compiled (commit d18815e), kept as the reference:
+    a deque of copies, new arrays for the noise, ``np.clip`` per call."""
+
+    def __init__(self, controller, period, duration, *, latency=0, encoder_std=0.0, velocity_std=0.0,
+                 task_std=0.0, missed_probability=0.0, torque_limit=None, rng=None, nv=None):  # fmt: skip
+        from collections import deque
+
+        from robust_ts.contracts import SteppedController, TaskSpaceController
+
+        self.controller = controller
+        self._compute = controller.compute if isinstance(controller, SteppedController) else controller
+        self.period = float(period)
+        self.latency = int(latency)
+        space = controller if isinstance(controller, TaskSpaceController) else None
+        model = space.model if space is not None else None
+        nv = nv if nv is not None else (model.nv if model is not None else None)
+        n_periods = int(np.ceil(duration / self.period + 1e-9)) + 2
+        self._q_noise = self._v_noise = self._x_noise = None
+        if encoder_std > 0 or velocity_std > 0:
+            self._q_noise = rng.normal(0.0, 1.0, (n_periods, nv)) * encoder_std
+            self._v_noise = rng.normal(0.0, 1.0, (n_periods, nv)) * velocity_std
+        if task_std > 0:
+            self._x_noise = rng.normal(0.0, 1.0, (n_periods, space.task.m)) * task_std
+            self._fid = model.frame_id(space.frame)
+        self.missed = np.zeros(n_periods, dtype=bool)
+        if missed_probability > 0:
+            self.missed = rng.random(n_periods) < missed_probability
+            self.missed[0] = False
+        self.torque_limit = None if torque_limit is None else np.asarray(torque_limit, dtype=float)
+        self._buffer = deque(maxlen=self.latency + 1)
+        self._k_last = None
+        self._held = False
+        self._tau = None
+        self.measured = None
+
+    def __getattr__(self, name):
+        inner = self.__dict__.get("controller")
+        if inner is not None and name in ("task", "reference", "model", "K", "alpha", "epsilon", "frame", "rho",
+                                          "phi", "bounds", "robust", "task_metric", "last"):  # fmt: skip
+            return getattr(inner, name)
+        raise AttributeError(name)
+
+    def _index(self, t):
+        return int(np.floor(t / self.period + 1e-6))
+
+    def _task_offset(self, q, v, k):
+        model, task = self.controller.model, self.controller.task
+        terms = model._terms(q, v, self._fid)
+        J = task.state(terms, v, self.controller.reference(k * self.period)).J
+        return np.linalg.pinv(J) @ self._x_noise[min(k, len(self._x_noise) - 1)]
+
+    def measure(self, t, q, v):
+        k = self._index(t)
+        if not self._buffer or self._buffer[-1][0] != k:
+            self._buffer.append((k, np.array(q, dtype=float), np.array(v, dtype=float)))
+        _, qm, vm = self._buffer[0]
+        if self._q_noise is not None and self._v_noise is not None:
+            i = min(k, len(self._q_noise) - 1)
+            qm, vm = qm + self._q_noise[i], vm + self._v_noise[i]
+        if self._x_noise is not None:
+            qm = qm + self._task_offset(qm, vm, k)
+        return qm, vm
+
+    def compute(self, t, q, v):
+        k = self._index(t)
+        qm, vm = self.measure(t, q, v)
+        if k != self._k_last:
+            self._k_last = k
+            self._held = self._tau is not None and bool(self.missed[min(k, len(self.missed) - 1)])
+        if not self._held:
+            self._tau = np.asarray(self._compute(t, qm, vm), dtype=float)
+            self.measured = (t, qm, vm)
+        tau = self._tau
+        if self.torque_limit is not None:
+            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
+        return tau
+
+    def __call__(self, t, q, v):
+        return self.compute(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float))
+
+
+FAULT_SETTINGS = {
+    "latency, noise, saturation": {"latency": 1, "encoder_std": 1e-3, "torque_limit": 150.0},
+    "missed cycles": {"missed_probability": 0.2},
+    "everything": {
+        "latency": 2,
+        "encoder_std": 1e-3,
+        "velocity_std": 1e-2,
+        "task_std": 1e-3,
+        "missed_probability": 0.2,
+        "torque_limit": 150.0,
+    },
+}
+
+
+def _both(scenario_factory, settings, period, seed):
+    """The same faults (same generator seed) as the previous and the compiled wrapper, each on its own scenario."""
+    runs = []
+    for cls in (_PreviousFaultyController, rts.simulation.FaultyController):
+        sc = scenario_factory()
+        kw = dict(settings)
+        if "torque_limit" in kw:
+            kw["torque_limit"] = np.full(sc.plant.nv, kw["torque_limit"])
+        ctrl = cls(sc.controller, period, sc.duration, rng=np.random.default_rng(seed), nv=sc.plant.nv, **kw)
+        runs.append(sc.with_controller(ctrl))
+    return runs
+
+
+def _assert_same_run(a, b):
+    for name in ("t", "q", "v", "tau", "delta_A"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape and x.tobytes() == y.tobytes(), name  # bit for bit
+
+
+@pytest.mark.parametrize("kind", list(FAULT_SETTINGS))
+def test_a_faulty_sampled_run_is_bit_identical_to_the_previous_wrapper(kind):
+    old, new = _both(lambda: rts.scenarios.tuned_two_link(duration=0.3), FAULT_SETTINGS[kind], 1e-3, seed=3)
+    _assert_same_run(old.run(sample_period=1e-3), new.run(sample_period=1e-3))
+    t, q, v = old.controller.measured
+    t2, q2, v2 = new.controller.measured
+    assert t == t2 and q.tobytes() == q2.tobytes() and v.tobytes() == v2.tobytes()
+
+
+def test_a_faulty_continuous_run_is_bit_identical_to_the_previous_wrapper():
+    # Radau calls the controller many times per period, and back in time: the period logic is exercised.
+    settings = {"latency": 1, "encoder_std": 1e-4, "missed_probability": 0.1, "torque_limit": 200.0}
+    old, new = _both(lambda: rts.scenarios.paper_two_link(duration=0.1, rho="derived"), settings, 1e-3, seed=5)
+    _assert_same_run(old.run(sample_period=0.01), new.run(sample_period=0.01))
+
+
+@pytest.mark.parametrize("latency", [0, 1, 3])
+@pytest.mark.parametrize("missed", [0.0, 0.3])
+@pytest.mark.parametrize("limit", [None, (5.0, 6.0, 7.0)])
+def test_calls_on_an_irregular_clock_match_the_previous_wrapper(latency, missed, limit):
+    """Several calls per period, periods skipped, time going back, measure() in between."""
+    rng = np.random.default_rng(7)
+    times = np.sort(rng.uniform(0.0, 0.5, 200))
+    times = np.concatenate([times[:80], times[70:75], times[80:], [0.25, 0.2501, 0.1]])
+    noise = {"encoder_std": 1e-3, "velocity_std": 2e-3} if latency != 1 else {}
+    kw = dict(latency=latency, missed_probability=missed, torque_limit=limit, nv=3, **noise)
+    a = _PreviousFaultyController(Recorder(lambda n: [n, -n, 0.5 * n]), DT, 1.0, rng=np.random.default_rng(1), **kw)
+    b = rts.simulation.FaultyController(Recorder(lambda n: [n, -n, 0.5 * n]), DT, 1.0, rng=np.random.default_rng(1),
+                                        **kw)  # fmt: skip
+    for i, t in enumerate(times):
+        q, v = np.array([t, -2 * t, 0.5 * t * t]), np.array([1.0, -2.0, t])
+        np.testing.assert_array_equal(b(t, q, v), a(t, q, v), strict=True)
+        if i % 7 == 0:
+            for x, y in zip(b.measure(t + 1e-4, q, v), a.measure(t + 1e-4, q, v)):
+                np.testing.assert_array_equal(x, y, strict=True)
+    assert len(a.controller.seen) == len(b.controller.seen)
+    for (ta, qa, va), (tb, qb, vb) in zip(a.controller.seen, b.controller.seen):
+        assert ta == tb and qa.tobytes() == qb.tobytes() and va.tobytes() == vb.tobytes()
+    np.testing.assert_array_equal(b.missed, a.missed)
+
+
+def test_a_held_torque_is_a_copy_of_the_last_computed_one():
+    class Reusing:  # returns one buffer it overwrites, like the compiled controllers
+        def __init__(self) -> None:
+            self.tau, self.calls = np.zeros(2), 0
+
+        def __call__(self, t, q, v):
+            self.calls += 1
+            self.tau[:] = self.calls
+            return self.tau
+
+    for limit in (None, np.array([1.5, 100.0])):
+        inner = Reusing()
+        ctrl = rts.simulation.FaultyController(inner, DT, 10.0, missed_probability=0.5, torque_limit=limit,
+                                               rng=np.random.default_rng(0), nv=2)  # fmt: skip
+        k = int(np.flatnonzero(ctrl.missed)[0])
+        for i in range(k):
+            expected = np.array(ctrl(i * DT, np.zeros(2), np.zeros(2)))
+        inner.tau[:] = -99.0  # someone else uses the wrapped controller's buffer
+        held = ctrl(k * DT, np.zeros(2), np.zeros(2))
+        np.testing.assert_array_equal(held, expected)
+        assert held is not inner.tau and inner.calls == k
+
+
+def test_call_checks_its_input_like_the_controllers(tuned):
+    ctrl = rts.apply_faults(tuned, [rts.simulation.Latency(1), rts.simulation.TorqueSaturation(100.0)],
+                            np.random.default_rng(0)).controller  # fmt: skip
+    q0 = tuned.q0
+    tau = np.array(ctrl(0.0, list(q0), (0.0, 0.0)))  # array-likes are converted
+    assert tau.shape == (2,) and np.all(np.isfinite(tau))
+    with pytest.raises(rts.InvalidArgument, match=r"`q` must have shape \(2,\)"):
+        ctrl(0.001, np.zeros(3), np.zeros(2))
+    with pytest.raises(rts.InvalidArgument, match="`v`"):
+        ctrl(0.001, q0, np.zeros((2, 1)))
+    with pytest.raises(rts.InvalidArgument, match="`q` must be finite"):
+        ctrl(0.001, np.array([np.nan, 0.0]), np.zeros(2))
+    with pytest.raises(rts.InvalidArgument, match="`v` must be finite"):
+        ctrl(0.001, q0, np.array([0.0, np.inf]))
+    with pytest.raises(rts.InvalidArgument, match="`t` must be finite"):
+        ctrl(np.nan, q0, np.zeros(2))
+    # A refused call leaves the wrapper as it was: the next one sees the state of one period ago.
+    ctrl(0.001, q0 + 0.1, np.zeros(2))
+    np.testing.assert_array_equal(ctrl.measured[1], q0)
+    with pytest.raises(ValueError, match="read-only"):
+        ctrl.missed[0] = True  # the pattern is drawn once (read-only)

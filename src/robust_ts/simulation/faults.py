@@ -34,15 +34,15 @@ the controller in.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
-from robust_ts._validate import positive, vector
+from robust_ts._validate import positive, raise_not_finite, vector
 from robust_ts.contracts import SteppedController, TaskSpaceController
 from robust_ts.errors import InvalidArgument
 from robust_ts.plants.pinocchio import Plant
@@ -232,6 +232,14 @@ class FaultyController:
     controller, so a :class:`~robust_ts.simulation.result.Result` is analysed as usual (with
     the true state and the applied, faulty torque).
 
+    A call costs the wrapped controller's call plus about two compiled calls: the
+    latency ring buffer, the noise and the missed-cycle pattern live in one
+    preallocated block that :func:`_fault_measure` updates in place, and the
+    saturation is clipped into a preallocated buffer (:func:`_fault_clip`). Like the
+    controllers, ``ctrl(t, q, v)`` checks its input (shape, finiteness) and returns a
+    buffer that a later call may reuse (copy it to keep it); :meth:`compute` skips the
+    checks (what simulators call). A held torque is a copy of the last computed one.
+
     Args:
         controller: The wrapped controller.
         period: The control period ``dt`` in [s] the faults are clocked by.
@@ -243,10 +251,13 @@ class FaultyController:
         torque_limit: ``τ_max`` per joint, or ``None``.
         rng: The generator every random draw comes from.
         nv: Joint velocities of the arm (default: from the controller's model).
+        nq: Configuration size of the arm (default: from the controller's model). When ``nq`` and
+            ``nv`` are unknown, the first call sets them (and the first :meth:`compute` goes through
+            one more function call).
 
     Attributes:
-        missed: ``missed[k]``: whether period ``k`` is missed.
-        measured: The last ``(t, q, v)`` handed to the wrapped controller.
+        missed: ``missed[k]``: whether period ``k`` is missed (read-only).
+        measured: The last ``(t, q, v)`` handed to the wrapped controller (copies).
     """
 
     _FORWARD = (
@@ -278,17 +289,21 @@ class FaultyController:
         torque_limit: npt.ArrayLike | None = None,
         rng: np.random.Generator | None = None,
         nv: int | None = None,
+        nq: int | None = None,
     ) -> None:
         self.controller = controller
         self._compute = controller.compute if isinstance(controller, SteppedController) else controller
         self.period = positive(period, "period")
         duration = positive(duration, "duration")
         self.latency = int(latency)
+        if self.latency < 0:
+            raise InvalidArgument(f"`latency` must be a non-negative integer, got {latency!r}")
         rng = rng if rng is not None else np.random.default_rng()
         space = controller if isinstance(controller, TaskSpaceController) else None
         model = space.model if space is not None else None
         nv = nv if nv is not None else (model.nv if model is not None else None)
         n_periods = int(np.ceil(duration / self.period + 1e-9)) + 2
+        # The draws, in this order, are the wrapper's whole randomness (a sweep's rows depend on it).
         self._q_noise: np.ndarray | None = None
         self._v_noise: np.ndarray | None = None
         self._x_noise: np.ndarray | None = None
@@ -302,71 +317,337 @@ class FaultyController:
                 raise InvalidArgument("task noise needs a task-space controller (its `task`, `frame` and `model`)")
             self._x_noise = rng.normal(0.0, 1.0, (n_periods, space.task.m)) * task_std
             self._fid = model.frame_id(space.frame)
-        self.missed = np.zeros(n_periods, dtype=bool)
+        missed = np.zeros(n_periods, dtype=bool)
         if missed_probability > 0:
-            self.missed = rng.random(n_periods) < missed_probability
-            self.missed[0] = False
+            missed = rng.random(n_periods) < missed_probability
+            missed[0] = False
+        missed.flags.writeable = False  # the compiled step reads its own copy (see `missed`)
+        self._missed = missed
         self.torque_limit = None if torque_limit is None else np.asarray(torque_limit, dtype=float)
-        self._buffer: deque[tuple[int, np.ndarray, np.ndarray]] = deque(maxlen=self.latency + 1)
-        self._k_last: int | None = None
-        self._held = False
-        self._tau: np.ndarray | None = None
-        self.measured: tuple[float, np.ndarray, np.ndarray] | None = None
+        nq = nq if nq is not None else (model.nq if model is not None else None)
+        self._q_shape = (int(nq),) if nq is not None else None
+        self._v_shape = (int(nv),) if nv is not None else None
+        self._block: np.ndarray | None = None
+        self._ints: np.ndarray | None = None
+        if nq is not None and nv is not None:  # else at the first call
+            self._setup(np.zeros(int(nq)), np.zeros(int(nv)))
 
+    # ------------------------------------------------------------------ attributes
     def __getattr__(self, name: str) -> Any:
         inner = self.__dict__.get("controller")
         if inner is not None and (name in FaultyController._FORWARD or name == "last"):
             return getattr(inner, name)
         raise AttributeError(name)
 
-    def _index(self, t: float) -> int:
-        return int(np.floor(t / self.period + 1e-6))
+    @property
+    def missed(self) -> np.ndarray:
+        """``missed[k]``: whether period ``k`` is missed (drawn at construction; read-only)."""
+        return self._missed
 
-    def _task_offset(self, q: np.ndarray, v: np.ndarray, k: int) -> np.ndarray:
-        model, task = self.controller.model, self.controller.task
-        terms = model._terms(q, v, self._fid)
-        J = task.state(terms, v, self.controller.reference(k * self.period)).J
-        noise = self._x_noise
-        if noise is None:  # only called with task noise on
-            return np.zeros_like(q)
-        return np.linalg.pinv(J) @ noise[min(k, len(noise) - 1)]
+    @property
+    def measured(self) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """The last ``(t, q, v)`` handed to the wrapped controller (copies), ``None`` before the first."""
+        ints, block = self._ints, self._block
+        if ints is None or block is None or not ints[_I_MEASURED]:
+            return None
+        return float(block[_F_T]), self._qm.copy(), self._vm.copy()
 
-    def measure(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The state the controller sees at ``t`` (latency, then noise)."""
-        k = self._index(t)
-        if not self._buffer or self._buffer[-1][0] != k:
-            self._buffer.append((k, np.array(q, dtype=float), np.array(v, dtype=float)))
-        _, qm, vm = self._buffer[0]
+    # ------------------------------------------------------------------ set-up
+    def _setup(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Allocate the block and the ints of the compiled step for ``nq``, ``nv`` of the first call."""
+        if q.ndim != 1 or v.ndim != 1:
+            raise InvalidArgument(f"`q` and `v` must be vectors, got shapes {q.shape} and {v.shape}")
+        for name, arr, shape in (("q", q, self._q_shape), ("v", v, self._v_shape)):
+            if shape is not None and arr.shape != shape:
+                raise InvalidArgument(f"`{name}` must have shape {shape}, got {arr.shape}")
+        nq, nv = q.shape[0], v.shape[0]
+        self._q_shape, self._v_shape = (nq,), (nv,)
+        w, rows = nq + nv, self.latency + 1
+        noise = None
         if self._q_noise is not None and self._v_noise is not None:
-            i = min(k, len(self._q_noise) - 1)
-            qm, vm = qm + self._q_noise[i], vm + self._v_noise[i]
-        if self._x_noise is not None:
-            qm = qm + self._task_offset(qm, vm, k)
-        return qm, vm
-
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """The applied torque at ``t``: measured state → wrapped controller (or held) → clip."""
-        k = self._index(t)
-        qm, vm = self.measure(t, q, v)
-        if k != self._k_last:  # a new control period: compute, unless this cycle is missed
-            self._k_last = k
-            self._held = self._tau is not None and bool(self.missed[min(k, len(self.missed) - 1)])
-        if not self._held:  # (several calls in one period only happen in continuous time)
-            self._tau = np.asarray(self._compute(t, qm, vm), dtype=float)
-            self.measured = (t, qm, vm)
-        tau: np.ndarray = self._tau  # type: ignore[assignment]  # set on the first call
+            if nq != nv or self._q_noise.shape[1] != nv:
+                raise InvalidArgument(f"encoder noise needs nq = nv = {self._q_noise.shape[1]}, got nq={nq}, nv={nv}")
+            noise = np.concatenate((self._q_noise, self._v_noise), axis=1)  # row k: (n_q, n_v) of period k
+        n_noise = 0 if noise is None else len(noise)
+        limit = None
         if self.torque_limit is not None:
-            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
-        return tau
+            try:
+                limit = np.broadcast_to(self.torque_limit, (nv,))
+            except ValueError as exc:
+                raise InvalidArgument(
+                    f"`torque_limit` of shape {self.torque_limit.shape} does not fit nv={nv}"
+                ) from exc
+        o_meas = _I_MISSED + len(self._missed)
+        o_scratch = o_meas + w
+        o_ring = o_scratch + w
+        o_noise = o_ring + rows * w
+        o_last = o_noise + n_noise * w
+        o_out = o_last + nv
+        o_lim = o_out + nv
+        block = np.zeros(o_lim + nv)
+        ints = block.view(np.int64)  # the header and missed[k] are integers, the rest floats
+        block[_F_PERIOD] = self.period
+        block[_F_T] = np.nan
+        if noise is not None:
+            block[o_noise:o_last] = noise.ravel()
+        if limit is not None:
+            block[o_lim : o_lim + nv] = limit
+        missed = self._missed
+        keep_last = bool(missed.any())  # only then can a torque be held
+        ints[_I_NQ], ints[_I_NV], ints[_I_ROWS] = nq, nv, rows
+        ints[_I_N_NOISE], ints[_I_N_MISSED] = n_noise, len(missed)
+        ints[_I_KEEP_LAST] = keep_last
+        ints[_I_O_MEAS], ints[_I_O_SCRATCH], ints[_I_O_RING] = o_meas, o_scratch, o_ring
+        ints[_I_O_NOISE], ints[_I_O_LAST], ints[_I_O_OUT], ints[_I_O_LIM] = o_noise, o_last, o_out, o_lim
+        ints[_I_MISSED:o_meas] = missed
+        self._block, self._ints = block, ints
+        self._qm, self._vm = block[o_meas : o_meas + nq], block[o_meas + nq : o_meas + w]
+        self._scratch_q, self._scratch_v = block[o_scratch : o_scratch + nq], block[o_scratch + nq : o_scratch + w]
+        self._out, self._last_tau = block[o_out : o_out + nv], block[o_last : o_last + nv]
+        self._limited = limit is not None
+        self._keep_last = keep_last
+        held: list[Any] = [False, None]  # [a torque was computed, the held torque]: shared by both steps
+        self.compute = self._make_step(block, _MODE_COMPUTE, held)  # type: ignore[method-assign,assignment]
+        self._checked = self._make_step(block, _MODE_CHECKED, held)  # type: ignore[method-assign,assignment]
+
+    def _make_step(
+        self, block: np.ndarray, mode: int, held: list[Any]
+    ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """The step as a closure (no attribute lookups on the hot path); ``_MODE_CHECKED`` checks its input."""
+        measure, clip = _fault_measure, _fault_clip
+        ints, inner = block.view(np.int64), self._compute
+        qm, vm, out, last = self._qm, self._vm, self._out, self._last_tau
+        limited, keep_last, task_noise = self._limited, self._keep_last, self._x_noise is not None
+        checked, q_shape, v_shape = mode == _MODE_CHECKED, self._q_shape, self._v_shape
+        ndarray, f64, asarray = np.ndarray, np.dtype(np.float64), np.asarray
+        me = self
+
+        def step(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            if checked:  # as the controllers: cheap type and shape checks; finiteness in `measure`
+                if type(q) is not ndarray or q.dtype is not f64 or q.shape != q_shape:
+                    q = me._state(q, q_shape, "q")
+                if type(v) is not ndarray or v.dtype is not f64 or v.shape != v_shape:
+                    v = me._state(v, v_shape, "v")
+                t = float(t)
+            code = measure(t, q, v, block, mode)
+            if code:
+                if code == _R_HELD:
+                    return held[1]  # type: ignore[no-any-return]
+                if code == _R_HELD_NEW:
+                    if held[0]:  # a missed cycle: hold (a copy of) the last torque
+                        held[1] = last.copy()
+                        return held[1]  # type: ignore[no-any-return]
+                    ints[_I_HELD] = 0  # nothing to hold yet: this period computes
+                    code = measure(t, q, v, block, mode)
+                if code:
+                    me._fail(code, t, q, v)
+            if task_noise:
+                me._add_task_offset(qm, vm, int(ints[_I_K]))
+            tau = inner(t, qm, vm)
+            if type(tau) is not ndarray or tau.dtype is not f64:
+                tau = asarray(tau, dtype=float)
+            if limited:
+                if clip(tau, block):
+                    raise InvalidArgument(
+                        f"the wrapped controller returned τ of shape {tau.shape}, expected ({len(out)},)"
+                    )
+                tau = out
+            elif keep_last:
+                last[:] = tau
+            if keep_last:
+                held[0] = True
+            return tau
+
+        return step
+
+    def _fail(self, code: int, t: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Raise for a failure code of :func:`_fault_measure`."""
+        if code == _R_NONFINITE:
+            raise_not_finite(t, q, v)
+            raise InvalidArgument(f"`t`, `q` and `v` must be finite, got t={t!r}")
+        if code == _R_SHAPE:
+            raise InvalidArgument(f"`q` and `v` must have shapes {self._q_shape} and {self._v_shape}, "
+                                  f"got {np.shape(q)} and {np.shape(v)}")  # fmt: skip
+        if code == _R_TIME:
+            raise InvalidArgument(f"`t` = {t!r} is too large for the fault clock (period {self.period})")
+        raise IndexError(f"`t` = {t!r} lies before the fault arrays (period {self.period})")
+
+    def _state(self, value: npt.ArrayLike, shape: tuple[int] | None, name: str) -> np.ndarray:
+        """``value`` as a float vector of ``shape`` (any length if not known yet)."""
+        if shape is not None:
+            return vector(value, shape[0], name)
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim != 1:
+            raise InvalidArgument(f"`{name}` must be a float vector, got shape {arr.shape}")
+        return arr
+
+    # ------------------------------------------------------------------ stepping
+    def _add_task_offset(self, qm: np.ndarray, vm: np.ndarray, k: int) -> None:
+        """``q̃ += J⁺ n_x`` in place (``J`` of the known model at the measured ``q̃``)."""
+        model, task = self.controller.model, self.controller.task
+        terms = model._terms(qm, vm, self._fid)
+        J = task.state(terms, vm, self.controller.reference(k * self.period)).J
+        noise: np.ndarray = self._x_noise  # type: ignore[assignment]  # only called with task noise on
+        qm += np.linalg.pinv(J) @ noise[min(k, len(noise) - 1)]
+
+    def measure(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """The state the controller sees at ``t`` (latency, then noise), as new arrays.
+
+        Like a call, it feeds ``(q, v)`` into the latency buffer (once per period).
+        """
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        if self._block is None:
+            self._setup(q, v)
+        block: np.ndarray = self._block  # type: ignore[assignment]  # set up above
+        code = _fault_measure(float(t), q, v, block, _MODE_MEASURE)
+        if code:
+            self._fail(code, t, q, v)
+        qm, vm = self._scratch_q, self._scratch_v
+        if self._x_noise is not None:
+            self._add_task_offset(qm, vm, int(block.view(np.int64)[_I_K]))
+        return qm.copy(), vm.copy()
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:  # replaced per instance
+        """The applied torque at ``t``: measured state → wrapped controller (or held) → clip.
+
+        No input checks (for simulators); the returned array is a buffer a later call may reuse.
+        """
+        if self._ints is None:  # sizes unknown until now (a bound `compute` taken before stays valid)
+            self._setup(np.asarray(q), np.asarray(v))
+        return self.__dict__["compute"](t, q, v)  # type: ignore[no-any-return]
+
+    def _checked(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:  # replaced per instance
+        if self._ints is None:
+            q, v = self._state(q, self._q_shape, "q"), self._state(v, self._v_shape, "v")
+            self._setup(q, v)
+        return self.__dict__["_checked"](t, q, v)  # type: ignore[no-any-return]
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
-        return self.compute(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float))
+        """The applied torque at ``t`` (see :meth:`compute`). ``(nv,)``
+
+        Raises:
+            InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
+        """
+        return self._checked(t, q, v)
 
     def __repr__(self) -> str:
         return (
             f"FaultyController({self.controller!r}, period={self.period}, latency={self.latency}, "
             f"torque_limit={self.torque_limit})"
         )
+
+
+# ------------------------------------------------------------------ the compiled step of FaultyController
+# One float64 block per wrapper (one array argument per kernel call), read as int64 (`ints`) in its header:
+# sizes, the ring's and the period's state, offsets into the block; as floats: the period and the t of the
+# last measured state; then missed[k] (ints); then, at the offsets, floats: the measured state (q̃, ṽ), a
+# scratch state for measure(), the ring of latency + 1 states (q, v), the encoder noise (n_periods rows of
+# (n_q, n_v)), the last applied torque (kept for holding), the clipped torque, τ_max.
+(_I_NQ, _I_NV, _I_ROWS, _I_COUNT, _I_RING_K, _I_STARTED, _I_K_LAST, _I_HELD, _I_K, _I_N_NOISE, _I_N_MISSED,
+ _I_MEASURED, _I_KEEP_LAST, _I_O_MEAS, _I_O_SCRATCH, _I_O_RING, _I_O_NOISE, _I_O_LAST, _I_O_OUT, _I_O_LIM,
+ _F_PERIOD, _F_T, _I_MISSED) = range(23)  # fmt: skip
+_MODE_COMPUTE, _MODE_CHECKED, _MODE_MEASURE = 0, 1, 2
+_R_OK, _R_HELD, _R_HELD_NEW, _R_NONFINITE, _R_SHAPE, _R_TIME, _R_INDEX = range(7)
+
+
+@njit(cache=True)
+def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, mode: int) -> int:
+    """Feed ``(q, v)`` to the latency ring and write the measured state; returns an ``_R_*`` code.
+
+    Period ``k = ⌊t/dt + 10⁻⁶⌋``. The ring takes ``(q, v)`` when ``k`` differs from the last
+    fed period; the measured state is its oldest entry plus the noise of period ``k``. In the
+    compute modes a new period is also checked against ``missed[k]`` (``_R_HELD_NEW``; later
+    calls in a held period return ``_R_HELD``) and the measured state goes to the measured slot,
+    in ``_MODE_MEASURE`` to the scratch slot. ``_MODE_CHECKED`` first refuses non-finite input.
+    """
+    ints = block.view(np.int64)
+    nq, nv = ints[_I_NQ], ints[_I_NV]
+    if q.shape[0] != nq or v.shape[0] != nv:
+        return _R_SHAPE
+    if not np.isfinite(t):
+        return _R_NONFINITE
+    if mode == _MODE_CHECKED:
+        for j in range(nq):
+            if not np.isfinite(q[j]):
+                return _R_NONFINITE
+        for j in range(nv):
+            if not np.isfinite(v[j]):
+                return _R_NONFINITE
+    x = np.floor(t / block[_F_PERIOD] + 1e-6)
+    if not (-9.0e18 < x < 9.0e18):
+        return _R_TIME
+    k = int(x)
+    w, rows = nq + nv, ints[_I_ROWS]
+    count = ints[_I_COUNT]
+    if count == 0 or ints[_I_RING_K] != k:
+        base = ints[_I_O_RING] + (count % rows) * w
+        for j in range(nq):
+            block[base + j] = q[j]
+        for j in range(nv):
+            block[base + nq + j] = v[j]
+        count += 1
+        ints[_I_COUNT] = count
+        ints[_I_RING_K] = k
+    if mode == _MODE_MEASURE:
+        dst = ints[_I_O_SCRATCH]
+    else:
+        if ints[_I_STARTED] == 0 or k != ints[_I_K_LAST]:  # a new period
+            ints[_I_STARTED] = 1
+            ints[_I_K_LAST] = k
+            n = ints[_I_N_MISSED]
+            i = min(k, n - 1)
+            if i < 0:
+                i += n
+            if i < 0:
+                return _R_INDEX
+            ints[_I_HELD] = ints[_I_MISSED + i]
+            if ints[_I_HELD] != 0:
+                return _R_HELD_NEW
+        elif ints[_I_HELD] != 0:
+            return _R_HELD
+        dst = ints[_I_O_MEAS]
+        block[_F_T] = t
+        ints[_I_MEASURED] = 1
+    src = ints[_I_O_RING] + (0 if count <= rows else count % rows) * w  # the oldest state
+    n_noise = ints[_I_N_NOISE]
+    if n_noise > 0:
+        i = min(k, n_noise - 1)
+        if i < 0:
+            i += n_noise
+        if i < 0:
+            return _R_INDEX
+        noise = ints[_I_O_NOISE] + i * w
+        for j in range(w):
+            block[dst + j] = block[src + j] + block[noise + j]
+    else:
+        for j in range(w):
+            block[dst + j] = block[src + j]
+    ints[_I_K] = k
+    return _R_OK
+
+
+@njit(cache=True)
+def _fault_clip(tau: np.ndarray, block: np.ndarray) -> int:
+    """``clip(τ, −τ_max, τ_max)`` (as ``np.clip``: max, then min; NaN stays) into the block's torque slot,
+    and into the last-torque slot when cycles can be missed; 1 if ``τ`` has the wrong length."""
+    ints = block.view(np.int64)
+    nv = ints[_I_NV]
+    if tau.shape[0] != nv:
+        return 1
+    out, lim, last = ints[_I_O_OUT], ints[_I_O_LIM], ints[_I_O_LAST]
+    keep = ints[_I_KEEP_LAST] != 0
+    for j in range(nv):
+        x = tau[j]
+        hi = block[lim + j]
+        lo = -hi
+        if x < lo:
+            x = lo
+        if x > hi:
+            x = hi
+        block[out + j] = x
+        if keep:
+            block[last + j] = x
+    return 0
 
 
 def apply_faults(
@@ -427,6 +708,7 @@ def apply_faults(
             torque_limit=sat.limits(plant.nv) if sat else None,  # type: ignore[attr-defined]
             rng=rng,
             nv=plant.nv,
+            nq=plant.nq,
         )
     return replace(scenario, plant=plant, controller=controller)
 
