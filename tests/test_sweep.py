@@ -147,11 +147,25 @@ def test_a_diverged_sample_is_a_row():
     assert np.isfinite(row["max_error"])
 
 
+class _Destabilised:
+    """The wrapped law's torque, reversed and amplified (a controller's own settings are fixed at construction)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+
+    def compute(self, t, q, v):
+        return -10.0 * self.inner.compute(t, q, v)
+
+    __call__ = compute
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
 def _diverging_factory(plant=None):
-    """The tuned case with a destabilising (negative) position gain inside the controller."""
+    """The tuned case with a controller that pushes the arm away from the path."""
     sc = rts.scenarios.tuned_two_link(duration=0.5, plant=plant)
-    sc.controller.K = -4000.0
-    return sc
+    return sc.with_controller(_Destabilised(sc.controller))
 
 
 def test_sweep_checks_its_arguments(tmp_path):
