@@ -252,8 +252,8 @@ class FaultyController:
         rng: The generator every random draw comes from.
         nv: Joint velocities of the arm (default: from the controller's model).
         nq: Configuration size of the arm (default: from the controller's model). When ``nq`` and
-            ``nv`` are unknown, the first call sets them (and the first :meth:`compute` goes through
-            one more function call).
+            ``nv`` are unknown, the first call sets them (a ``compute`` looked up before that call
+            then goes through one more function call).
 
     Attributes:
         missed: ``missed[k]``: whether period ``k`` is missed (read-only).
