@@ -407,6 +407,28 @@ def sweep(
     pd = _require("pandas")
     tqdm = _require("tqdm").tqdm
     _require("threadpoolctl")
+    _check_sweep_arguments(n, seed, chunk_size, sample_period, executor)
+    job = _job(scenario, uncertainty, faults, seed, sample_period, scenario_kwargs, executor)
+    out_dir = Path(out) if out is not None else None
+    done: Any = None
+    finished: set[int] = set()
+    if out_dir is not None:
+        if out_dir.exists() and not out_dir.is_dir():
+            raise InvalidArgument(f"`out` must be a directory (it holds Parquet parts), got the file {out_dir}")
+        _check_manifest(out_dir, _manifest(scenario, job))
+        done = read_sweep(out_dir)
+        if len(done):
+            finished = set(int(k) for k in done["sample"])
+    todo = [k for k in range(int(n)) if k not in finished]
+    rows = _run_samples(job, todo, int(n), executor, chunk_size, out_dir, progress, on_chunk, pd, tqdm)
+    frames = [f for f in (done, pd.DataFrame(rows) if rows else None) if f is not None and len(f)]
+    df = pd.concat(frames, ignore_index=True)
+    df = df[df["sample"] < n].drop_duplicates("sample").sort_values("sample").reset_index(drop=True)
+    return df
+
+
+def _check_sweep_arguments(n: Any, seed: Any, chunk_size: Any, sample_period: Any, executor: Any) -> None:
+    """One clear error for each bad argument of :func:`sweep`."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidArgument(f"`n` must be a positive integer, got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -423,6 +445,11 @@ def sweep(
         raise InvalidArgument(
             f"`executor` must be None, 'serial', a positive int, an Executor or a dask Client, got {executor!r}"
         )
+
+
+def _job(scenario: Any, uncertainty: Any, faults: Any, seed: int, sample_period: float,
+         scenario_kwargs: dict[str, Any], executor: Any) -> SweepJob:  # fmt: skip
+    """The :class:`SweepJob` of a sweep, its nominal scenario built once here (fails early, in this process)."""
     factory = _resolve(scenario)
     faults = tuple(faults or ())
     for f in faults:
@@ -448,49 +475,51 @@ def sweep(
                 f"`scenario`: this Scenario cannot be sent to worker processes ({exc}); pass its factory instead, "
                 "e.g. functools.partial(rts.scenarios.paper_two_link, rho='derived'), or executor='serial'"
             ) from exc
-    out_dir = Path(out) if out is not None else None
-    done: Any = None
-    finished: set[int] = set()
-    if out_dir is not None:
-        if out_dir.exists() and not out_dir.is_dir():
-            raise InvalidArgument(f"`out` must be a directory (it holds Parquet parts), got the file {out_dir}")
-        _check_manifest(out_dir, _manifest(scenario, job))
-        done = read_sweep(out_dir)
-        if len(done):
-            finished = set(int(k) for k in done["sample"])
-    todo = [k for k in range(int(n)) if k not in finished]
+    return job
+
+
+def _run_samples(
+    job: SweepJob,
+    todo: list[int],
+    n: int,
+    executor: Any,
+    chunk_size: int | None,
+    out_dir: Path | None,
+    progress: bool,
+    on_chunk: Callable[[Any], None] | None,
+    pd: Any,
+    tqdm: Any,
+) -> list[dict[str, Any]]:
+    """Run the samples ``todo`` in chunks on ``executor``; every finished chunk is written (``out_dir``),
+    counted (``progress``) and handed to ``on_chunk``."""
     rows: list[dict[str, Any]] = []
-    if todo:
-        workers = _n_workers(executor)
-        size = chunk_size or max(1, min(25, math.ceil(len(todo) / (4 * workers))))
-        chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
-        bar = _no_monitor(tqdm)(
-            total=int(n), initial=int(n) - len(todo), unit="sample", desc="sweep", disable=not progress
-        )
+    if not todo:
+        return rows
+    workers = _n_workers(executor)
+    size = chunk_size or max(1, min(25, math.ceil(len(todo) / (4 * workers))))
+    chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+    bar = _no_monitor(tqdm)(total=n, initial=n - len(todo), unit="sample", desc="sweep", disable=not progress)
 
-        def handle(chunk_rows: list[dict[str, Any]]) -> None:
-            if out_dir is not None:
-                _write_part(out_dir, chunk_rows)
-            rows.extend(chunk_rows)
-            bar.update(len(chunk_rows))
-            if on_chunk is not None:
-                on_chunk(pd.DataFrame(chunk_rows))
+    def handle(chunk_rows: list[dict[str, Any]]) -> None:
+        if out_dir is not None:
+            _write_part(out_dir, chunk_rows)
+        rows.extend(chunk_rows)
+        bar.update(len(chunk_rows))
+        if on_chunk is not None:
+            on_chunk(pd.DataFrame(chunk_rows))
 
-        try:
-            if executor == "serial":
-                _run_serial(job, chunks, handle)
-            elif _is_dask_client(executor):
-                _run_dask(executor, job, chunks, handle)
-            elif executor is None or isinstance(executor, int):
-                _run_pool(workers, job, chunks, handle)
-            else:
-                _run_futures(executor, job, chunks, handle)
-        finally:
-            bar.close()
-    frames = [f for f in (done, pd.DataFrame(rows) if rows else None) if f is not None and len(f)]
-    df = pd.concat(frames, ignore_index=True)
-    df = df[df["sample"] < n].drop_duplicates("sample").sort_values("sample").reset_index(drop=True)
-    return df
+    try:
+        if executor == "serial":
+            _run_serial(job, chunks, handle)
+        elif _is_dask_client(executor):
+            _run_dask(executor, job, chunks, handle)
+        elif executor is None or isinstance(executor, int):
+            _run_pool(workers, job, chunks, handle)
+        else:
+            _run_futures(executor, job, chunks, handle)
+    finally:
+        bar.close()
+    return rows
 
 
 def _no_monitor(tqdm: type) -> type:
