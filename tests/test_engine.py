@@ -66,11 +66,15 @@ class _DoubledPosition(rts.tasks.Task):
 
     def __init__(self):
         self.inner = rts.PositionTask("xyz")
-        self.rows = self.inner.rows
+        self._rows = self.inner.rows
 
     @property
     def m(self):
         return 3
+
+    @property
+    def rows(self):
+        return self._rows
 
     def coordinates(self, terms):
         return 2.0 * self.inner.coordinates(terms)

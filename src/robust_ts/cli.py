@@ -186,7 +186,10 @@ def _show(result: Result, robot: Any, *, html: str | None, view: bool) -> None:
 
 
 def _is_robust(scenario: Any) -> bool:
-    return bool(getattr(scenario.controller, "robust", False))
+    from robust_ts.contracts import RobustLaw
+    from robust_ts.uncertainty.rho import PolynomialBound
+
+    return isinstance(scenario.controller, RobustLaw) and scenario.controller.rho != PolynomialBound(0.0)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

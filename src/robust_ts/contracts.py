@@ -42,6 +42,14 @@ class Reference(Protocol):
 
 
 @runtime_checkable
+class PackedReference(Reference, Protocol):
+    """A reference with a compiled form: ``packed() -> (kind, constants)`` that
+    :mod:`robust_ts.kernels.references` evaluates (kinds in that module)."""
+
+    def packed(self) -> tuple[int, np.ndarray]: ...
+
+
+@runtime_checkable
 class RhoBound(Protocol):
     r"""A bound ρ on the lumped uncertainty ``‖ΔA‖`` at one control step (paper Eq. 23, 27)."""
 

@@ -321,10 +321,7 @@ def robust_gains_for(
         if metric is not None:
             J = metric @ J
         lam = np.linalg.eigvalsh(J @ np.linalg.solve(terms.M, J.T))
-        if getattr(bounds, "state_dependent", False):
-            A_up, A_lo = bounds.at_state(q, J, lam[0], lam[-1])
-        else:
-            A_up, A_lo = bounds(lam[0], lam[-1])
+        A_up, A_lo = bounds.at_state(q, J, lam[0], lam[-1])
         worst = max(worst, A_up**3 / A_lo)
     return float(worst * rho**2 * control_period / (rate_dt * phi_min))
 

@@ -212,7 +212,7 @@ class IKJointTrajectory:
         pose = isinstance(task, PoseTask)
         axes: Sequence[int] | None = None
         if not pose:
-            axes = [int(i) for i in getattr(task, "rows", range(3))]
+            axes = [int(i) for i in task.rows]
         rotate = pose and len(task.rotation_rows) == 3
         for k, t in enumerate(times):
             x_d = reference(float(t))[0]

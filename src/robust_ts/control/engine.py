@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.contracts import InertiaBounds, Reference, RhoBound
+from robust_ts.contracts import InertiaBounds, PackedReference, Reference, RhoBound
 from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
@@ -176,8 +176,8 @@ class LawEngine:
 
     # ------------------------------------------------------------------ packing
     def _packed_reference(self) -> tuple[int, np.ndarray]:
-        packed = getattr(self.spec.reference, "packed", None)
-        kind, constants = packed() if callable(packed) else (0, np.zeros(0))
+        reference = self.spec.reference
+        kind, constants = reference.packed() if isinstance(reference, PackedReference) else (0, np.zeros(0))
         if kind not in (POSE_KINDS if self.pose else POSITION_KINDS):
             return 0, np.zeros(0)
         return int(kind), np.asarray(constants, float)
@@ -254,8 +254,7 @@ class LawEngine:
         flags[Flag.POSTURE_GIVEN] = int(flags[Flag.NULL_SPACE] != 0 and s.model.nq != n)
         flags[Flag.PHI] = PhiKind.EXPONENTIAL_DECAY if isinstance(s.phi, ExponentialDecay) else PhiKind.GIVEN
         flags[Flag.RHO], flags[Flag.BOUNDS], flags[Flag.GAINS] = self._rho_kind, _bounds_kind(bounds), s.gains
-        rows = getattr(s.task, "rows", range(m))
-        flags[N_FLAGS : N_FLAGS + m] = np.asarray(rows, dtype=np.int64)
+        flags[N_FLAGS : N_FLAGS + m] = np.asarray(s.task.rows, dtype=np.int64)
         joint = self._model.frames[self._fid].parentJoint
         for j in self._model.supports[joint]:
             start = self._model.idx_vs[j]

@@ -190,7 +190,7 @@ class Result:
                     M[i] = pin.crba(model, data, q[i])
         else:
             # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
-            state = getattr(task, "state_compiled", task.state)
+            state = task.state_compiled
             for i in range(n):
                 terms = robot._terms(q[i], v[i], fid)
                 ts = state(terms, v[i], reference(float(t[i])))

@@ -59,6 +59,11 @@ class Task(ABC):
         return tuple(f"X{i + 1}" for i in range(self.m))
 
     @property
+    def rows(self) -> np.ndarray:
+        """The frame coordinates the task's rows take (0–2 position, 3–5 rotation); a generic task: ``0..m−1``."""
+        return np.arange(self.m)
+
+    @property
     def position_rows(self) -> np.ndarray:
         """Rows of ``e`` that are positions in [m]."""
         return np.arange(self.m)
@@ -78,3 +83,7 @@ class Task(ABC):
     @abstractmethod
     def state(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
         """Error, its derivative, Jacobian and drift for ``reference = (x_d, ẋ_d, ẍ_d)``."""
+
+    def state_compiled(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
+        """:meth:`state` by compiled code where the task has it (used to analyse long runs); else :meth:`state`."""
+        return self.state(terms, v, reference)

@@ -112,9 +112,14 @@ class PoseTask(Task):
         self.axes = tuple(names)
         self.frame = frame
         self.rotation_scale = positive(rotation_scale, "rotation_scale")
-        self.rows = np.array([_POSE_ROWS[a] for a in self.axes])
-        self._rows_int = self.rows.astype(np.int64)
+        self._rows = np.array([_POSE_ROWS[a] for a in self.axes])
+        self._rows_int = self._rows.astype(np.int64)
         self._has_rotation = bool(np.any(self.rows >= 3))
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The frame coordinates the task's rows take (0–2 position, 3–5 rotation)."""
+        return self._rows
 
     @property
     def m(self) -> int:

@@ -25,7 +25,12 @@ class PositionTask(Task):
             raise InvalidArgument(f"`axes` must be distinct letters of 'xyz', got {axes!r}")
         self.axes = axes
         self.frame = frame
-        self.rows = np.array([_AXES[a] for a in axes])
+        self._rows = np.array([_AXES[a] for a in axes])
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The frame coordinates the task's rows take (0–2 position, 3–5 rotation)."""
+        return self._rows
 
     @property
     def m(self) -> int:

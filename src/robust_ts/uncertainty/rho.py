@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ts._validate import positive
+from robust_ts.contracts import RhoBound
 from robust_ts.errors import InvalidArgument
 
 if TYPE_CHECKING:
@@ -182,7 +183,7 @@ class CallableRho:
 def as_rho_bound(rho: Any) -> Any:
     """``rho`` as a :class:`~robust_ts.contracts.RhoBound`: a bound with ``.at(ctx)`` as it is, a function
     ``ρ(Z, t)`` wrapped in :class:`CallableRho`, a number ``c₀ ≥ 0`` as ``PolynomialBound(c₀)``."""
-    if hasattr(type(rho), "at"):
+    if isinstance(rho, RhoBound):
         return rho
     if callable(rho):
         return CallableRho(rho)
