@@ -458,8 +458,10 @@ def _job(scenario: Any, uncertainty: Any, faults: Any, seed: int, sample_period:
                 f"`faults` must hold Fault objects (robust_ts.simulation.faults), got {type(f).__name__}"
             )
     job = SweepJob(factory, UncertaintySet(), faults, int(seed), float(sample_period), dict(scenario_kwargs))
+    from robust_ts.scenarios import Scenario
+
     nominal = job.build()  # fails early, in this process, on a bad factory or keyword
-    if getattr(nominal, "split", None) is None:
+    if not isinstance(nominal, Scenario) or nominal.split is None:
         raise InvalidArgument("`scenario` must build a Scenario with a `split` (the known model plants vary around)")
     job = replace(job, uncertainty=uncertainty if uncertainty is not None else _default_uncertainty(nominal))
     if not isinstance(job.uncertainty, UncertaintySet):
@@ -548,7 +550,9 @@ def _resolve(scenario: Any) -> Any:
         if scenario not in names:
             raise InvalidArgument(f"`scenario`: unknown name {scenario!r}; known: {', '.join(names)}")
         return names[scenario]
-    if callable(scenario) or (hasattr(scenario, "plant") and hasattr(scenario, "run")):
+    from robust_ts.scenarios import Scenario
+
+    if callable(scenario) or isinstance(scenario, Scenario):
         return scenario
     raise InvalidArgument(f"`scenario` must be a name, a scenario factory or a Scenario, got {type(scenario).__name__}")
 
@@ -556,11 +560,11 @@ def _resolve(scenario: Any) -> Any:
 def _default_uncertainty(nominal: Any) -> UncertaintySet:
     from robust_ts.scenarios import paper_uncertainty
 
-    settings = getattr(nominal, "settings", {}) or {}
+    settings = nominal.settings or {}
     keys = ("mass_interval", "viscous", "coulomb", "disturbance")
     if all(k in settings for k in keys):
         return paper_uncertainty(*(settings[k] for k in keys))
     raise InvalidArgument(
-        f"`uncertainty` is required for scenario {getattr(nominal, 'name', nominal)!r} "
+        f"`uncertainty` is required for scenario {nominal.name!r} "
         "(it has no mass_interval/viscous/coulomb/disturbance settings)"
     )
