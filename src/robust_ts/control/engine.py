@@ -65,7 +65,7 @@ from robust_ts.kernels.law import (
     task_acceleration,
 )
 from robust_ts.kernels.references import POSE_KINDS, POSITION_KINDS
-from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_packed, work_size
+from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_at, task_step_packed, work_size
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task, TaskState
 from robust_ts.tasks.pose import PoseTask
@@ -161,7 +161,8 @@ class LawEngine:
         self._rho_arrays = self._derived_rho_arrays()
         for a in self._rho_arrays:
             addresses += [a.ctypes.data, a.shape[0]]
-        self._ints = np.concatenate((np.array([*addresses, nf, no], dtype=np.int64), ic))
+        head = [*addresses, self._block.ctypes.data, self._block.size, nf, no]
+        self._ints = np.concatenate((np.array(head, dtype=np.int64), ic))
         self._ic = self._ints[PACKED_HEAD:]
         self.status = 0
         self._t: float | None = None
@@ -169,6 +170,24 @@ class LawEngine:
         self.compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray] = (
             self._fused_compute() if fused else self._python_compute
         )
+        from robust_ts._validate import raise_not_finite, vector
+
+        compute, nq, f64, nonfinite = self.compute, robot.nq, np.dtype(np.float64), int(Status.NONFINITE_INPUT)
+
+        def checked(t: Any, q: Any, v: Any) -> np.ndarray:
+            """``compute`` behind the public call's input checks (``InvalidArgument`` for a wrong shape or value)."""
+            if type(q) is not np.ndarray or q.dtype is not f64 or q.shape != (nq,):
+                q = vector(q, nq, "q")
+            if type(v) is not np.ndarray or v.dtype is not f64 or v.shape != (n,):
+                v = vector(v, n, "v")
+            tau = compute(float(t), q, v)
+            if self.status & nonfinite:
+                raise_not_finite(t, q, v)
+            return tau
+
+        #: ``compute`` with the input checks of a controller's ``__call__`` (which is this); the fused step's fast
+        #: path leaves to Pinocchio and to the kernel's signature what they check anyway (:meth:`_fused_compute`).
+        self.call: Callable[[Any, Any, Any], np.ndarray] = self._fused_compute(checked) if fused else checked
         if self.python_pieces:
             pieces = ", ".join(f"{k} {v}" for k, v in self.python_pieces.items())
             warnings.warn(f"no compiled form for the {pieces}: evaluated in Python at every step (slower)",
@@ -297,37 +316,84 @@ class LawEngine:
         return [buf.ctypes.data for buf in live] == self.buffer_addresses()
 
     # ------------------------------------------------------------------ stepping
-    def _fused_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
-        """The hot path as a closure (no attribute lookups): ``crba``, ``nonLinearEffects``, one kernel call."""
-        crba, nle, kernel = pin.crba, pin.nonLinearEffects, task_step_packed
+    def _fused_compute(
+        self, checked: Callable[[Any, Any, Any], np.ndarray] | None = None
+    ) -> Callable[[Any, Any, Any], np.ndarray]:
+        """The hot path as a closure (no attribute lookups): ``crba``, ``nonLinearEffects``, one kernel call.
+
+        Without ``checked``: the step, no input checks (``compute``). With it (the step behind the full input
+        checks): the public call, whose fast path checks only that ``q`` and ``v`` are arrays. Pinocchio
+        rejects a wrong size and the kernel's one signature (:func:`~robust_ts.kernels.step.task_step_at`) a
+        wrong dtype or dimension, by raising; the call then hands its arguments to ``checked``, which raises
+        the ``InvalidArgument`` that says what is wrong (or converts, e.g. a list, and steps).
+        """
+        from robust_ts._validate import raise_not_finite
+
+        crba, nle, kernel, at = pin.crba, pin.nonLinearEffects, task_step_packed, task_step_at()
         model, data, world, block, ints, tau, params = (self._model, self._data, pin.Convention.WORLD, self._block,
                                                         self._ints, self._tau, self._params)  # fmt: skip
+        address = ints.ctypes.data  # the kernel finds every buffer from it (self keeps them alive)
         phi = None if isinstance(self.spec.phi, ExponentialDecay) else self.spec.phi
         fill = self._fill_reference if "reference" in self.python_pieces else None
         posture = self._posture_difference if self._ic[Flag.POSTURE_GIVEN] else None
-        contiguous = np.ascontiguousarray
-        singular = int(Status.SINGULAR)  # a plain int: `int & IntEnum member` looks the member up every step
+        python = phi is not None or fill is not None or posture is not None
+        contiguous, ndarray = np.ascontiguousarray, np.ndarray
+        # plain ints: `int & IntEnum member` looks the member up every step
+        singular, nonfinite = int(Status.SINGULAR), int(Status.NONFINITE_INPUT)
         me = self
 
-        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-            """One step, no input checks (hot path); returns the reused τ buffer."""
-            if not (q.flags.c_contiguous and v.flags.c_contiguous):  # e.g. a column of an ODE solution
-                q, v = contiguous(q), contiguous(v)
-            me._t = t
+        def pieces(t: float, q: np.ndarray) -> None:
+            """The step's pieces that run in Python (φ, the reference, ``q_rest ⊖ q``), before the kernel."""
+            t = float(t)
             if phi is not None:
                 params[Param.PHI] = phi(t)
-            crba(model, data, q, world)
-            nle(model, data, q, v)
             if fill is not None:
                 fill(t)
             if posture is not None:
                 posture(q)
-            me.status = status = kernel(t, q, v, block, ints)
+
+        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            """One step, no input checks (hot path); returns the reused τ buffer."""
+            me._t = t
+            if python:
+                pieces(t, q)
+            crba(model, data, q, world)
+            nle(model, data, q, v)
+            try:
+                status = at(t, q, v, address)
+            except TypeError:  # not float64 vectors: the generic entry compiles for what they are
+                status = kernel(t, contiguous(q), contiguous(v), block, ints)
+            me.status = status
             if status & singular:
                 me._warn_singular(t)
             return tau
 
-        return compute
+        if checked is None:
+            return compute
+        slow = checked
+
+        def call(t: Any, q: Any, v: Any) -> np.ndarray:
+            """``ctrl(t, q, v)``: the step, with the input checks (see above); returns the reused τ buffer."""
+            if type(q) is not ndarray or type(v) is not ndarray:
+                return slow(t, q, v)
+            me._t = t
+            if python:
+                pieces(t, q)
+            try:
+                crba(model, data, q, world)
+                nle(model, data, q, v)
+                status = at(t, q, v, address)
+            except Exception:  # a size, dtype or dimension Pinocchio or the signature rejects: the full checks
+                return slow(t, q, v)
+            me.status = status
+            if status:
+                if status & singular:
+                    me._warn_singular(t)
+                if status & nonfinite:
+                    raise_not_finite(t, q, v)
+            return tau
+
+        return call
 
     def _posture_difference(self, q: np.ndarray) -> None:
         """``q_rest ⊖ q`` for the kernel's posture (a configuration space with nq ≠ nv, e.g. continuous joints)."""

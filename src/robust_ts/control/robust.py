@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from robust_ts._validate import positive, raise_not_finite, vector
+from robust_ts._validate import positive
 from robust_ts.contracts import InertiaBounds, Reference, RhoBound
 from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
@@ -36,7 +36,6 @@ from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
 from robust_ts.control.task_metric import _metric
 from robust_ts.errors import InvalidArgument
-from robust_ts.kernels.abi import Status
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task
 from robust_ts.uncertainty.bounds import MassIntervalBounds
@@ -44,9 +43,6 @@ from robust_ts.uncertainty.rho import PolynomialBound, as_rho_bound
 
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
-
-# The hot path's checks compare against these (attribute and enum lookups cost more than the tests).
-_NDARRAY, _FLOAT64, _NONFINITE_INPUT = np.ndarray, np.dtype(np.float64), int(Status.NONFINITE_INPUT)
 
 
 class RobustTaskSpaceController:
@@ -190,15 +186,7 @@ class RobustTaskSpaceController:
         Raises:
             InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
         """
-        # Identity tests (module constants, no enum lookup): anything else takes vector()'s full check.
-        if type(q) is not _NDARRAY or q.dtype is not _FLOAT64 or q.shape != self._nq:
-            q = vector(q, self.model.nq, "q")
-        if type(v) is not _NDARRAY or v.dtype is not _FLOAT64 or v.shape != self._nv:
-            v = vector(v, self.model.nv, "v")
-        tau = self.compute(float(t), q, v)
-        if self._engine.status & _NONFINITE_INPUT:
-            raise_not_finite(t, q, v)
-        return tau
+        return self._engine.call(t, q, v)  # the engine's checked step (LawEngine.call)
 
     @property
     def last(self) -> ControllerDiagnostics | None:

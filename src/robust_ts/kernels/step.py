@@ -10,8 +10,11 @@ every array rebuilt from an address. Slots, flags and offsets are named in
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
-from numba import carray, farray, njit
+from numba import carray, farray, njit, types
 
 from robust_ts.kernels.abi import (
     N_DIAG,
@@ -272,9 +275,11 @@ BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
 #: Then the derived ρ's arrays: the address and size of ``rho_fc``, ``rho_ic``, the body table (rows), ``rho_work``
 #: and ``rho_out`` (see :func:`task_step`).
 RHO_ARRAYS = ("rho_fc", "rho_ic", "bodies", "rho_work", "rho_out")
+#: Offset in the integer vector of ``block``'s address and size (read by :func:`task_step_at` only).
+HEAD_BLOCK = len(BUFFERS) + 2 * len(RHO_ARRAYS)
 #: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, the derived ρ's arrays (address,
-#: size), then the sizes of ``fc`` and ``out``.
-PACKED_HEAD = len(BUFFERS) + 2 * len(RHO_ARRAYS) + 2
+#: size), ``block``'s address and size, then the sizes of ``fc`` and ``out``.
+PACKED_HEAD = HEAD_BLOCK + 4
 
 
 @njit(cache=True)
@@ -285,12 +290,21 @@ def task_step_packed(
 
     ``ints`` = the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
     ``J`` and ``R_i``; they live as long as the ``Data`` the caller holds and never move),
-    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), ``len(fc)``, ``len(out)``, then
-    ``ic``; ``block`` = ``[fc | out | work]``. Every array is rebuilt from its address: views of
+    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), ``block``'s address and size
+    (:data:`HEAD_BLOCK`, for :func:`task_step_at`), ``len(fc)``, ``len(out)``, then ``ic``;
+    ``block`` = ``[fc | out | work]``. Every array is rebuilt from its address: views of
     such arrays carry no reference count, so the kernel's many small views cost no atomic
     increments (about 40 cycles each otherwise).
     """
-    ints = carray(as_int_pointer(ints.ctypes.data), ints.shape)
+    return _task_step_unpacked(t, q, v, block.ctypes.data, block.shape[0], ints.ctypes.data, ints.shape[0])
+
+
+@njit(cache=True)
+def _task_step_unpacked(
+    t: float, q: np.ndarray, v: np.ndarray, block_address: int, block_size: int, address: int, size: int
+) -> int:  # pragma: no cover - compiled
+    """:func:`task_step` on the arrays named by ``ints`` (at ``address``) and ``block`` (:func:`task_step_packed`)."""
+    ints = carray(as_int_pointer(address), (size,))
     n = ints[PACKED_HEAD + Flag.N]
     M = carray(as_pointer(ints[0]), (n, n))  # symmetric (crba fills both triangles): its C view is itself
     h = carray(as_pointer(ints[1]), (n,))
@@ -306,7 +320,31 @@ def task_step_packed(
     rho_work = carray(as_pointer(ints[o + 6]), (ints[o + 7],))
     rho_out = carray(as_pointer(ints[o + 8]), (ints[o + 9],))
     nf, no = ints[PACKED_HEAD - 2], ints[PACKED_HEAD - 1]
-    whole = carray(as_pointer(block.ctypes.data), block.shape)
+    whole = carray(as_pointer(block_address), (block_size,))
     fc, out, work = whole[:nf], whole[nf : nf + no], whole[nf + no :]
     return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work, rho_fc, rho_ic, bodies,
                      rho_work, rho_out)  # fmt: skip
+
+
+def _task_step_at(t: float, q: np.ndarray, v: np.ndarray, address: int) -> int:  # pragma: no cover - compiled
+    """:func:`task_step_packed` with ``ints`` given by its address, ``block`` by the address ``ints`` holds."""
+    head = carray(as_int_pointer(address), (PACKED_HEAD + N_FLAGS,))
+    size = PACKED_HEAD + N_FLAGS + head[PACKED_HEAD + Flag.M] + head[PACKED_HEAD + Flag.N]
+    return _task_step_unpacked(t, q, v, head[HEAD_BLOCK], head[HEAD_BLOCK + 1], address, size)
+
+
+#: :func:`task_step_at`'s one signature: ``q`` and ``v`` any 1-D float64 arrays (strided or read-only too).
+_VECTOR = types.Array(types.float64, 1, "A", readonly=True)
+AT_SIGNATURE = types.int64(types.float64, _VECTOR, _VECTOR, types.int64)
+
+
+@functools.cache
+def task_step_at() -> Any:
+    """The hot path's entry: ``task_step_at()(t, q, v, ints.ctypes.data)`` runs :func:`task_step_packed`.
+
+    One argument fewer to unbox than ``(block, ints)`` (about 90 ns a call), and compiled for
+    :data:`AT_SIGNATURE` only, on first use (not at import): anything else (another dtype, a
+    2-D ``q``) raises ``TypeError`` instead of compiling a new specialisation, so that a caller
+    can leave dtype and layout checks to it. The caller keeps ``ints`` and ``block`` alive.
+    """
+    return njit(AT_SIGNATURE, cache=True)(_task_step_at)
