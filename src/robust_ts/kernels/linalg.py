@@ -118,16 +118,43 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
 
 
 @njit(cache=True)
+def _laguerre_step(
+    p: float, dp: float, ddp: float, m: int, x: float, direction: float, scale: float
+) -> tuple[float, float, bool]:  # pragma: no cover - compiled
+    r"""One step of Laguerre's iteration from ``x`` given ``p(x), p'(x), p''(x)`` of a degree-``m`` polynomial.
+
+    ``G = p'/p``, ``H = G² − p''/p``, ``x ← x − m/(G ± √((m−1)(mH − G²)))`` (the sign of ``G``).
+    Returns ``(x, direction, done)``: done when ``p(x) = 0``, when the step falls to round-off of
+    ``scale`` (then it is taken) or when it turns back against the first step's ``direction`` (then
+    it is not: ``x`` is at the root to round-off of ``p``).
+    """
+    if p == 0.0:
+        return x, direction, True
+    inv = 1.0 / p
+    G = dp * inv
+    H = G * G - ddp * inv
+    disc = np.sqrt(max((m - 1) * (m * H - G * G), 0.0))
+    den = G + disc if G >= 0.0 else G - disc
+    if den == 0.0:
+        return x, direction, True
+    step = m / den
+    if direction == 0.0:
+        direction = -step
+    elif step * direction > 0.0:
+        return x, direction, True
+    return x - step, direction, abs(step) <= 4e-16 * scale
+
+
+@njit(cache=True)
 def _laguerre_extreme(
     d: np.ndarray, e: np.ndarray, first: int, last: int, x: float, scale: float
 ) -> float:  # pragma: no cover - compiled
     r"""The eigenvalue of the tridiagonal block ``first..last`` of ``(d, e)`` nearest a start ``x`` outside it.
 
-    Laguerre's iteration on ``p(x) = det(xI − T)`` (``p_k = (x − d_k) p_{k−1} − e_{k−1}² p_{k−2}``,
-    with ``p'`` and ``p''`` by the same recurrence). For a polynomial with real roots it moves
-    monotonically from outside to the extreme root, cubically once close (an unreduced block has
-    simple eigenvalues); it stops when the step falls to round-off of the spectrum's ``scale`` or
-    turns back (round-off of ``p``).
+    Laguerre's iteration (:func:`_laguerre_step`) on ``p(x) = det(xI − T)``
+    (``p_k = (x − d_k) p_{k−1} − e_{k−1}² p_{k−2}``, with ``p'`` and ``p''`` by the same recurrence).
+    For a polynomial with real roots it moves monotonically from outside to the extreme root,
+    cubically once close (an unreduced block has simple eigenvalues).
     """
     m = last - first + 1
     if m == 1:
@@ -144,24 +171,50 @@ def _laguerre_extreme(
             r2 = 2.0 * q1 + t * r1 - b2 * r0
             p0, p1, q0, q1, r0, r1 = p1, p2, q1, q2, r1, r2
             b2 = e[k] * e[k]
-        if p1 == 0.0:
-            return x
-        inv = 1.0 / p1
-        G = q1 * inv
-        H = G * G - r1 * inv
-        disc = np.sqrt(max((m - 1) * (m * H - G * G), 0.0))
-        den = G + disc if G >= 0.0 else G - disc
-        if den == 0.0:
-            return x
-        step = m / den
-        if direction == 0.0:
-            direction = -step
-        elif step * direction > 0.0:  # turned back: x is at the root to round-off
-            return x
-        x -= step
-        if abs(step) <= 4e-16 * scale:
+        x, direction, done = _laguerre_step(p1, q1, r1, m, x, direction, scale)
+        if done:
             return x
     return x
+
+
+@njit(cache=True)
+def _laguerre_pair(
+    d: np.ndarray, e: np.ndarray, first: int, last: int, lo: float, hi: float, scale: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """Both extreme eigenvalues of a block: :func:`_laguerre_extreme` from ``lo`` and from ``hi``, in lockstep.
+
+    The two iterations are independent: one pass of the recurrence evaluates both polynomials, so
+    that their dependency chains overlap instead of following each other (the arithmetic of each is
+    that of :func:`_laguerre_extreme`, to the bit).
+    """
+    m = last - first + 1
+    if m == 1:
+        return d[first], d[first]
+    dir_lo, dir_hi = 0.0, 0.0
+    done_lo, done_hi = False, False
+    for _ in range(60):
+        p0, p1, q1, r1, q0, r0 = 0.0, 1.0, 0.0, 0.0, 0.0, 0.0  # at lo
+        u0, u1, v1, w1, v0, w0 = 0.0, 1.0, 0.0, 0.0, 0.0, 0.0  # at hi
+        b2 = 0.0
+        for k in range(first, last + 1):
+            t = lo - d[k]
+            p2 = t * p1 - b2 * p0
+            q2 = p1 + t * q1 - b2 * q0
+            r2 = 2.0 * q1 + t * r1 - b2 * r0
+            p0, p1, q0, q1, r0, r1 = p1, p2, q1, q2, r1, r2
+            s = hi - d[k]
+            u2 = s * u1 - b2 * u0
+            v2 = u1 + s * v1 - b2 * v0
+            w2 = 2.0 * v1 + s * w1 - b2 * w0
+            u0, u1, v0, v1, w0, w1 = u1, u2, v1, v2, w1, w2
+            b2 = e[k] * e[k]
+        if not done_lo:
+            lo, dir_lo, done_lo = _laguerre_step(p1, q1, r1, m, lo, dir_lo, scale)
+        if not done_hi:
+            hi, dir_hi, done_hi = _laguerre_step(u1, v1, w1, m, hi, dir_hi, scale)
+        if done_lo and done_hi:
+            break
+    return lo, hi
 
 
 @njit(cache=True)
@@ -194,8 +247,10 @@ def extreme_eigvals(
         pad = 1e-12 * scale
         if psd:
             lo = max(lo, 0.0)
-        lam_min = min(lam_min, _laguerre_extreme(d, e, first, k, lo - pad, scale))
         if want_max:
-            lam_max = max(lam_max, _laguerre_extreme(d, e, first, k, hi + pad, scale))
+            lo, hi = _laguerre_pair(d, e, first, k, lo - pad, hi + pad, scale)
+            lam_min, lam_max = min(lam_min, lo), max(lam_max, hi)
+        else:
+            lam_min = min(lam_min, _laguerre_extreme(d, e, first, k, lo - pad, scale))
         first = k + 1
     return lam_min, lam_max if want_max else np.nan
