@@ -54,7 +54,7 @@ def work_size(n: int, m: int) -> int:
     return (
         6 * n
         + m * n
-        + 4 * m
+        + 3 * m
         + 33
         + 3 * n
         + 18
@@ -82,20 +82,17 @@ def frame_task_error(
     a6: np.ndarray,
     R: np.ndarray,
     p: np.ndarray,
-    J: np.ndarray,
-    e: np.ndarray,
-    de: np.ndarray,
-    drift: np.ndarray,
     s: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """The frame's terms, the reference at ``t`` and the task error ``(e, ė, J, ẍ_d − J̇q̇)``; the task's
-    coordinates, error and Jacobian are also logged in ``out`` (before the task metric)."""
+    """The frame's terms, the reference at ``t`` and the task's coordinates and error ``(e, ė, J, ẍ_d − J̇q̇)``,
+    into their places in ``out`` (the task's own, before the task metric)."""
     n, m = ic[Flag.N], ic[Flag.M]
     rows = ic[N_FLAGS : N_FLAGS + m]
     mask = ic[N_FLAGS + m : N_FLAGS + m + n]
     c_rif, c_pif, c_g, _, _, _, _, c_ref = constants_offsets(n, m)
     _, _, o_task, o_task_J, o_ref = out_offsets(n, m)
-    task = matrix_view(out, o_task, 5, m)
+    task, J = matrix_view(out, o_task, 5, m), matrix_view(out, o_task_J, m, n)
+    e, de, drift = task[2], task[3], task[4]
     refbuf, packed, kind = out[o_ref:], fc[c_ref:], ic[Flag.REFERENCE]
     frame_terms(Ri, pi, vi, agf, Jw, mask, matrix_view(fc, c_rif, 3, 3), fc[c_pif : c_pif + 3], fc[c_g : c_g + 3],
                 R, p, J6, a6)  # fmt: skip
@@ -114,11 +111,6 @@ def frame_task_error(
         for a in range(m):
             task[0, a] = p[rows[a]]
             task[1, a] = ref[0, a]
-    task_J = matrix_view(out, o_task_J, m, n)
-    for a in range(m):
-        task[2, a], task[3, a], task[4, a] = e[a], de[a], drift[a]
-        for k in range(n):
-            task_J[a, k] = J[a, k]
 
 
 @njit(cache=True)
@@ -196,18 +188,13 @@ def task_step(
     n, m = ic[Flag.N], ic[Flag.M]
     params = fc[:N_PARAMS]
     _, _, _, c_off, c_arm, _, c_metric, _ = constants_offsets(n, m)
-    o_vec, o_diag, _, _, _ = out_offsets(n, m)
+    o_vec, o_diag, o_task, o_task_J, _ = out_offsets(n, m)
     w = 0
     J6 = matrix_view(work, w, 6, n)
     J = matrix_view(work, w + 6 * n, m, n)
     w += 6 * n + m * n
-    e, de, drift, tmp = (
-        work[w : w + m],
-        work[w + m : w + 2 * m],
-        work[w + 2 * m : w + 3 * m],
-        work[w + 3 * m : w + 4 * m],
-    )
-    w += 4 * m
+    e, de, drift = work[w : w + m], work[w + m : w + 2 * m], work[w + 2 * m : w + 3 * m]
+    w += 3 * m
     s = work[w : w + 33 + 3 * n]
     w += 33 + 3 * n
     R, p, a6 = matrix_view(work, w, 3, 3), work[w + 9 : w + 12], work[w + 12 : w + 18]
@@ -217,9 +204,13 @@ def task_step(
     acc_w, acc_n, spec = work[w : w + m], work[w + m : w + 2 * m], work[w + 2 * m : w + 2 * m + SPEC_SIZE]
     rest = work[w + 2 * m + SPEC_SIZE :]
 
-    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, J, e, de, drift, s)
-    if ic[Flag.METRIC] != 0:
-        apply_metric(matrix_view(fc, c_metric, m, m), J, e, de, drift, tmp)
+    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, s)
+    task = matrix_view(out, o_task, 5, m)
+    if ic[Flag.METRIC] != 0:  # the law's coordinates: S times the task's (in out); else the task's themselves
+        apply_metric(matrix_view(fc, c_metric, m, m), matrix_view(out, o_task_J, m, n), task[2], task[3], task[4],
+                     J, e, de, drift)  # fmt: skip
+    else:
+        J, e, de, drift = matrix_view(out, o_task_J, m, n), task[2], task[3], task[4]
     A_lower, mu = 0.0, 0.0
     hi, mass, offset = params[Param.MASS_HI], params[Param.PAYLOAD_MASS], fc[c_off : c_off + 3]
     if ic[Flag.PAYLOAD] == PayloadMode.WOODBURY:

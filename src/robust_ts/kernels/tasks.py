@@ -140,29 +140,34 @@ def position_error(
 
 @njit(cache=True)
 def apply_metric(
-    S: np.ndarray, J: np.ndarray, e: np.ndarray, de: np.ndarray, drift: np.ndarray, tmp: np.ndarray
+    S: np.ndarray,
+    J0: np.ndarray,
+    e0: np.ndarray,
+    de0: np.ndarray,
+    drift0: np.ndarray,
+    J: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """``J, e, ė, drift ← S J, S e, S ė, S drift`` (the task metric's coordinates ``x' = S x``).
+    """``J, e, ė, drift = S J₀, S e₀, S ė₀, S drift₀`` (the task metric's coordinates ``x' = S x``).
 
-    Column by column, accumulating ``S[:, b] x_b`` so that the inner loop has no dependency chain.
+    Each entry sums ``S[a, b] x_b`` over ``b`` in order; row by row of ``S``, the inner loop runs
+    along a row of ``J₀`` (contiguous, no dependency chain).
     """
-    m, n = J.shape
-    for k in range(n + 3):
-        for a in range(m):
-            tmp[a] = 0.0
+    m, n = J0.shape
+    for a in range(m):
+        for k in range(n):
+            J[a, k] = 0.0
+        ea, da, fa = 0.0, 0.0, 0.0
         for b in range(m):
-            x = J[b, k] if k < n else (e[b] if k == n else (de[b] if k == n + 1 else drift[b]))
-            for a in range(m):
-                tmp[a] += S[a, b] * x
-        for a in range(m):
-            if k < n:
-                J[a, k] = tmp[a]
-            elif k == n:
-                e[a] = tmp[a]
-            elif k == n + 1:
-                de[a] = tmp[a]
-            else:
-                drift[a] = tmp[a]
+            sab = S[a, b]
+            for k in range(n):
+                J[a, k] += sab * J0[b, k]
+            ea += sab * e0[b]
+            da += sab * de0[b]
+            fa += sab * drift0[b]
+        e[a], de[a], drift[a] = ea, da, fa
 
 
 @njit(cache=True)
