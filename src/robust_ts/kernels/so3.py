@@ -58,6 +58,45 @@ def jlog3_apply(th: np.ndarray, c: float, x: np.ndarray, out: np.ndarray) -> Non
 
 
 @njit(cache=True)
+def jlog3_coefficients(t2: float) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    r"""The coefficients of ``J_log(θ)`` and of its time derivative, from one sine and cosine.
+
+    ``(c, c_h, k)``: ``c`` of :func:`jlog3_coefficient`; ``c_h`` the same coefficient and
+    ``k = c'(‖θ‖)/‖θ‖`` as :func:`hlog3_apply` uses them (``c_h = 1/12``, ``k = 0`` below 1e-3 rad),
+    with ``c' = −2/θ³ + (θ/sin²(θ/2) + 2/tan(θ/2))/(4θ²)``; the half angle's
+    ``1/sin²(θ/2) = 2(1 + cos θ)/sin²θ = 2/(1 − cos θ)`` and ``1/tan(θ/2) = (1 + cos θ)/sin θ =
+    sin θ/(1 − cos θ)``, each in the form that does not cancel (the first for ``cos θ ≥ 0``).
+    """
+    if t2 <= 1e-6:
+        return jlog3_coefficient(t2), 1.0 / 12.0, 0.0
+    t = np.sqrt(t2)
+    sn, cs = np.sin(t), np.cos(t)
+    c = 1.0 / t2 - (1.0 + cs) / (2.0 * t * sn)
+    if cs >= 0.0:
+        inv_sin2, inv_tan = 2.0 * (1.0 + cs) / (sn * sn), (1.0 + cs) / sn
+    else:
+        inv_sin2, inv_tan = 2.0 / (1.0 - cs), sn / (1.0 - cs)
+    dc = -2.0 / (t2 * t) + (t * inv_sin2 + 2.0 * inv_tan) / (4.0 * t2)
+    return c, c, dc / t
+
+
+@njit(cache=True)
+def jlog3_matrix(th: np.ndarray, c: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out = J_log(θ) = I + ½[θ]× + c(θθᵀ − ‖θ‖² I)`` (3 × 3), the matrix :func:`jlog3_apply` applies."""
+    t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = c * th[i] * th[j]
+        out[i, i] += 1.0 - c * t2
+    out[0, 1] -= 0.5 * th[2]
+    out[0, 2] += 0.5 * th[1]
+    out[1, 0] += 0.5 * th[2]
+    out[1, 2] -= 0.5 * th[0]
+    out[2, 0] -= 0.5 * th[1]
+    out[2, 1] += 0.5 * th[0]
+
+
+@njit(cache=True)
 def hlog3_apply(th: np.ndarray, dth: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
     r"""``out = (d/dt J_log(θ(t))) x``, with ``[a][b] = b aᵀ − (a·b) I``:
 
@@ -65,17 +104,20 @@ def hlog3_apply(th: np.ndarray, dth: np.ndarray, x: np.ndarray, out: np.ndarray)
     below 1e-3 rad ``c = 1/12`` and ``ċ = 0`` (the series :meth:`~robust_ts.tasks.PoseTask.state` uses).
     """
     t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
+    _, c, k = jlog3_coefficients(t2)
+    hlog3_apply_with(th, dth, x, c, k, out)
+
+
+@njit(cache=True)
+def hlog3_apply_with(
+    th: np.ndarray, dth: np.ndarray, x: np.ndarray, c: float, k: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`hlog3_apply` with its coefficients ``c`` and ``k = c'(‖θ‖)/‖θ‖`` given (:func:`jlog3_coefficients`)."""
+    t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
     td = th[0] * dth[0] + th[1] * dth[1] + th[2] * dth[2]
     tx = th[0] * x[0] + th[1] * x[1] + th[2] * x[2]
     dx = dth[0] * x[0] + dth[1] * x[1] + dth[2] * x[2]
-    if t2 <= 1e-6:
-        c, cdot = 1.0 / 12.0, 0.0
-    else:
-        t = np.sqrt(t2)
-        c = 1.0 / t2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t))
-        half = 0.5 * t
-        dc = -2.0 / (t2 * t) + (t / np.sin(half) ** 2 + 2.0 / np.tan(half)) / (4.0 * t2)
-        cdot = dc / t * td
+    cdot = k * td
     out[0] = 0.5 * (dth[1] * x[2] - dth[2] * x[1])
     out[1] = 0.5 * (dth[2] * x[0] - dth[0] * x[2])
     out[2] = 0.5 * (dth[0] * x[1] - dth[1] * x[0])

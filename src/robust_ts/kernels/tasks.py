@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from robust_ts.kernels.pointers import matrix_view
-from robust_ts.kernels.so3 import hlog3_apply, jlog3_apply, jlog3_coefficient, log3_into
+from robust_ts.kernels.so3 import hlog3_apply_with, jlog3_coefficients, jlog3_matrix, log3_into
 
 
 @njit(cache=True)
@@ -32,46 +32,18 @@ def pose_error(
 
     ``R_e = R_d Rᵀ``, ``θ = log3(R_e)``, ``w_e = R_eᵀω_d − J_ω q̇``,
     ``e_R = Lθ``, ``ė_R = L J_log w_e``, ``J_R = L J_log J_ω``,
-    ``drift_R = L(H_log w_e + J_log(R_eᵀω̇_d − w_e×R_eᵀω_d − (J̇q̇)_ω))``.
+    ``drift_R = L(H_log w_e + J_log(R_eᵀω̇_d − w_e×R_eᵀω_d − (J̇q̇)_ω))``, with the 3 × 3 ``J_log``
+    formed once (:func:`~robust_ts.kernels.so3.jlog3_matrix`).
     """
     n = v.shape[0]
-    Re = matrix_view(s, 0, 3, 3)
-    th, wd, we, dth, dwf, tmp, out, jw = s[9:12], s[12:15], s[15:18], s[18:21], s[21:24], s[24:27], s[27:30], s[30:33]
-    JlJw = matrix_view(s, 33, 3, n)
+    th, dth, out = s[9:12], s[12:15], s[15:18]
     rot = False
-    c = 0.0
     for a in range(rows.shape[0]):
         if rows[a] >= 3:
             rot = True
     if rot:
-        for i in range(3):
-            for j in range(3):
-                Re[i, j] = R_d[i, 0] * R[j, 0] + R_d[i, 1] * R[j, 1] + R_d[i, 2] * R[j, 2]
-        log3_into(Re, th)
-        c = jlog3_coefficient(th[0] * th[0] + th[1] * th[1] + th[2] * th[2])
-        for i in range(3):
-            wd[i] = Re[0, i] * nu_d[3] + Re[1, i] * nu_d[4] + Re[2, i] * nu_d[5]  # R_eᵀ ω_d
-            acc = 0.0
-            for k in range(n):
-                acc += J6[3 + i, k] * v[k]
-            we[i] = wd[i] - acc
-        cr0 = we[1] * wd[2] - we[2] * wd[1]
-        cr1 = we[2] * wd[0] - we[0] * wd[2]
-        cr2 = we[0] * wd[1] - we[1] * wd[0]
-        for i in range(3):
-            dwf[i] = Re[0, i] * acc_d[3] + Re[1, i] * acc_d[4] + Re[2, i] * acc_d[5] - a6[3 + i]
-        dwf[0] -= cr0
-        dwf[1] -= cr1
-        dwf[2] -= cr2
-        jlog3_apply(th, c, we, dth)
-        hlog3_apply(th, dth, we, tmp)
-        jlog3_apply(th, c, dwf, out)
-        for i in range(3):
-            out[i] += tmp[i]  # drift_R / L
-        for k in range(n):  # J_log J_ω, column by column
-            jw[0], jw[1], jw[2] = J6[3, k], J6[4, k], J6[5, k]
-            jlog3_apply(th, c, jw, tmp)
-            JlJw[0, k], JlJw[1, k], JlJw[2, k] = tmp[0], tmp[1], tmp[2]
+        _rotation_error(J6, a6, R, R_d, nu_d, acc_d, v, th, dth, out, s)
+    Jl = matrix_view(s, 0, 3, 3)  # L J_log, from _rotation_error
     for a in range(rows.shape[0]):
         r = rows[a]
         if r < 3:
@@ -87,8 +59,52 @@ def pose_error(
             e[a] = L_rot * th[i]
             de[a] = L_rot * dth[i]
             drift[a] = L_rot * out[i]
+            l0, l1, l2 = L_rot * Jl[i, 0], L_rot * Jl[i, 1], L_rot * Jl[i, 2]
             for k in range(n):
-                J[a, k] = L_rot * JlJw[i, k]
+                J[a, k] = l0 * J6[3, k] + l1 * J6[4, k] + l2 * J6[5, k]
+
+
+@njit(cache=True)
+def _rotation_error(
+    J6: np.ndarray,
+    a6: np.ndarray,
+    R: np.ndarray,
+    R_d: np.ndarray,
+    nu_d: np.ndarray,
+    acc_d: np.ndarray,
+    v: np.ndarray,
+    th: np.ndarray,
+    dth: np.ndarray,
+    out: np.ndarray,
+    s: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`pose_error`'s rotation part: ``θ``, ``J_log w_e``, ``drift_R / L`` and ``J_log`` (in ``s[0:9]``)."""
+    n = v.shape[0]
+    Re = matrix_view(s, 0, 3, 3)
+    wd, we, dwf, hw = s[18:21], s[21:24], s[24:27], s[27:30]
+    for i in range(3):
+        for j in range(3):
+            Re[i, j] = R_d[i, 0] * R[j, 0] + R_d[i, 1] * R[j, 1] + R_d[i, 2] * R[j, 2]
+    log3_into(Re, th)
+    c, c_h, k_h = jlog3_coefficients(th[0] * th[0] + th[1] * th[1] + th[2] * th[2])
+    for i in range(3):
+        wd[i] = Re[0, i] * nu_d[3] + Re[1, i] * nu_d[4] + Re[2, i] * nu_d[5]  # R_eᵀ ω_d
+        acc = 0.0
+        for k in range(n):
+            acc += J6[3 + i, k] * v[k]
+        we[i] = wd[i] - acc
+    for i in range(3):
+        dwf[i] = Re[0, i] * acc_d[3] + Re[1, i] * acc_d[4] + Re[2, i] * acc_d[5] - a6[3 + i]
+    dwf[0] -= we[1] * wd[2] - we[2] * wd[1]
+    dwf[1] -= we[2] * wd[0] - we[0] * wd[2]
+    dwf[2] -= we[0] * wd[1] - we[1] * wd[0]
+    Jl = Re  # R_e is used up
+    jlog3_matrix(th, c, Jl)
+    for i in range(3):
+        dth[i] = Jl[i, 0] * we[0] + Jl[i, 1] * we[1] + Jl[i, 2] * we[2]
+    hlog3_apply_with(th, dth, we, c_h, k_h, hw)
+    for i in range(3):
+        out[i] = Jl[i, 0] * dwf[0] + Jl[i, 1] * dwf[1] + Jl[i, 2] * dwf[2] + hw[i]
 
 
 @njit(cache=True)
