@@ -32,7 +32,15 @@ from numba import njit
 
 from robust_ts.kernels.abi import BoundsKind, Diag, Flag, Gains, Param
 from robust_ts.kernels.frames import point_jacobian
-from robust_ts.kernels.linalg import cholesky, cholesky_solve, extreme_eigvals, forward_substitute, gram
+from robust_ts.kernels.linalg import (
+    cholesky,
+    cholesky_solve,
+    cholesky_solve_two,
+    extreme_eigvals,
+    extreme_eigvals_two,
+    forward_substitute,
+    gram,
+)
 from robust_ts.kernels.pointers import matrix_view
 
 #: Slots of the spectrum :func:`operational_space` writes.
@@ -72,7 +80,7 @@ def task_acceleration(
 
 def operational_space_work_size(n: int, m: int) -> int:
     """Floats of scratch :func:`operational_space` needs (it checks)."""
-    return n * n + n * (m + 5) + 3 * m * m + 2 * m + 9 + 3 * m
+    return n * n + n * (m + 5) + 3 * m * m + 4 * m + 9 + 3 * m
 
 
 @njit(cache=True)
@@ -106,8 +114,13 @@ def operational_space(
     o = n * n + n * nc
     Phi, T, Lp = matrix_view(work, o, m, m), matrix_view(work, o + m * m, m, m), matrix_view(work, o + 2 * m * m, m, m)
     o += 3 * m * m
-    lam, sub = work[o : o + m], work[o + m : o + 2 * m]
-    o += 2 * m
+    lam, sub, lam2, sub2 = (
+        work[o : o + m],
+        work[o + m : o + 2 * m],
+        work[o + 2 * m : o + 3 * m],
+        work[o + 3 * m : o + 4 * m],
+    )
+    o += 4 * m
     _check_scratch(o + (9 + 3 * m if mu > 0.0 else 0), work)
     if not cholesky(M, L):
         raise ValueError("the known model's M is not positive definite")
@@ -120,11 +133,13 @@ def operational_space(
             X[i, m + 2], X[i, m + 3], X[i, m + 4] = Jc[0, i], Jc[1, i], Jc[2, i]
     forward_substitute(L, X)
     gram(X, 0, m, Phi)
-    lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True, True)
+    if mu > 0.0:  # the payload bound's J M_up⁻¹ Jᵀ (in Lp until Φ's factor), both spectra at once
+        _woodbury_matrix(X, Phi, mu, params[Param.MASS_HI], Lp, work[o:])
+        lam_min, lam_max, spec[SPEC_PAYLOAD_LOWER] = extreme_eigvals_two(Phi, Lp, T, lam, sub, lam2, sub2)
+    else:
+        lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True, True)
+        spec[SPEC_PAYLOAD_LOWER] = 0.0
     lam_min = max(lam_min, 0.0)
-    spec[SPEC_PAYLOAD_LOWER] = (
-        _woodbury_lower(X, Phi, mu, params[Param.MASS_HI], Lp, T, lam, sub, work[o:]) if mu > 0.0 else 0.0
-    )
     sigma = np.sqrt(lam_min / lam_max)
     sig0 = params[Param.SIGMA0]
     damping = params[Param.MAX_DAMPING] * (1.0 - (sigma / sig0) ** 2) if sigma < sig0 else 0.0
@@ -143,25 +158,19 @@ def operational_space(
             Phi[a, a] += shift
         if not cholesky(Phi, Lp):
             raise ValueError("J M⁻¹ Jᵀ is singular: give the controller a singular_threshold > 0")
-        if known:
+        if known and use_null:
+            cholesky_solve_two(Lp, w, wn)
+        elif known:
             cholesky_solve(Lp, w, w)
-        if use_null:
+        elif use_null:
             cholesky_solve(Lp, wn, wn)
 
 
 @njit(cache=True)
-def _woodbury_lower(
-    X: np.ndarray,
-    Phi: np.ndarray,
-    mu: float,
-    hi: float,
-    P: np.ndarray,
-    T: np.ndarray,
-    lam: np.ndarray,
-    sub: np.ndarray,
-    work: np.ndarray,
-) -> float:  # pragma: no cover - compiled
-    """``λ_min((Φ − ZᵀZ)/hi)`` of :func:`operational_space` (``work``: 9 + 3m floats)."""
+def _woodbury_matrix(
+    X: np.ndarray, Phi: np.ndarray, mu: float, hi: float, P: np.ndarray, work: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``P = (Φ − ZᵀZ)/hi = J M_up⁻¹ Jᵀ`` of :func:`operational_space` (``work``: 9 + 3m floats)."""
     n, m = X.shape[0], Phi.shape[0]
     W = matrix_view(work, 0, 3, 3)
     Zt = matrix_view(work, 9, 3, m)
@@ -180,7 +189,6 @@ def _woodbury_lower(
             x = (Phi[a, b] - (Zt[0, a] * Zt[0, b] + Zt[1, a] * Zt[1, b] + Zt[2, a] * Zt[2, b])) / hi
             P[a, b] = x
             P[b, a] = x
-    return extreme_eigvals(P, T, lam, sub, True, False)[0]
 
 
 @njit(cache=True)

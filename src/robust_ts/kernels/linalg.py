@@ -61,6 +61,24 @@ def cholesky_solve(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pr
 
 
 @njit(cache=True)
+def cholesky_solve_two(L: np.ndarray, b: np.ndarray, c: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`cholesky_solve` of two vectors in place, in one pair of sweeps (the same arithmetic for each)."""
+    n = L.shape[0]
+    for i in range(n):
+        acc, acc2 = b[i], c[i]
+        for k in range(i):
+            acc -= L[i, k] * b[k]
+            acc2 -= L[i, k] * c[k]
+        b[i], c[i] = acc * L[i, i], acc2 * L[i, i]
+    for i in range(n - 1, -1, -1):
+        acc, acc2 = b[i], c[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * b[k]
+            acc2 -= L[k, i] * c[k]
+        b[i], c[i] = acc * L[i, i], acc2 * L[i, i]
+
+
+@njit(cache=True)
 def gram(X: np.ndarray, first: int, count: int, G: np.ndarray) -> None:  # pragma: no cover - compiled
     """``G = YᵀY`` for the columns ``Y = X[:, first : first + count]`` (exactly symmetric)."""
     n = X.shape[0]
@@ -117,6 +135,15 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
         d[i] = T[i, i]
 
 
+@njit(cache=True, inline="always")
+def _recurrence(
+    t: float, b2: float, p0: float, p1: float, q0: float, q1: float, r0: float, r1: float
+) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+    """One row of ``p_k = t p_{k−1} − b² p_{k−2}`` (``t = x − d_k``, ``b = e_{k−1}``) with ``p'`` and ``p''``:
+    ``(p_{k−1}, p_k, p'_{k−1}, p'_k, p''_{k−1}, p''_k)``."""
+    return p1, t * p1 - b2 * p0, q1, p1 + t * q1 - b2 * q0, r1, 2.0 * q1 + t * r1 - b2 * r0
+
+
 @njit(cache=True)
 def _laguerre_step(
     p: float, dp: float, ddp: float, m: int, x: float, direction: float, scale: float
@@ -165,11 +192,7 @@ def _laguerre_extreme(
         q0, r0 = 0.0, 0.0
         b2 = 0.0
         for k in range(first, last + 1):
-            t = x - d[k]
-            p2 = t * p1 - b2 * p0
-            q2 = p1 + t * q1 - b2 * q0
-            r2 = 2.0 * q1 + t * r1 - b2 * r0
-            p0, p1, q0, q1, r0, r1 = p1, p2, q1, q2, r1, r2
+            p0, p1, q0, q1, r0, r1 = _recurrence(x - d[k], b2, p0, p1, q0, q1, r0, r1)
             b2 = e[k] * e[k]
         x, direction, done = _laguerre_step(p1, q1, r1, m, x, direction, scale)
         if done:
@@ -197,16 +220,8 @@ def _laguerre_pair(
         u0, u1, v1, w1, v0, w0 = 0.0, 1.0, 0.0, 0.0, 0.0, 0.0  # at hi
         b2 = 0.0
         for k in range(first, last + 1):
-            t = lo - d[k]
-            p2 = t * p1 - b2 * p0
-            q2 = p1 + t * q1 - b2 * q0
-            r2 = 2.0 * q1 + t * r1 - b2 * r0
-            p0, p1, q0, q1, r0, r1 = p1, p2, q1, q2, r1, r2
-            s = hi - d[k]
-            u2 = s * u1 - b2 * u0
-            v2 = u1 + s * v1 - b2 * v0
-            w2 = 2.0 * v1 + s * w1 - b2 * w0
-            u0, u1, v0, v1, w0, w1 = u1, u2, v1, v2, w1, w2
+            p0, p1, q0, q1, r0, r1 = _recurrence(lo - d[k], b2, p0, p1, q0, q1, r0, r1)
+            u0, u1, v0, v1, w0, w1 = _recurrence(hi - d[k], b2, u0, u1, v0, v1, w0, w1)
             b2 = e[k] * e[k]
         if not done_lo:
             lo, dir_lo, done_lo = _laguerre_step(p1, q1, r1, m, lo, dir_lo, scale)
@@ -215,6 +230,132 @@ def _laguerre_pair(
         if done_lo and done_hi:
             break
     return lo, hi
+
+
+@njit(cache=True)
+def _laguerre_three(
+    d: np.ndarray,
+    e: np.ndarray,
+    first: int,
+    last: int,
+    lo: float,
+    hi: float,
+    d2: np.ndarray,
+    e2: np.ndarray,
+    first2: int,
+    last2: int,
+    lo2: float,
+    scale: float,
+    scale2: float,
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """:func:`_laguerre_pair` on the block ``first..last`` of ``(d, e)`` and :func:`_laguerre_extreme` from
+    ``lo2`` on the block ``first2..last2`` of ``(d2, e2)``, all three in lockstep (a block of fewer than
+    two rows gives back its start unchanged)."""
+    m, m2 = last - first + 1, last2 - first2 + 1
+    dir_lo, dir_hi, dir_lo2 = 0.0, 0.0, 0.0
+    done, done2 = m < 2, m2 < 2
+    done_lo, done_hi, done_lo2 = done, done, done2
+    for _ in range(60):
+        if done_lo and done_hi and done_lo2:
+            break
+        p0, p1, q1, r1, q0, r0 = 0.0, 1.0, 0.0, 0.0, 0.0, 0.0  # at lo
+        u0, u1, v1, w1, v0, w0 = 0.0, 1.0, 0.0, 0.0, 0.0, 0.0  # at hi
+        f0, f1, g1, h1, g0, h0 = 0.0, 1.0, 0.0, 0.0, 0.0, 0.0  # at lo2
+        b2, c2 = 0.0, 0.0
+        for j in range(max(m, m2)):
+            if j < m:
+                k = first + j
+                p0, p1, q0, q1, r0, r1 = _recurrence(lo - d[k], b2, p0, p1, q0, q1, r0, r1)
+                u0, u1, v0, v1, w0, w1 = _recurrence(hi - d[k], b2, u0, u1, v0, v1, w0, w1)
+                b2 = e[k] * e[k]
+            if j < m2:
+                k = first2 + j
+                f0, f1, g0, g1, h0, h1 = _recurrence(lo2 - d2[k], c2, f0, f1, g0, g1, h0, h1)
+                c2 = e2[k] * e2[k]
+        if not done_lo:
+            lo, dir_lo, done_lo = _laguerre_step(p1, q1, r1, m, lo, dir_lo, scale)
+        if not done_hi:
+            hi, dir_hi, done_hi = _laguerre_step(u1, v1, w1, m, hi, dir_hi, scale)
+        if not done_lo2:
+            lo2, dir_lo2, done_lo2 = _laguerre_step(f1, g1, h1, m2, lo2, dir_lo2, scale2)
+    return lo, hi, lo2
+
+
+@njit(cache=True)
+def _spectral_scale(d: np.ndarray, e: np.ndarray) -> float:  # pragma: no cover - compiled
+    """The tridiagonal matrix's largest Gershgorin radius about 0 (the scale of round-off and of splitting)."""
+    m = d.shape[0]
+    scale = 1e-300
+    for k in range(m):
+        scale = max(scale, abs(d[k]) + abs(e[k]) + (abs(e[k - 1]) if k > 0 else 0.0))
+    return scale
+
+
+@njit(cache=True)
+def _block_start(
+    d: np.ndarray, e: np.ndarray, first: int, last: int, scale: float, psd: bool
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """Laguerre's starts for the block ``first..last``: its Gershgorin bounds, padded by ``1e-12`` of ``scale``
+    (a lower bound of 0 if ``psd``)."""
+    lo, hi = np.inf, -np.inf
+    for i in range(first, last + 1):
+        r = (abs(e[i]) if i < last else 0.0) + (abs(e[i - 1]) if i > first else 0.0)
+        lo = min(lo, d[i] - r)
+        hi = max(hi, d[i] + r)
+    pad = 1e-12 * scale
+    if psd:
+        lo = max(lo, 0.0)
+    return lo - pad, hi + pad
+
+
+@njit(cache=True)
+def _splits(d: np.ndarray, e: np.ndarray, scale: float) -> tuple[int, int, int, float, float]:  # pragma: no cover
+    """Where :func:`extreme_eigvals` splits ``(d, e)``: ``(first, last)`` of the first block of two rows or
+    more, how many such blocks there are, and the smallest and largest one-row block (their eigenvalues)."""
+    m = d.shape[0]
+    first, count, f0, l0 = 0, 0, 0, -1
+    lo1, hi1 = np.inf, -np.inf
+    for k in range(m):
+        if k < m - 1 and abs(e[k]) > 1e-13 * scale:
+            continue
+        if k == first:
+            lo1, hi1 = min(lo1, d[k]), max(hi1, d[k])
+        else:
+            count += 1
+            if count == 1:
+                f0, l0 = first, k
+        first = k + 1
+    return f0, l0, count, lo1, hi1
+
+
+@njit(cache=True)
+def extreme_eigvals_two(
+    A: np.ndarray,
+    B: np.ndarray,
+    T: np.ndarray,
+    d: np.ndarray,
+    e: np.ndarray,
+    d2: np.ndarray,
+    e2: np.ndarray,
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """``(λ_min(A), λ_max(A), λ_min(B))`` of two small positive semi-definite matrices; ``B`` is overwritten.
+
+    :func:`extreme_eigvals` of each, but when each tridiagonal form has at most one block of two
+    rows or more (the usual case: none or one-row blocks split off), the three Laguerre iterations
+    run in lockstep (:func:`_laguerre_three`), their dependency chains overlapping.
+    """
+    tridiagonalize(A, T, d, e)
+    tridiagonalize(B, B, d2, e2)  # in place: the copy is the identity
+    scale, scale2 = _spectral_scale(d, e), _spectral_scale(d2, e2)
+    first, last, count, lo1, hi1 = _splits(d, e, scale)
+    first2, last2, count2, lo12, _ = _splits(d2, e2, scale2)
+    if count > 1 or count2 > 1:
+        lam_min, lam_max = _tridiagonal_extremes(d, e, scale, True, True)
+        return lam_min, lam_max, _tridiagonal_extremes(d2, e2, scale2, True, False)[0]
+    lo, hi = _block_start(d, e, first, last, scale, True) if count == 1 else (np.inf, -np.inf)
+    lo2 = _block_start(d2, e2, first2, last2, scale2, True)[0] if count2 == 1 else np.inf
+    lo, hi, lo2 = _laguerre_three(d, e, first, last, lo, hi, d2, e2, first2, last2, lo2, scale, scale2)
+    return min(lo, lo1), max(hi, hi1), min(lo2, lo12)
 
 
 @njit(cache=True)
@@ -229,28 +370,26 @@ def extreme_eigvals(
     Laguerre to linear convergence. ``psd``: ``A`` is known to be positive semi-definite (a Gram matrix),
     so λ_min is searched from 0 up. ``want_max = False`` skips λ_max (returned as NaN).
     """
-    m = A.shape[0]
     tridiagonalize(A, T, d, e)
-    scale = 1e-300
-    for k in range(m):
-        scale = max(scale, abs(d[k]) + abs(e[k]) + (abs(e[k - 1]) if k > 0 else 0.0))
+    return _tridiagonal_extremes(d, e, _spectral_scale(d, e), psd, want_max)
+
+
+@njit(cache=True)
+def _tridiagonal_extremes(
+    d: np.ndarray, e: np.ndarray, scale: float, psd: bool, want_max: bool
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """:func:`extreme_eigvals` of the tridiagonal ``(d, e)``, block by block."""
+    m = d.shape[0]
     lam_min, lam_max = np.inf, -np.inf
     first = 0
     for k in range(m):
         if k < m - 1 and abs(e[k]) > 1e-13 * scale:
             continue
-        lo, hi = np.inf, -np.inf  # Gershgorin bounds of the block first..k
-        for i in range(first, k + 1):
-            r = (abs(e[i]) if i < k else 0.0) + (abs(e[i - 1]) if i > first else 0.0)
-            lo = min(lo, d[i] - r)
-            hi = max(hi, d[i] + r)
-        pad = 1e-12 * scale
-        if psd:
-            lo = max(lo, 0.0)
+        lo, hi = _block_start(d, e, first, k, scale, psd)
         if want_max:
-            lo, hi = _laguerre_pair(d, e, first, k, lo - pad, hi + pad, scale)
+            lo, hi = _laguerre_pair(d, e, first, k, lo, hi, scale)
             lam_min, lam_max = min(lam_min, lo), max(lam_max, hi)
         else:
-            lam_min = min(lam_min, _laguerre_extreme(d, e, first, k, lo - pad, scale))
+            lam_min = min(lam_min, _laguerre_extreme(d, e, first, k, lo, scale))
         first = k + 1
     return lam_min, lam_max if want_max else np.nan
