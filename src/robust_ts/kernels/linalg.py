@@ -107,7 +107,8 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
         s = 0.0
         for i in range(k + 1, m):
             s += T[i, k] * T[i, k]
-        if s == 0.0:
+        if s == 0.0:  # column k is reduced already: e[k] = T[k+1, k] = 0 (not the scratch left in e[k])
+            e[k] = 0.0
             continue
         x0 = T[k + 1, k]
         alpha = -np.sqrt(s) if x0 >= 0.0 else np.sqrt(s)
