@@ -168,18 +168,19 @@ def apply_metric(
 ) -> None:  # pragma: no cover - compiled
     """``J, e, ė, drift = S J₀, S e₀, S ė₀, S drift₀`` (the task metric's coordinates ``x' = S x``).
 
-    Each entry sums ``S[a, b] x_b`` over ``b`` in order; row by row of ``S``, the inner loop runs
-    along a row of ``J₀`` (contiguous, no dependency chain).
+    Each entry sums ``S[a, b] x_b`` over ``b`` in order, in a register (the m·(n + 3) sums are
+    independent chains).
     """
     m, n = J0.shape
     for a in range(m):
         for k in range(n):
-            J[a, k] = 0.0
+            acc = 0.0
+            for b in range(m):
+                acc += S[a, b] * J0[b, k]
+            J[a, k] = acc
         ea, da, fa = 0.0, 0.0, 0.0
         for b in range(m):
             sab = S[a, b]
-            for k in range(n):
-                J[a, k] += sab * J0[b, k]
             ea += sab * e0[b]
             da += sab * de0[b]
             fa += sab * drift0[b]
