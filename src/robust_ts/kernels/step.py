@@ -10,8 +10,11 @@ every array rebuilt from an address. Slots, flags and offsets are named in
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
-from numba import carray, farray, njit
+from numba import carray, farray, njit, types
 
 from robust_ts.kernels.abi import (
     N_DIAG,
@@ -51,7 +54,7 @@ def work_size(n: int, m: int) -> int:
     return (
         6 * n
         + m * n
-        + 4 * m
+        + 3 * m
         + 33
         + 3 * n
         + 18
@@ -79,20 +82,17 @@ def frame_task_error(
     a6: np.ndarray,
     R: np.ndarray,
     p: np.ndarray,
-    J: np.ndarray,
-    e: np.ndarray,
-    de: np.ndarray,
-    drift: np.ndarray,
     s: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """The frame's terms, the reference at ``t`` and the task error ``(e, ė, J, ẍ_d − J̇q̇)``; the task's
-    coordinates, error and Jacobian are also logged in ``out`` (before the task metric)."""
+    """The frame's terms, the reference at ``t`` and the task's coordinates and error ``(e, ė, J, ẍ_d − J̇q̇)``,
+    into their places in ``out`` (the task's own, before the task metric)."""
     n, m = ic[Flag.N], ic[Flag.M]
     rows = ic[N_FLAGS : N_FLAGS + m]
     mask = ic[N_FLAGS + m : N_FLAGS + m + n]
     c_rif, c_pif, c_g, _, _, _, _, c_ref = constants_offsets(n, m)
     _, _, o_task, o_task_J, o_ref = out_offsets(n, m)
-    task = matrix_view(out, o_task, 5, m)
+    task, J = matrix_view(out, o_task, 5, m), matrix_view(out, o_task_J, m, n)
+    e, de, drift = task[2], task[3], task[4]
     refbuf, packed, kind = out[o_ref:], fc[c_ref:], ic[Flag.REFERENCE]
     frame_terms(Ri, pi, vi, agf, Jw, mask, matrix_view(fc, c_rif, 3, 3), fc[c_pif : c_pif + 3], fc[c_g : c_g + 3],
                 R, p, J6, a6)  # fmt: skip
@@ -111,11 +111,6 @@ def frame_task_error(
         for a in range(m):
             task[0, a] = p[rows[a]]
             task[1, a] = ref[0, a]
-    task_J = matrix_view(out, o_task_J, m, n)
-    for a in range(m):
-        task[2, a], task[3, a], task[4, a] = e[a], de[a], drift[a]
-        for k in range(n):
-            task_J[a, k] = J[a, k]
 
 
 @njit(cache=True)
@@ -193,18 +188,13 @@ def task_step(
     n, m = ic[Flag.N], ic[Flag.M]
     params = fc[:N_PARAMS]
     _, _, _, c_off, c_arm, _, c_metric, _ = constants_offsets(n, m)
-    o_vec, o_diag, _, _, _ = out_offsets(n, m)
+    o_vec, o_diag, o_task, o_task_J, _ = out_offsets(n, m)
     w = 0
     J6 = matrix_view(work, w, 6, n)
     J = matrix_view(work, w + 6 * n, m, n)
     w += 6 * n + m * n
-    e, de, drift, tmp = (
-        work[w : w + m],
-        work[w + m : w + 2 * m],
-        work[w + 2 * m : w + 3 * m],
-        work[w + 3 * m : w + 4 * m],
-    )
-    w += 4 * m
+    e, de, drift = work[w : w + m], work[w + m : w + 2 * m], work[w + 2 * m : w + 3 * m]
+    w += 3 * m
     s = work[w : w + 33 + 3 * n]
     w += 33 + 3 * n
     R, p, a6 = matrix_view(work, w, 3, 3), work[w + 9 : w + 12], work[w + 12 : w + 18]
@@ -214,9 +204,13 @@ def task_step(
     acc_w, acc_n, spec = work[w : w + m], work[w + m : w + 2 * m], work[w + 2 * m : w + 2 * m + SPEC_SIZE]
     rest = work[w + 2 * m + SPEC_SIZE :]
 
-    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, J, e, de, drift, s)
-    if ic[Flag.METRIC] != 0:
-        apply_metric(matrix_view(fc, c_metric, m, m), J, e, de, drift, tmp)
+    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, s)
+    task = matrix_view(out, o_task, 5, m)
+    if ic[Flag.METRIC] != 0:  # the law's coordinates: S times the task's (in out); else the task's themselves
+        apply_metric(matrix_view(fc, c_metric, m, m), matrix_view(out, o_task_J, m, n), task[2], task[3], task[4],
+                     J, e, de, drift)  # fmt: skip
+    else:
+        J, e, de, drift = matrix_view(out, o_task_J, m, n), task[2], task[3], task[4]
     A_lower, mu = 0.0, 0.0
     hi, mass, offset = params[Param.MASS_HI], params[Param.PAYLOAD_MASS], fc[c_off : c_off + 3]
     if ic[Flag.PAYLOAD] == PayloadMode.WOODBURY:
@@ -272,9 +266,11 @@ BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
 #: Then the derived ρ's arrays: the address and size of ``rho_fc``, ``rho_ic``, the body table (rows), ``rho_work``
 #: and ``rho_out`` (see :func:`task_step`).
 RHO_ARRAYS = ("rho_fc", "rho_ic", "bodies", "rho_work", "rho_out")
+#: Offset in the integer vector of ``block``'s address and size (read by :func:`task_step_at` only).
+HEAD_BLOCK = len(BUFFERS) + 2 * len(RHO_ARRAYS)
 #: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, the derived ρ's arrays (address,
-#: size), then the sizes of ``fc`` and ``out``.
-PACKED_HEAD = len(BUFFERS) + 2 * len(RHO_ARRAYS) + 2
+#: size), ``block``'s address and size, then the sizes of ``fc`` and ``out``.
+PACKED_HEAD = HEAD_BLOCK + 4
 
 
 @njit(cache=True)
@@ -285,12 +281,21 @@ def task_step_packed(
 
     ``ints`` = the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
     ``J`` and ``R_i``; they live as long as the ``Data`` the caller holds and never move),
-    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), ``len(fc)``, ``len(out)``, then
-    ``ic``; ``block`` = ``[fc | out | work]``. Every array is rebuilt from its address: views of
+    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), ``block``'s address and size
+    (:data:`HEAD_BLOCK`, for :func:`task_step_at`), ``len(fc)``, ``len(out)``, then ``ic``;
+    ``block`` = ``[fc | out | work]``. Every array is rebuilt from its address: views of
     such arrays carry no reference count, so the kernel's many small views cost no atomic
     increments (about 40 cycles each otherwise).
     """
-    ints = carray(as_int_pointer(ints.ctypes.data), ints.shape)
+    return _task_step_unpacked(t, q, v, block.ctypes.data, block.shape[0], ints.ctypes.data, ints.shape[0])
+
+
+@njit(cache=True)
+def _task_step_unpacked(
+    t: float, q: np.ndarray, v: np.ndarray, block_address: int, block_size: int, address: int, size: int
+) -> int:  # pragma: no cover - compiled
+    """:func:`task_step` on the arrays named by ``ints`` (at ``address``) and ``block`` (:func:`task_step_packed`)."""
+    ints = carray(as_int_pointer(address), (size,))
     n = ints[PACKED_HEAD + Flag.N]
     M = carray(as_pointer(ints[0]), (n, n))  # symmetric (crba fills both triangles): its C view is itself
     h = carray(as_pointer(ints[1]), (n,))
@@ -306,7 +311,31 @@ def task_step_packed(
     rho_work = carray(as_pointer(ints[o + 6]), (ints[o + 7],))
     rho_out = carray(as_pointer(ints[o + 8]), (ints[o + 9],))
     nf, no = ints[PACKED_HEAD - 2], ints[PACKED_HEAD - 1]
-    whole = carray(as_pointer(block.ctypes.data), block.shape)
+    whole = carray(as_pointer(block_address), (block_size,))
     fc, out, work = whole[:nf], whole[nf : nf + no], whole[nf + no :]
     return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work, rho_fc, rho_ic, bodies,
                      rho_work, rho_out)  # fmt: skip
+
+
+def _task_step_at(t: float, q: np.ndarray, v: np.ndarray, address: int) -> int:  # pragma: no cover - compiled
+    """:func:`task_step_packed` with ``ints`` given by its address, ``block`` by the address ``ints`` holds."""
+    head = carray(as_int_pointer(address), (PACKED_HEAD + N_FLAGS,))
+    size = PACKED_HEAD + N_FLAGS + head[PACKED_HEAD + Flag.M] + head[PACKED_HEAD + Flag.N]
+    return _task_step_unpacked(t, q, v, head[HEAD_BLOCK], head[HEAD_BLOCK + 1], address, size)
+
+
+#: :func:`task_step_at`'s one signature: ``q`` and ``v`` any 1-D float64 arrays (strided or read-only too).
+_VECTOR = types.Array(types.float64, 1, "A", readonly=True)
+AT_SIGNATURE = types.int64(types.float64, _VECTOR, _VECTOR, types.int64)
+
+
+@functools.cache
+def task_step_at() -> Any:
+    """The hot path's entry: ``task_step_at()(t, q, v, ints.ctypes.data)`` runs :func:`task_step_packed`.
+
+    One argument fewer to unbox than ``(block, ints)`` (about 90 ns a call), and compiled for
+    :data:`AT_SIGNATURE` only, on first use (not at import): anything else (another dtype, a
+    2-D ``q``) raises ``TypeError`` instead of compiling a new specialisation, so that a caller
+    can leave dtype and layout checks to it. The caller keeps ``ints`` and ``block`` alive.
+    """
+    return njit(AT_SIGNATURE, cache=True)(_task_step_at)
