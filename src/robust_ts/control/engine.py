@@ -65,7 +65,7 @@ from robust_ts.kernels.law import (
     task_acceleration,
 )
 from robust_ts.kernels.references import POSE_KINDS, POSITION_KINDS
-from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_at, task_step_packed, work_size
+from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_at, work_size
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task, TaskState
 from robust_ts.tasks.pose import PoseTask
@@ -329,15 +329,14 @@ class LawEngine:
         """
         from robust_ts._validate import raise_not_finite
 
-        crba, nle, kernel, at = pin.crba, pin.nonLinearEffects, task_step_packed, task_step_at()
-        model, data, world, block, ints, tau, params = (self._model, self._data, pin.Convention.WORLD, self._block,
-                                                        self._ints, self._tau, self._params)  # fmt: skip
-        address = ints.ctypes.data  # the kernel finds every buffer from it (self keeps them alive)
+        crba, nle, at = pin.crba, pin.nonLinearEffects, task_step_at()
+        model, data, world, tau, params = self._model, self._data, pin.Convention.WORLD, self._tau, self._params
+        address = self._ints.ctypes.data  # the kernel finds every buffer from it (self keeps them alive)
         phi = None if isinstance(self.spec.phi, ExponentialDecay) else self.spec.phi
         fill = self._fill_reference if "reference" in self.python_pieces else None
         posture = self._posture_difference if self._ic[Flag.POSTURE_GIVEN] else None
         python = phi is not None or fill is not None or posture is not None
-        contiguous, ndarray = np.ascontiguousarray, np.ndarray
+        asarray, ndarray = np.asarray, np.ndarray
         # plain ints: `int & IntEnum member` looks the member up every step
         singular, nonfinite = int(Status.SINGULAR), int(Status.NONFINITE_INPUT)
         me = self
@@ -361,8 +360,8 @@ class LawEngine:
             nle(model, data, q, v)
             try:
                 status = at(t, q, v, address)
-            except TypeError:  # not float64 vectors: the generic entry compiles for what they are
-                status = kernel(t, contiguous(q), contiguous(v), block, ints)
+            except TypeError:  # not float64 vectors (no checks here): as float64, if they convert
+                status = at(t, asarray(q, float), asarray(v, float), address)
             me.status = status
             if status & singular:
                 me._warn_singular(t)
