@@ -22,8 +22,7 @@ baselines' core), :func:`robust_term` (the bounds, the sampled-data floor and
 Eq. 42) and :func:`joint_torque`. The eigenvalues come from Householder
 tridiagonalisation and Laguerre's iteration (:func:`~robust_ts.kernels.linalg.extreme_eigvals`),
 the payload bound's ``J M_up⁻¹ Jᵀ`` by Woodbury from the same factor.
-Every slot and flag is named in :mod:`robust_ts.kernels.abi`. The functions of the step are
-inlined into it (``inline="always"``: see :mod:`~robust_ts.kernels.linalg`).
+Every slot and flag is named in :mod:`robust_ts.kernels.abi`.
 """
 
 from __future__ import annotations
@@ -56,7 +55,7 @@ def _check_scratch(used: int, work: np.ndarray) -> None:  # pragma: no cover - c
         raise ValueError("kernel scratch too small")
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def task_acceleration(
     e: np.ndarray,
     de: np.ndarray,
@@ -84,7 +83,7 @@ def operational_space_work_size(n: int, m: int) -> int:
     return n * n + n * (m + 5) + 3 * m * m + 4 * m + 9 + 3 * m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def operational_space(
     M: np.ndarray,
     h: np.ndarray,
@@ -167,7 +166,7 @@ def operational_space(
             cholesky_solve(Lp, wn, wn)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _woodbury_matrix(
     X: np.ndarray, Phi: np.ndarray, mu: float, hi: float, P: np.ndarray, work: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -192,7 +191,7 @@ def _woodbury_matrix(
             P[b, a] = x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float:  # pragma: no cover - compiled
     """``ρ = c₀ + c₁‖Z‖ + c₂‖Z‖²`` with ``Z = [e; ė]`` (paper Eq. 27, 55)."""
     z2 = 0.0
@@ -202,7 +201,7 @@ def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float: 
     return params[Param.RHO_C0] + z * (params[Param.RHO_C1] + params[Param.RHO_C2] * z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def robust_term(
     e: np.ndarray,
     r: np.ndarray,
@@ -266,7 +265,7 @@ def robust_term(
     scal[Diag.DAMPING] = damping
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def joint_torque(
     J: np.ndarray,
     w: np.ndarray,

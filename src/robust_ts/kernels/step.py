@@ -5,8 +5,7 @@ r"""One whole control step after Pinocchio's ``crba`` (world convention) and ``n
 the reference (:mod:`~robust_ts.kernels.references`) and the law
 (:mod:`~robust_ts.kernels.law`); :func:`task_step_packed` is its entry point with
 every array rebuilt from an address. Slots, flags and offsets are named in
-:mod:`~robust_ts.kernels.abi`. Its pieces are inlined into :func:`task_step`
-(``inline="always"``: see :mod:`~robust_ts.kernels.linalg`).
+:mod:`~robust_ts.kernels.abi`.
 """
 
 from __future__ import annotations
@@ -67,7 +66,7 @@ def work_size(n: int, m: int) -> int:
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def frame_task_error(
     t: float,
     v: np.ndarray,
@@ -114,7 +113,7 @@ def frame_task_error(
             task[1, a] = ref[0, a]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def posture_torque(
     q: np.ndarray, v: np.ndarray, M: np.ndarray, fc: np.ndarray, ic: np.ndarray, tmp: np.ndarray, tau0: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -244,7 +243,7 @@ def task_step(
     return step_status(t, q, v, spec, params)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_status(
     t: float, q: np.ndarray, v: np.ndarray, spec: np.ndarray, params: np.ndarray
 ) -> int:  # pragma: no cover
