@@ -36,7 +36,7 @@ from numba import carray, farray, njit
 
 from robust_ts.kernels.linalg import extreme_eigvals
 from robust_ts.kernels.pointers import as_pointer as _as_pointer
-from robust_ts.kernels.pointers import matrix_view
+from robust_ts.kernels.pointers import check_scratch, matrix_view
 
 __all__ = [
     "ADDR_ACCELERATION", "ADDR_ROTATION", "ADDR_TRANSLATION", "ADDR_VELOCITY", "ADDR_WIDTH", "BODY_INERTIA",
@@ -361,8 +361,7 @@ def derived_rho_kernel(
     T = matrix_view(work, o, n, n)
     o += n * n
     d, sub = work[o : o + n], work[o + n : o + 2 * n]
-    if o + 2 * n > work.shape[0]:
-        raise ValueError("derived_rho_kernel: scratch too small")
+    check_scratch(o + 2 * n, work)
     body_shares_into(Jw, bodies, fc, ic, H, G)
     # ---- J Jᵀ (for σ_min) and the right-hand sides [h_i − g_i | g_i]
     for a in range(n):

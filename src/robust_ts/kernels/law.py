@@ -41,18 +41,11 @@ from robust_ts.kernels.linalg import (
     forward_substitute,
     gram,
 )
-from robust_ts.kernels.pointers import matrix_view
+from robust_ts.kernels.pointers import check_scratch, matrix_view
 
 #: Slots of the spectrum :func:`operational_space` writes.
 SPEC_LAM_MIN, SPEC_LAM_MAX, SPEC_SIGMA, SPEC_DAMPING, SPEC_PAYLOAD_LOWER = 0, 1, 2, 3, 4
 SPEC_SIZE = 5
-
-
-@njit(cache=True)
-def _check_scratch(used: int, work: np.ndarray) -> None:  # pragma: no cover - compiled
-    """Scratch sizes are computed where the scratch is carved: fail loudly if the caller's block is short."""
-    if used > work.shape[0]:
-        raise ValueError("kernel scratch too small")
 
 
 @njit(cache=True)
@@ -121,7 +114,7 @@ def operational_space(
         work[o + 3 * m : o + 4 * m],
     )
     o += 4 * m
-    _check_scratch(o + (9 + 3 * m if mu > 0.0 else 0), work)
+    check_scratch(o + (9 + 3 * m if mu > 0.0 else 0), work)
     if not cholesky(M, L):
         raise ValueError("the known model's M is not positive definite")
     for i in range(n):
@@ -323,7 +316,7 @@ def payload_lower_bound(
     T = matrix_view(work, o, m, m)
     o += m * m
     lam, sub = work[o : o + m], work[o + m : o + 2 * m]
-    _check_scratch(o + 2 * m, work)
+    check_scratch(o + 2 * m, work)
     point_jacobian(J6, R, offset, Jc)
     for i in range(n):
         for j in range(i + 1):

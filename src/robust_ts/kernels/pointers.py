@@ -38,3 +38,10 @@ def matrix_view(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarra
     and a view made this way carries no reference count. ``buf`` must outlive the view.
     """
     return carray(as_pointer(buf.ctypes.data + 8 * offset), (rows, cols))
+
+
+@njit(cache=True)
+def check_scratch(used: int, work: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Scratch sizes are computed where the scratch is carved: fail loudly if the caller's block is short."""
+    if used > work.shape[0]:
+        raise ValueError("kernel scratch too small")
