@@ -25,13 +25,13 @@ see :mod:`robust_ts.control.robust`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 if TYPE_CHECKING:
     from robust_ts.model.robot import RobotModel
-    from robust_ts.uncertainty.rho import BoundContext
 
 
 @runtime_checkable
@@ -47,6 +47,31 @@ class PackedReference(Reference, Protocol):
     :mod:`robust_ts.kernels.references` evaluates (kinds in that module)."""
 
     def packed(self) -> tuple[int, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class BoundContext:
+    """What a state-dependent bound may use at one control step.
+
+    Attributes:
+        t: Time in [s].
+        q, v: Measured state.
+        terms: The known model's terms at ``(q, v)``.
+        task: The task state (``e``, ``ė``, ``J``, ``drift = ẍ_d − J̇q̇``).
+        r: ``αe + ė``.
+        K, alpha: The controller's gains.
+        eig_min: λmin of ``J M_k⁻¹ Jᵀ``.
+    """
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    terms: Any
+    task: Any
+    r: np.ndarray
+    K: float
+    alpha: float
+    eig_min: float
 
 
 @runtime_checkable

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ts._validate import positive
-from robust_ts.contracts import RhoBound
+from robust_ts.contracts import BoundContext, RhoBound
 from robust_ts.errors import InvalidArgument
 
 if TYPE_CHECKING:
@@ -41,31 +41,6 @@ class PolynomialBound:
     def at(self, ctx: BoundContext) -> float:
         """ρ at the step ``ctx`` (the :class:`~robust_ts.contracts.RhoBound` contract)."""
         return self(np.concatenate((ctx.task.e, ctx.task.de)), ctx.t)
-
-
-@dataclass(frozen=True)
-class BoundContext:
-    """What a state-dependent bound may use at one control step.
-
-    Attributes:
-        t: Time in [s].
-        q, v: Measured state.
-        terms: The known model's terms at ``(q, v)``.
-        task: The task state (``e``, ``ė``, ``J``, ``drift = ẍ_d − J̇q̇``).
-        r: ``αe + ė``.
-        K, alpha: The controller's gains.
-        eig_min: λmin of ``J M_k⁻¹ Jᵀ``.
-    """
-
-    t: float
-    q: np.ndarray
-    v: np.ndarray
-    terms: Any
-    task: Any
-    r: np.ndarray
-    K: float
-    alpha: float
-    eig_min: float
 
 
 class StateDependentBound:
