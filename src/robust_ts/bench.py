@@ -234,7 +234,7 @@ def run_10s(arm: Arm) -> float:
 
 
 @njit(cache=True)
-def _no_op(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, ints: np.ndarray) -> None:  # pragma: no cover
+def _no_op(t: float, q: np.ndarray, v: np.ndarray, address: int) -> None:  # pragma: no cover
     """The compiled step's signature with no work: what calling into numba costs."""
 
 
@@ -287,17 +287,16 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
     quantiles' spread) and ``within_noise`` (``|us| ≤ noise``: a residual too small to tell from 0), and
     the rows but the total add up to the total. Empty if the step is not fused.
     """
-    from robust_ts.kernels.step import task_step_packed
-
     q, v = arm.q, arm.v
     ctrl = arm.controller
     engine = ctrl.engine
     if not engine.fused:
         return []
     ctrl(T_CALL, q, v)
-    _no_op(T_CALL, q, v, engine._block, engine._ints)
+    _no_op(T_CALL, q, v, engine._ints.ctypes.data)
     g = dict(ctrl=ctrl, compute=ctrl.compute, crba=pin.crba, nle=pin.nonLinearEffects, model=engine._model,
-             data=engine._data, world=pin.Convention.WORLD, kernel=task_step_packed, no_op=_no_op,
+             data=engine._data, world=pin.Convention.WORLD, kernel=engine.entry, no_op=_no_op,
+             address=engine._ints.ctypes.data,
              block=engine._block, ints=engine._ints, t=T_CALL, q=q, v=v)  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -306,8 +305,8 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
             "call": "ctrl(t, q, v)",
             "compute": "compute(t, q, v)",
             "pinocchio": "crba(model, data, q, world); nle(model, data, q, v)",
-            "kernel": "kernel(t, q, v, block, ints)",
-            "dispatch": "no_op(t, q, v, block, ints)",
+            "kernel": "kernel(t, q, v, address)",
+            "dispatch": "no_op(t, q, v, address)",
             "empty": "pass",
         }, rounds=rounds)  # fmt: skip
     med = {k: low_quantile(s) - low_quantile(x["empty"]) for k, s in x.items()}

@@ -167,6 +167,11 @@ class LawEngine:
         self.status = 0
         self._t: float | None = None
         self._singular_warned = False
+        #: The compiled entry of this configuration: only the pieces it uses are compiled
+        #: (:func:`~robust_ts.kernels.step.task_step_at`), ``entry(t, q, v, address)``.
+        self.entry = task_step_at(
+            self.pose, self._rho_kind == RhoKind.DERIVED, int(ic[Flag.PAYLOAD]) != PayloadMode.NONE
+        )
         self.compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray] = (
             self._fused_compute() if fused else self._python_compute
         )
@@ -328,7 +333,7 @@ class LawEngine:
         """
         from robust_ts._validate import raise_not_finite
 
-        crba, nle, at = pin.crba, pin.nonLinearEffects, task_step_at()
+        crba, nle, at = pin.crba, pin.nonLinearEffects, self.entry
         model, data, world, tau, params = self._model, self._data, pin.Convention.WORLD, self._tau, self._params
         address = self._ints.ctypes.data  # the kernel finds every buffer from it (self keeps them alive)
         phi = None if isinstance(self.spec.phi, ExponentialDecay) else self.spec.phi
@@ -438,7 +443,7 @@ class LawEngine:
         task_acceleration(e, de, drift, params, ic, r, w)
         no_payload = ic.copy()  # the payload bound's A̲ comes from PayloadBounds.at_state on this path
         no_payload[Flag.PAYLOAD] = PayloadMode.NONE
-        operational_space(M, h, J, tau0, np.zeros((3, n)), 0.0, params, no_payload, w, wn, spec, work)
+        operational_space(M, h, J, tau0, None, 0.0, params, no_payload, w, wn, spec, work)
         lam_min, lam_max = spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX]
         if self._rho_kind == RhoKind.POLYNOMIAL:
             rho = polynomial_rho(e, de, params)

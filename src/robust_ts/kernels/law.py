@@ -27,6 +27,8 @@ Every slot and flag is named in :mod:`robust_ts.kernels.abi`.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -82,7 +84,7 @@ def operational_space(
     h: np.ndarray,
     J: np.ndarray,
     tau0: np.ndarray,
-    Jc: np.ndarray,
+    Jc: Any,
     mu: float,
     params: np.ndarray,
     flags: np.ndarray,
@@ -98,10 +100,14 @@ def operational_space(
     the damping ``δ`` and, when ``mu = m_max/hi > 0`` (payload bound, point-mass Jacobian ``Jc``),
     ``A̲ = λ_min(J M_up⁻¹ Jᵀ)`` by Woodbury: with ``M_up = hi (M_k + μ J_cᵀJ_c)``, ``Y = L⁻¹J_cᵀ``,
     ``W = I/μ + YᵀY = L_W L_Wᵀ`` and ``Z = L_W⁻¹ YᵀX_J``: ``J M_up⁻¹ Jᵀ = (Φ − ZᵀZ)/hi``.
+    ``Jc = None`` (no payload bound) compiles none of that.
     """
     n, m = M.shape[0], J.shape[0]
     known, use_null = flags[Flag.KNOWN_DYNAMICS] != 0, flags[Flag.NULL_SPACE] != 0
-    nc = m + 5 if mu > 0.0 else m + 2
+    woodbury = False
+    if Jc is not None:
+        woodbury = mu > 0.0
+    nc = m + 5 if woodbury else m + 2
     L = matrix_view(work, 0, n, n)
     X = matrix_view(work, n * n, n, nc)
     o = n * n + n * nc
@@ -114,7 +120,7 @@ def operational_space(
         work[o + 3 * m : o + 4 * m],
     )
     o += 4 * m
-    check_scratch(o + (9 + 3 * m if mu > 0.0 else 0), work)
+    check_scratch(o + (9 + 3 * m if woodbury else 0), work)
     if not cholesky(M, L):
         raise ValueError("the known model's M is not positive definite")
     for i in range(n):
@@ -122,16 +128,19 @@ def operational_space(
             X[i, j] = J[j, i]
         X[i, m] = h[i]
         X[i, m + 1] = tau0[i]
-        if mu > 0.0:
-            X[i, m + 2], X[i, m + 3], X[i, m + 4] = Jc[0, i], Jc[1, i], Jc[2, i]
+        if Jc is not None:
+            if woodbury:
+                X[i, m + 2], X[i, m + 3], X[i, m + 4] = Jc[0, i], Jc[1, i], Jc[2, i]
     forward_substitute(L, X)
     gram(X, 0, m, Phi)
-    if mu > 0.0:  # the payload bound's J M_up⁻¹ Jᵀ (in Lp until Φ's factor), both spectra at once
-        _woodbury_matrix(X, Phi, mu, params[Param.MASS_HI], Lp, work[o:])
-        lam_min, lam_max, spec[SPEC_PAYLOAD_LOWER] = extreme_eigvals_two(Phi, Lp, T, lam, sub, lam2, sub2)
-    else:
+    lam_min, lam_max = 0.0, 0.0
+    spec[SPEC_PAYLOAD_LOWER] = 0.0
+    if Jc is not None:
+        if woodbury:  # the payload bound's J M_up⁻¹ Jᵀ (in Lp until Φ's factor), both spectra at once
+            _woodbury_matrix(X, Phi, mu, params[Param.MASS_HI], Lp, work[o:])
+            lam_min, lam_max, spec[SPEC_PAYLOAD_LOWER] = extreme_eigvals_two(Phi, Lp, T, lam, sub, lam2, sub2)
+    if not woodbury:
         lam_min, lam_max = extreme_eigvals(Phi, T, lam, sub, True, True)
-        spec[SPEC_PAYLOAD_LOWER] = 0.0
     lam_min = max(lam_min, 0.0)
     sigma = np.sqrt(lam_min / lam_max)
     sig0 = params[Param.SIGMA0]

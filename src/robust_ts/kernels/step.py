@@ -83,9 +83,11 @@ def frame_task_error(
     R: np.ndarray,
     p: np.ndarray,
     s: np.ndarray,
+    pose: Any,
 ) -> None:  # pragma: no cover - compiled
     """The frame's terms, the reference at ``t`` and the task's coordinates and error ``(e, ė, J, ẍ_d − J̇q̇)``,
-    into their places in ``out`` (the task's own, before the task metric)."""
+    into their places in ``out`` (the task's own, before the task metric). ``pose``: ``None`` for a position
+    task (numba then compiles no pose code), anything else for a pose task."""
     n, m = ic[Flag.N], ic[Flag.M]
     rows = ic[N_FLAGS : N_FLAGS + m]
     mask = ic[N_FLAGS + m : N_FLAGS + m + n]
@@ -96,7 +98,7 @@ def frame_task_error(
     refbuf, packed, kind = out[o_ref:], fc[c_ref:], ic[Flag.REFERENCE]
     frame_terms(Ri, pi, vi, agf, Jw, mask, matrix_view(fc, c_rif, 3, 3), fc[c_pif : c_pif + 3], fc[c_g : c_g + 3],
                 R, p, J6, a6)  # fmt: skip
-    if ic[Flag.POSE] != 0:
+    if pose is not None:
         p_d, R_d, nu_d, acc_d = refbuf[0:3], matrix_view(refbuf, 3, 3, 3), refbuf[12:18], refbuf[18:24]
         if kind > 0:
             evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
@@ -158,11 +160,9 @@ def task_step(
     ic: np.ndarray,
     out: np.ndarray,
     work: np.ndarray,
-    rho_fc: np.ndarray,
-    rho_ic: np.ndarray,
-    bodies: np.ndarray,
-    rho_work: np.ndarray,
-    rho_out: np.ndarray,
+    derived: Any,
+    pose: Any,
+    payload: Any,
 ) -> int:  # pragma: no cover - compiled
     r"""One whole control step after ``crba`` (world convention) and ``nonLinearEffects``.
 
@@ -178,9 +178,12 @@ def task_step(
             controller's coordinates, after the task metric); with reference kind 0 the caller
             writes the reference buffer first.
         work: Scratch of :func:`work_size` floats.
-        rho_fc, rho_ic, bodies, rho_work, rho_out: The derived ρ's inputs
-            (:func:`~robust_ts.kernels.derived_rho.derived_rho_kernel`; unused unless
-            :attr:`~robust_ts.kernels.abi.RhoKind.DERIVED`).
+        derived: The derived ρ's inputs ``(rho_fc, rho_ic, bodies, rho_work, rho_out)``
+            (:func:`~robust_ts.kernels.derived_rho.derived_rho_kernel`), or ``None``.
+        pose, payload: ``None`` for a position task, for no payload bound; anything else otherwise.
+
+    ``None`` arguments are pruned before typing: a step compiles only the pieces its
+    configuration uses (:func:`task_step_at` has one entry per combination).
 
     Returns:
         :class:`~robust_ts.kernels.abi.Status` bits.
@@ -204,7 +207,7 @@ def task_step(
     acc_w, acc_n, spec = work[w : w + m], work[w + m : w + 2 * m], work[w + 2 * m : w + 2 * m + SPEC_SIZE]
     rest = work[w + 2 * m + SPEC_SIZE :]
 
-    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, s)
+    frame_task_error(t, v, Ri, pi, vi, agf, Jw, fc, ic, out, J6, a6, R, p, s, pose)
     task = matrix_view(out, o_task, 5, m)
     if ic[Flag.METRIC] != 0:  # the law's coordinates: S times the task's (in out); else the task's themselves
         apply_metric(matrix_view(fc, c_metric, m, m), matrix_view(out, o_task_J, m, n), task[2], task[3], task[4],
@@ -213,11 +216,12 @@ def task_step(
         J, e, de, drift = matrix_view(out, o_task_J, m, n), task[2], task[3], task[4]
     A_lower, mu = 0.0, 0.0
     hi, mass, offset = params[Param.MASS_HI], params[Param.PAYLOAD_MASS], fc[c_off : c_off + 3]
-    if ic[Flag.PAYLOAD] == PayloadMode.WOODBURY:
-        point_jacobian(J6, R, offset, Jc)
-        mu = mass / hi
-    elif ic[Flag.PAYLOAD] == PayloadMode.FORMED:
-        A_lower = payload_lower_bound(M, J, J6, R, hi, fc[c_arm : c_arm + n], mass, offset, rest)
+    if payload is not None:
+        if ic[Flag.PAYLOAD] == PayloadMode.WOODBURY:
+            point_jacobian(J6, R, offset, Jc)
+            mu = mass / hi
+        elif ic[Flag.PAYLOAD] == PayloadMode.FORMED:
+            A_lower = payload_lower_bound(M, J, J6, R, hi, fc[c_arm : c_arm + n], mass, offset, rest)
     tau = out[:n]
     posture_torque(q, v, M, fc, ic, tau, tau0)
     phi = params[Param.PHI]
@@ -229,15 +233,18 @@ def task_step(
         vec[m + a] = de[a]
     r, u_r, f = vec[2 * m : 3 * m], vec[3 * m : 4 * m], vec[4 * m : 5 * m]
     task_acceleration(e, de, drift, params, ic, r, acc_w)
-    operational_space(M, h, J, tau0, Jc, mu, params, ic, acc_w, acc_n, spec, rest)
+    if payload is not None:
+        operational_space(M, h, J, tau0, Jc, mu, params, ic, acc_w, acc_n, spec, rest)
+    else:
+        operational_space(M, h, J, tau0, None, 0.0, params, ic, acc_w, acc_n, spec, rest)
     rho_kind = ic[Flag.RHO]
+    rho = params[Param.RHO]
     if rho_kind == RhoKind.POLYNOMIAL:
         rho = polynomial_rho(e, de, params)
-    elif rho_kind == RhoKind.DERIVED:
-        rho = derived_rho_kernel(Jw, bodies, J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
-                                 spec[SPEC_LAM_MIN], rho_fc, rho_ic, rho_work, rho_out)  # fmt: skip
-    else:
-        rho = params[Param.RHO]
+    if derived is not None:
+        if rho_kind == RhoKind.DERIVED:
+            rho = derived_rho_kernel(Jw, derived[2], J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
+                                     spec[SPEC_LAM_MIN], derived[0], derived[1], derived[3], derived[4])  # fmt: skip
     robust_term(e, r, rho, phi, spec, A_lower, params, ic, u_r, out[o_diag : o_diag + N_DIAG])
     joint_torque(J, acc_w, u_r, acc_n, tau0, ic, f, tau)
     return step_status(t, q, v, spec, params)
@@ -287,12 +294,22 @@ def task_step_packed(
     such arrays carry no reference count, so the kernel's many small views cost no atomic
     increments (about 40 cycles each otherwise).
     """
-    return _task_step_unpacked(t, q, v, block.ctypes.data, block.shape[0], ints.ctypes.data, ints.shape[0])
+    return _task_step_unpacked(t, q, v, block.ctypes.data, block.shape[0], ints.ctypes.data, ints.shape[0], True, True,
+                               True)  # fmt: skip
 
 
 @njit(cache=True)
 def _task_step_unpacked(
-    t: float, q: np.ndarray, v: np.ndarray, block_address: int, block_size: int, address: int, size: int
+    t: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    block_address: int,
+    block_size: int,
+    address: int,
+    size: int,
+    pose: Any,
+    derived: Any,
+    payload: Any,
 ) -> int:  # pragma: no cover - compiled
     """:func:`task_step` on the arrays named by ``ints`` (at ``address``) and ``block`` (:func:`task_step_packed`)."""
     ints = carray(as_int_pointer(address), (size,))
@@ -304,24 +321,73 @@ def _task_step_unpacked(
     pi = carray(as_pointer(ints[4]), (3,))
     vi = carray(as_pointer(ints[5]), (6,))
     agf = carray(as_pointer(ints[6]), (6,))
-    o = len(BUFFERS)
-    rho_fc = carray(as_pointer(ints[o]), (ints[o + 1],))
-    rho_ic = carray(as_int_pointer(ints[o + 2]), (ints[o + 3],))
-    bodies = carray(as_int_pointer(ints[o + 4]), (ints[o + 5], ADDR_WIDTH))
-    rho_work = carray(as_pointer(ints[o + 6]), (ints[o + 7],))
-    rho_out = carray(as_pointer(ints[o + 8]), (ints[o + 9],))
     nf, no = ints[PACKED_HEAD - 2], ints[PACKED_HEAD - 1]
     whole = carray(as_pointer(block_address), (block_size,))
     fc, out, work = whole[:nf], whole[nf : nf + no], whole[nf + no :]
-    return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ints[PACKED_HEAD:], out, work, rho_fc, rho_ic, bodies,
-                     rho_work, rho_out)  # fmt: skip
+    ic = ints[PACKED_HEAD:]
+    if derived is not None:
+        o = len(BUFFERS)
+        arrays = (
+            carray(as_pointer(ints[o]), (ints[o + 1],)),
+            carray(as_int_pointer(ints[o + 2]), (ints[o + 3],)),
+            carray(as_int_pointer(ints[o + 4]), (ints[o + 5], ADDR_WIDTH)),
+            carray(as_pointer(ints[o + 6]), (ints[o + 7],)),
+            carray(as_pointer(ints[o + 8]), (ints[o + 9],)),
+        )
+        return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ic, out, work, arrays, pose, payload)
+    return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ic, out, work, None, pose, payload)  # fmt: skip
 
 
-def _task_step_at(t: float, q: np.ndarray, v: np.ndarray, address: int) -> int:  # pragma: no cover - compiled
+@njit(cache=True)
+def _task_step_at(
+    t: float, q: np.ndarray, v: np.ndarray, address: int, pose: Any, derived: Any, payload: Any
+) -> int:  # pragma: no cover - compiled
     """:func:`task_step_packed` with ``ints`` given by its address, ``block`` by the address ``ints`` holds."""
     head = carray(as_int_pointer(address), (PACKED_HEAD + N_FLAGS,))
     size = PACKED_HEAD + N_FLAGS + head[PACKED_HEAD + Flag.M] + head[PACKED_HEAD + Flag.N]
-    return _task_step_unpacked(t, q, v, head[HEAD_BLOCK], head[HEAD_BLOCK + 1], address, size)
+    return _task_step_unpacked(t, q, v, head[HEAD_BLOCK], head[HEAD_BLOCK + 1], address, size, pose, derived,
+                               payload)  # fmt: skip
+
+
+# One entry per (pose task, derived ρ, payload bound): each compiles only the pieces it uses.
+def _at_position(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    return _task_step_at(t, q, v, a, None, None, None)
+
+
+def _at_position_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    return _task_step_at(t, q, v, a, None, None, True)
+
+
+def _at_position_derived(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    return _task_step_at(t, q, v, a, None, True, None)
+
+
+def _at_position_derived_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
+    return _task_step_at(t, q, v, a, None, True, True)
+
+
+def _at_pose(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    return _task_step_at(t, q, v, a, True, None, None)
+
+
+def _at_pose_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    return _task_step_at(t, q, v, a, True, None, True)
+
+
+def _at_pose_derived(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+    return _task_step_at(t, q, v, a, True, True, None)
+
+
+def _at_pose_derived_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
+    return _task_step_at(t, q, v, a, True, True, True)
+
+
+_ENTRIES = {
+    (False, False, False): _at_position, (False, False, True): _at_position_payload,
+    (False, True, False): _at_position_derived, (False, True, True): _at_position_derived_payload,
+    (True, False, False): _at_pose, (True, False, True): _at_pose_payload,
+    (True, True, False): _at_pose_derived, (True, True, True): _at_pose_derived_payload,
+}  # fmt: skip
 
 
 #: :func:`task_step_at`'s one signature: ``q`` and ``v`` any 1-D float64 arrays (strided or read-only too).
@@ -330,12 +396,14 @@ AT_SIGNATURE = types.int64(types.float64, _VECTOR, _VECTOR, types.int64)
 
 
 @functools.cache
-def task_step_at() -> Any:
-    """The hot path's entry: ``task_step_at()(t, q, v, ints.ctypes.data)`` runs :func:`task_step_packed`.
+def task_step_at(pose: bool = True, derived: bool = True, payload: bool = True) -> Any:
+    """The hot path's entry for a configuration: ``task_step_at(pose, derived, payload)(t, q, v, ints.ctypes.data)``
+    runs :func:`task_step_packed` with only the pieces that configuration uses compiled (a position task
+    compiles no pose error, a polynomial ρ no derived ρ, no payload bound no Woodbury).
 
     One argument fewer to unbox than ``(block, ints)`` (about 90 ns a call), and compiled for
     :data:`AT_SIGNATURE` only, on first use (not at import): anything else (another dtype, a
     2-D ``q``) raises ``TypeError`` instead of compiling a new specialisation, so that a caller
     can leave dtype and layout checks to it. The caller keeps ``ints`` and ``block`` alive.
     """
-    return njit(AT_SIGNATURE, cache=True)(_task_step_at)
+    return njit(AT_SIGNATURE, cache=True)(_ENTRIES[bool(pose), bool(derived), bool(payload)])
