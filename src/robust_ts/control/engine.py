@@ -54,6 +54,7 @@ from robust_ts.kernels.abi import (
 )
 from robust_ts.kernels.derived_rho import DerivedRhoKernel
 from robust_ts.kernels.law import (
+    SPEC_DAMPING,
     SPEC_LAM_MAX,
     SPEC_LAM_MIN,
     SPEC_SIZE,
@@ -420,9 +421,7 @@ class LawEngine:
         """A task, ρ or bounds with no compiled form: that piece in Python, the law compiled."""
         s, n, m, params, ic, L = self.spec, self.n, self.m, self._params, self._ic, self.layout
         self._t = t
-        if not isinstance(s.phi, ExponentialDecay):
-            params[Param.PHI] = s.phi(t)
-        phi = float(s.phi(t))
+        phi = float(s.phi(t))  # handed to robust_term directly (the fused step reads Param.PHI)
         terms = s.model._terms(q, v, self._fid)
         ts = s.task.state(terms, v, s.reference(t))
         e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
@@ -451,15 +450,14 @@ class LawEngine:
             ctx = BoundContext(t, q, v, terms, TaskState(x=ts.x, e=e, de=de, J=J, drift=drift), r.copy(), s.K,
                                s.alpha, lam_min)  # fmt: skip
             rho = float(s.rho.at(ctx))
-        bounds_flags = no_payload
-        if _bounds_kind(s.bounds) in (BoundsKind.GIVEN, BoundsKind.PAYLOAD):
-            damping = spec[3]
-            A_up, A_lo = s.bounds.at_state(q, J, lam_min + damping * lam_max, lam_max)
-            params[Param.FIXED_UPPER], params[Param.FIXED_LOWER] = A_up, A_lo
-            bounds_flags = no_payload.copy()
-            bounds_flags[Flag.BOUNDS] = BoundsKind.GIVEN
+        damped_min = lam_min + spec[SPEC_DAMPING] * lam_max
+        A_lower_formed = 0.0
+        if _bounds_kind(s.bounds) == BoundsKind.PAYLOAD:  # robust_term adds the damping shift, as in the fused step
+            A_lower_formed = s.bounds.at_state(q, J, damped_min, lam_max)[1]
+        elif _bounds_kind(s.bounds) == BoundsKind.GIVEN:
+            params[Param.FIXED_UPPER], params[Param.FIXED_LOWER] = s.bounds.at_state(q, J, damped_min, lam_max)
         scal = out[L.diag : L.diag + len(Diag)]
-        robust_term(e, r, rho, phi, spec, 0.0, params, bounds_flags, u_r, scal)
+        robust_term(e, r, rho, phi, spec, A_lower_formed, params, no_payload, u_r, scal)
         joint_torque(J, w, u_r, wn, tau0, ic, f, self._tau)
         self.status = Status.SINGULAR if scal[Diag.SIGMA] < s.singular_threshold else Status.OK
         if not (np.isfinite(t) and np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
