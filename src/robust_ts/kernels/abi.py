@@ -229,6 +229,7 @@ class RK4Row(IntEnum):
     TD_OMEGA = 15
     TD_PHASE = 16
     CONSTANTS = 17  #: the columns of :class:`RK4Constant`
+    ACC = 18  #: the compiled articulated-body pass's q̈ (what ``RK4Int.DDQ_ADDRESS`` points at on that path)
 
 
 #: Rows of the RK4 state block.
@@ -241,6 +242,11 @@ class RK4Constant(IntEnum):
     T = 0  #: time at the substep's start [s]
     H = 1  #: substep length [s]
     WIDTH = 2  #: the Coulomb term's smoothing width w [rad/s]
+    GRAVITY = 3  #: the model's gravity g (3 columns: 3, 4, 5) [m/s²], for the compiled articulated-body pass
+
+
+#: Columns the constants row needs (gravity takes three).
+N_RK4_CONSTANTS = RK4Constant.GRAVITY + 3
 
 
 class RK4Int(IntEnum):
@@ -251,7 +257,68 @@ class RK4Int(IntEnum):
     SINUSOID = 2  #: 1: T_d from the sinusoid rows, 0: from TD_START/MID/END
     X_ADDRESS = 3  #: address of the state block ``X`` (C order, :data:`N_RK4_ROWS` rows)
     X_COLUMNS = 4  #: its number of columns
+    BODIES = 5  #: joints of the compiled articulated-body pass (0: the plant calls ``pin.aba`` instead)
+    BODY_ADDRESS = 6  #: address of its model block (:class:`BodyColumn` columns, one row per joint)
+    BODY_INT_ADDRESS = 7  #: address of its int block (:class:`BodyInt` columns)
+    BODY_WORK_ADDRESS = 8  #: address of its workspace (:class:`BodyWork` columns)
 
 
 #: Slots of the RK4 ``sizes`` array.
 N_RK4_INTS = len(RK4Int)
+
+
+class JointKind(IntEnum):
+    """The joints the compiled articulated-body pass knows (1-DoF, ``nq = nv = 1``), along a unit axis ``a``."""
+
+    REVOLUTE = 0  #: rotation by q about ``a``: Pinocchio's RX, RY, RZ, RevoluteUnaligned
+    PRISMATIC = 1  #: translation by q along ``a``: PX, PY, PZ, PrismaticUnaligned
+
+
+class BodyColumn(IntEnum):
+    """Columns of the model block of :func:`~robust_ts.kernels.aba.articulated_body_acceleration` (row ``i``:
+    Pinocchio's joint ``i + 1``): its placement in the parent joint's frame, axis, body inertia and armature."""
+
+    R = 0  #: placement rotation ``R_λi`` (9, row-major)
+    P = 9  #: placement translation ``p_λi`` (3)
+    AXIS = 12  #: the joint axis ``a`` in the joint frame (3)
+    MASS = 15  #: body mass m [kg]
+    LEVER = 16  #: centre of mass c in the joint frame (3) [m]
+    INERTIA = 19  #: rotational inertia about the centre of mass, in the joint frame (9, row-major) [kg m²]
+    ARMATURE = 28  #: rotor armature added to the joint's articulated inertia D [kg m²]
+
+
+#: Columns of the articulated-body model block.
+N_BODY_COLUMNS = 29
+
+
+class BodyInt(IntEnum):
+    """Int columns of the articulated-body model (one row per joint)."""
+
+    PARENT = 0  #: row of the parent joint, −1 for the base
+    KIND = 1  #: :class:`JointKind`
+    IDX_V = 2  #: the joint's index in q and v
+
+
+#: Int columns of the articulated-body model.
+N_BODY_INTS = len(BodyInt)
+
+
+class BodyWork(IntEnum):
+    """Columns of the articulated-body workspace (one row per joint): world-frame quantities at the origin,
+    spatial vectors as (linear, angular)."""
+
+    R = 0  #: the joint frame's rotation ``R_i`` (9, row-major)
+    P = 9  #: its origin ``p_i`` (3)
+    S = 12  #: the motion subspace ``S_i`` (6)
+    V = 18  #: the body's spatial velocity ``v_i`` (6)
+    C = 24  #: the bias acceleration ``c_i = v_i × S_i q̇_i`` (6)
+    IA = 30  #: the articulated inertia ``I^A_i`` (36, row-major)
+    PA = 66  #: the articulated bias force ``p^A_i`` (6)
+    U = 72  #: ``U_i = I^A_i S_i`` (6)
+    D_INV = 78  #: ``1 / D_i``, ``D_i = S_iᵀ U_i + armature``
+    U_BIAS = 79  #: ``u_i = τ_i − S_iᵀ p^A_i``
+    A = 80  #: the body's spatial acceleration ``a_i`` (6)
+
+
+#: Columns of the articulated-body workspace.
+N_BODY_WORK = 86

@@ -5,7 +5,17 @@ from __future__ import annotations
 import numpy as np
 from numba import carray, njit
 
-from robust_ts.kernels.abi import N_RK4_INTS, N_RK4_ROWS, RK4Constant, RK4Int, RK4Row
+from robust_ts.kernels.aba import articulated_body_acceleration
+from robust_ts.kernels.abi import (
+    N_BODY_COLUMNS,
+    N_BODY_INTS,
+    N_BODY_WORK,
+    N_RK4_INTS,
+    N_RK4_ROWS,
+    RK4Constant,
+    RK4Int,
+    RK4Row,
+)
 from robust_ts.kernels.pointers import as_int_pointer, as_pointer
 
 
@@ -79,7 +89,7 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
     torque ``τ − (F_d v + f_s tanh(v/w) + T_d)``, with ``T_d`` at the stage time from the
     rows ``td_start/mid/end`` or, if ``sinusoid``, ``c + a sin(ω t + ψ)`` from the rows
     ``td_offset, …`` (:class:`~robust_ts.plants.SinusoidalDisturbance`).
-    ``X`` holds the rows of :class:`~robust_ts.kernels.abi.RK4Row` (``X.shape[1] ≥ max(n, len(RK4Constant))``), the
+    ``X`` holds the rows of :class:`~robust_ts.kernels.abi.RK4Row` (``X.shape[1] ≥ max(n, N_RK4_CONSTANTS)``), the
     last one the constants :class:`~robust_ts.kernels.abi.RK4Constant`; ``sizes`` the ints
     :class:`~robust_ts.kernels.abi.RK4Int`. The hot loop calls it as :func:`rk4_stage_at`.
     """
@@ -140,3 +150,21 @@ def rk4_begin_at(address: int, tau: np.ndarray) -> None:  # pragma: no cover - c
     for i in range(sizes[RK4Int.N]):
         X[RK4Row.TAU, i] = tau[i]
     rk4_stage(-1, X, sizes)
+
+
+@njit(cache=True)
+def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
+    """One whole RK4 substep, stage 0 prepared (:func:`rk4_begin_at` or ``rk4_stage_at(−1, …)``): four
+    :func:`~robust_ts.kernels.aba.articulated_body_acceleration` passes into row ``ACC`` (where
+    ``RK4Int.DDQ_ADDRESS`` points), each finished by :func:`rk4_stage`."""
+    X, sizes = _blocks(address)
+    n, bodies = sizes[RK4Int.N], sizes[RK4Int.BODIES]
+    model = carray(as_pointer(sizes[RK4Int.BODY_ADDRESS]), (bodies, N_BODY_COLUMNS))
+    ints = carray(as_int_pointer(sizes[RK4Int.BODY_INT_ADDRESS]), (bodies, N_BODY_INTS))
+    W = carray(as_pointer(sizes[RK4Int.BODY_WORK_ADDRESS]), (bodies, N_BODY_WORK))
+    g = RK4Constant.GRAVITY
+    gravity = X[RK4Row.CONSTANTS, g : g + 3]
+    q, v, net, acc = X[RK4Row.Q_STAGE, :n], X[RK4Row.V_STAGE, :n], X[RK4Row.NET, :n], X[RK4Row.ACC, :n]
+    for k in range(4):
+        articulated_body_acceleration(model, ints, gravity, q, v, net, W, acc)
+        rk4_stage(k, X, sizes)

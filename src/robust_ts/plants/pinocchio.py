@@ -16,8 +16,19 @@ import pinocchio as pin
 
 from robust_ts._validate import per_joint, vector
 from robust_ts.errors import InvalidArgument
-from robust_ts.kernels.abi import RK4Constant, RK4Int, RK4Row
-from robust_ts.kernels.plant import friction_input, rk4_begin_at, rk4_stage_at
+from robust_ts.kernels.abi import (
+    N_BODY_COLUMNS,
+    N_BODY_INTS,
+    N_BODY_WORK,
+    N_RK4_CONSTANTS,
+    BodyColumn,
+    BodyInt,
+    JointKind,
+    RK4Constant,
+    RK4Int,
+    RK4Row,
+)
+from robust_ts.kernels.plant import friction_input, rk4_begin_at, rk4_stage_at, rk4_substep_at
 from robust_ts.model.robot import RobotModel
 from robust_ts.plants.friction import Disturbance, Friction, SinusoidalDisturbance
 
@@ -139,7 +150,7 @@ def rk4_block(plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float) -> tuple[n
     compiled stage evaluates it: a constant or a :class:`~robust_ts.plants.SinusoidalDisturbance`) and whether
     it is a sinusoid. Every substepper of a plant with these torques (Pinocchio's, MuJoCo's) starts from it."""
     nv, R = plant.nv, RK4Row
-    X = np.zeros((len(RK4Row), max(nv, len(RK4Constant))))
+    X = np.zeros((len(RK4Row), max(nv, N_RK4_CONSTANTS)))
     X[R.DELTA, :nv], X[R.V, :nv] = q0, v0
     X[R.VISCOUS, :nv], X[R.COULOMB, :nv] = plant._viscous, plant._coulomb
     X[R.TD_START, :nv] = X[R.TD_MID, :nv] = X[R.TD_END, :nv] = plant._disturbance_const
@@ -159,6 +170,44 @@ def disturbance_rows(X: np.ndarray, fn: Disturbance, t: float, h: float, nv: int
     X[RK4Row.TD_END, :nv] = fn(t + h)
 
 
+#: Pinocchio's joint models the compiled articulated-body pass knows, with their kind and axis (``None``: the
+#: joint's own ``axis``).
+_JOINTS: dict[str, tuple[JointKind, tuple[float, float, float] | None]] = {
+    "JointModelRX": (JointKind.REVOLUTE, (1.0, 0.0, 0.0)),
+    "JointModelRY": (JointKind.REVOLUTE, (0.0, 1.0, 0.0)),
+    "JointModelRZ": (JointKind.REVOLUTE, (0.0, 0.0, 1.0)),
+    "JointModelRevoluteUnaligned": (JointKind.REVOLUTE, None),
+    "JointModelPX": (JointKind.PRISMATIC, (1.0, 0.0, 0.0)),
+    "JointModelPY": (JointKind.PRISMATIC, (0.0, 1.0, 0.0)),
+    "JointModelPZ": (JointKind.PRISMATIC, (0.0, 0.0, 1.0)),
+    "JointModelPrismaticUnaligned": (JointKind.PRISMATIC, None),
+}
+
+
+def articulated_model(model: pin.Model) -> tuple[np.ndarray, np.ndarray] | None:
+    """The model blocks of :func:`~robust_ts.kernels.aba.articulated_body_acceleration` (float rows
+    :class:`~robust_ts.kernels.abi.BodyColumn`, int rows :class:`~robust_ts.kernels.abi.BodyInt`, one per joint
+    in Pinocchio's order, parents first), or ``None`` if a joint is not one it knows (1-DoF revolute or prismatic)."""
+    n = model.njoints - 1
+    bodies, ints = np.zeros((n, N_BODY_COLUMNS)), np.zeros((n, N_BODY_INTS), dtype=np.int64)
+    C = BodyColumn
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        known = _JOINTS.get(joint.shortname())
+        if known is None:
+            return None
+        kind, axis = known
+        row, placement, inertia = bodies[j - 1], model.jointPlacements[j], model.inertias[j]
+        row[C.R : C.R + 9] = placement.rotation.ravel()
+        row[C.P : C.P + 3] = placement.translation
+        row[C.AXIS : C.AXIS + 3] = np.asarray(joint.extract().axis).ravel() if axis is None else axis
+        row[C.MASS], row[C.LEVER : C.LEVER + 3] = inertia.mass, inertia.lever
+        row[C.INERTIA : C.INERTIA + 9] = inertia.inertia.ravel()
+        row[C.ARMATURE] = model.armature[joint.idx_v]
+        ints[j - 1] = model.parents[j] - 1, kind, joint.idx_v
+    return bodies, ints
+
+
 class PinocchioSubstepper:
     r"""The compiled RK4 substep of a :class:`Plant` with nq = nv (a :class:`~robust_ts.contracts.Substepper`).
 
@@ -173,10 +222,13 @@ class PinocchioSubstepper:
     ``v += h/6 (a₁ + 2a₂ + 2a₃ + a₄)``. ``q̇ = v`` holds exactly because nq = nv
     (the position state is ``q`` itself).
 
-    All state lives in one block ``X`` (rows :class:`~robust_ts.kernels.abi.RK4Row`) so a
-    substep is four ``pin.aba`` calls (world convention: the same ``q̈`` to round-off, ~8 % faster)
-    and four compiled :func:`~robust_ts.kernels.plant.rk4_stage_at` calls, each reading ``aba``'s
-    result from ``data.ddq`` and the block from addresses (two int arguments: the cheapest call). A
+    All state lives in one block ``X`` (rows :class:`~robust_ts.kernels.abi.RK4Row`). When every joint is
+    1-DoF revolute or prismatic (every shipped arm), a substep is one compiled call,
+    :func:`~robust_ts.kernels.plant.rk4_substep_at`: four passes of the compiled articulated-body algorithm
+    (:mod:`robust_ts.kernels.aba`, equal to ``pin.aba`` to round-off) and their stages. Otherwise (or with
+    ``compiled_aba=False``) it is four ``pin.aba`` calls (world convention) and four compiled
+    :func:`~robust_ts.kernels.plant.rk4_stage_at` calls, each reading ``aba``'s result from ``data.ddq``
+    and the block from addresses (two int arguments: the cheapest call). A
     :class:`~robust_ts.plants.SinusoidalDisturbance` or a constant ``T_d`` is evaluated in the
     compiled stage; any other function of time is called three times per substep
     (at ``t``, ``t + h/2``, ``t + h``).
@@ -190,6 +242,7 @@ class PinocchioSubstepper:
         plant: The plant (nq = nv); its ``robot.data`` is the workspace of ``aba``.
         q0, v0: Initial state.
         h: Substep length in [s].
+        compiled_aba: ``False`` keeps ``pin.aba`` even where the compiled pass knows every joint (the oracle).
 
     Attributes:
         q, v: The state ``(nv,)``: views of ``X``, updated in place (copy to keep them).
@@ -197,7 +250,7 @@ class PinocchioSubstepper:
         h: The substep length in [s].
     """
 
-    def __init__(self, plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float) -> None:
+    def __init__(self, plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, *, compiled_aba: bool = True) -> None:
         if plant.nq != plant.nv:
             raise InvalidArgument("the compiled RK4 substep needs nq = nv (1-DoF joints that are not `continuous`)")
         nv = plant.nv
@@ -209,12 +262,25 @@ class PinocchioSubstepper:
         self._nv = nv
         robot = plant.robot
         data = robot.data
-        self._ddq = data.ddq  # rk4_stage reads aba's result here, by address (Data never reallocates it)
-        self._sizes = np.zeros(len(RK4Int), dtype=np.int64)
-        self._sizes[RK4Int.N], self._sizes[RK4Int.DDQ_ADDRESS] = nv, self._ddq.ctypes.data
-        self._sizes[RK4Int.SINUSOID] = int(sinusoid)
-        self._sizes[RK4Int.X_ADDRESS], self._sizes[RK4Int.X_COLUMNS] = X.ctypes.data, X.shape[1]
-        self._address = int(self._sizes.ctypes.data)
+        self._sizes = sizes = np.zeros(len(RK4Int), dtype=np.int64)
+        sizes[RK4Int.N], sizes[RK4Int.SINUSOID] = nv, int(sinusoid)
+        sizes[RK4Int.X_ADDRESS], sizes[RK4Int.X_COLUMNS] = X.ctypes.data, X.shape[1]
+        blocks = articulated_model(robot.model) if compiled_aba else None
+        #: True when a substep is one compiled call (the articulated-body pass in numba), False: four ``pin.aba``.
+        self.compiled_aba = blocks is not None
+        if blocks is not None:
+            g = RK4Constant.GRAVITY
+            X[R.CONSTANTS, g : g + 3] = robot.model.gravity.linear
+            self._bodies, self._ints = blocks  # kept alive: the kernel reads them by address
+            self._work = np.zeros((len(self._bodies), N_BODY_WORK))
+            sizes[RK4Int.DDQ_ADDRESS] = X[R.ACC].ctypes.data
+            sizes[RK4Int.BODIES] = len(self._bodies)
+            sizes[RK4Int.BODY_ADDRESS], sizes[RK4Int.BODY_INT_ADDRESS] = self._bodies.ctypes.data, self._ints.ctypes.data
+            sizes[RK4Int.BODY_WORK_ADDRESS] = self._work.ctypes.data
+        else:  # rk4_stage reads aba's result from data.ddq, by address (Data never reallocates it)
+            self._ddq = data.ddq
+            sizes[RK4Int.DDQ_ADDRESS] = self._ddq.ctypes.data
+        self._address = int(sizes.ctypes.data)
         # Everything a substep touches, in one tuple (one attribute load): aba's arguments are rows of X.
         self._views = (self._address, pin.aba, robot.model, data, X[R.Q_STAGE, :nv], X[R.V_STAGE, :nv],
                        X[R.NET, :nv], pin.Convention.WORLD)  # fmt: skip
@@ -246,6 +312,9 @@ class PinocchioSubstepper:
                 disturbance_rows(X, self._disturbance_fn, t, self.h, self._nv)
             X[RK4Row.CONSTANTS, RK4Constant.T] = t
             rk4_stage_at(-1, address)
+        if self.compiled_aba:
+            rk4_substep_at(address)
+            return
         aba(model, data, q_stage, v_stage, net, world)
         rk4_stage_at(0, address)
         aba(model, data, q_stage, v_stage, net, world)

@@ -1,0 +1,127 @@
+"""The compiled articulated-body pass (kernels/aba.py) against Pinocchio's ``aba`` on every shipped arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robust_ts as rts
+from robust_ts.kernels.aba import articulated_body_acceleration
+from robust_ts.kernels.abi import N_BODY_WORK
+from robust_ts.plants import Friction, SinusoidalDisturbance
+from robust_ts.plants.pinocchio import PinocchioSubstepper, articulated_model
+from robust_ts.scenarios import ARMS
+
+
+def _compiled_aba(model: pin.Model):
+    blocks = articulated_model(model)
+    assert blocks is not None
+    bodies, ints = blocks
+    work, ddq, g = np.zeros((len(bodies), N_BODY_WORK)), np.zeros(model.nv), model.gravity.linear.copy()
+
+    def aba(q, v, tau):
+        articulated_body_acceleration(bodies, ints, g, q, v, tau, work, ddq)
+        return ddq.copy()
+
+    return aba
+
+
+def _states(model: pin.Model, rng: np.random.Generator, count: int):
+    lo = np.maximum(model.lowerPositionLimit, -np.pi)  # no limit (±inf or ±max float): a turn
+    hi = np.minimum(model.upperPositionLimit, np.pi)
+    for _ in range(count):
+        yield rng.uniform(lo, hi), 3.0 * rng.standard_normal(model.nv), 20.0 * rng.standard_normal(model.nv)
+
+
+def _unaligned_chain() -> pin.Model:
+    """Revolute and prismatic joints about skew axes, random placements and inertias, a branch, armature."""
+    rng = np.random.default_rng(3)
+    model = pin.Model()
+    parent = 0
+    joints = [pin.JointModelRevoluteUnaligned(*(a := rng.standard_normal(3)) / np.linalg.norm(a)),
+              pin.JointModelPrismaticUnaligned(*(b := rng.standard_normal(3)) / np.linalg.norm(b)),
+              pin.JointModelRY(), pin.JointModelPX(), pin.JointModelRevoluteUnaligned(0.0, 0.6, 0.8)]  # fmt: skip
+    for k, joint in enumerate(joints):
+        placement = pin.SE3(pin.exp3(rng.standard_normal(3)), rng.standard_normal(3) * 0.3)
+        jid = model.addJoint(1 if k == 4 else parent, joint, placement, f"j{k}")  # j4 branches off j0's body
+        A = rng.standard_normal((3, 3))
+        model.appendBodyToJoint(jid, pin.Inertia(rng.uniform(0.5, 3.0), rng.standard_normal(3) * 0.2,
+                                                 A @ A.T + 0.1 * np.eye(3)), pin.SE3.Identity())  # fmt: skip
+        parent = jid
+    model.armature[:] = rng.uniform(0.0, 0.2, model.nv)
+    model.gravity.linear = np.array([0.3, -1.0, -9.81])
+    return model
+
+
+def _loaded(name: str) -> pin.Model:
+    import example_robot_data
+
+    return example_robot_data.load(name).model
+
+
+#: Every shipped arm as ``any_arm`` loads it (fingers locked), the full Panda (its fingers are prismatic, one
+#: about a skew axis), Talos' arm (rotor armature) and a hand-built model with skew axes and a branch.
+MODELS = {
+    **{name: lambda name=name: rts.RobotModel.from_example_robot_data(name).model for name in ARMS},
+    "panda with fingers (prismatic)": lambda: _loaded("panda"),
+    "talos_arm (armature)": lambda: _loaded("talos_arm"),
+    "unaligned axes, a branch": _unaligned_chain,
+}
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_the_compiled_pass_is_pinocchios_aba(name):
+    """q̈ from kernels/aba.py equals ``pin.aba`` (both conventions) to round-off over random states."""
+    model = MODELS[name]()
+    if model.nq != model.nv:  # continuous joints (q = (cos, sin)): the RK4 substep is not compiled for them
+        assert articulated_model(model) is None
+        return
+    data = model.createData()
+    aba = _compiled_aba(model)
+    rng = np.random.default_rng(0)
+    for q, v, tau in _states(model, rng, 40):
+        ours = aba(q, v, tau)
+        scale = 1.0 + np.max(np.abs(ours))
+        np.testing.assert_allclose(ours, pin.aba(model, data, q, v, tau, pin.Convention.WORLD), rtol=0, atol=1e-11 * scale)
+        np.testing.assert_allclose(ours, pin.aba(model, data, q, v, tau), rtol=0, atol=1e-11 * scale)
+    # and it is M⁻¹ (τ − h): one exact identity more, from CRBA and RNEA
+    M = pin.crba(model, data, q)
+    np.testing.assert_allclose(M @ ours, tau - pin.nonLinearEffects(model, data, q, v), rtol=0,
+                               atol=1e-9 * (1.0 + np.max(np.abs(tau))))  # fmt: skip
+
+
+def test_joints_it_does_not_know_keep_pinocchio():
+    """A spherical joint (nq = nv = 3): no compiled model, the substepper calls ``pin.aba`` and still steps."""
+    model = pin.Model()
+    jid = model.addJoint(0, pin.JointModelSphericalZYX(), pin.SE3.Identity(), "ball")
+    model.appendBodyToJoint(jid, pin.Inertia(1.0, np.array([0.0, 0.0, -0.3]), np.eye(3) * 0.01), pin.SE3.Identity())
+    model.addFrame(pin.Frame("tool", jid, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.3])), pin.FrameType.OP_FRAME))
+    assert articulated_model(model) is None
+    robot = rts.RobotModel(model, ee_frame="tool")
+    stepper = PinocchioSubstepper(rts.Plant(robot), np.array([0.3, 0.1, 0.0]), np.zeros(3), 1e-3)
+    assert not stepper.compiled_aba
+    stepper.hold(0.0, np.zeros(3))
+    stepper.step(0.0)
+    assert np.all(np.isfinite(stepper.v)) and np.any(stepper.v != 0.0)  # it falls
+
+
+@pytest.mark.parametrize("disturbance", ["sinusoid", "python"])
+def test_the_compiled_substep_integrates_as_pin_aba_does(panda, disturbance):
+    """200 substeps with friction and a disturbance: the one-call substep and four ``pin.aba`` calls agree."""
+    td = SinusoidalDisturbance(0.3, 0.2, 2.0, nv=panda.nv) if disturbance == "sinusoid" else (lambda t: np.full(panda.nv, np.sin(t)))
+    plant = rts.Plant(panda, Friction(0.5, 0.2), td)
+    q0 = pin.neutral(panda.model) + 0.1
+    fast = PinocchioSubstepper(plant, q0, np.zeros(panda.nv), 1e-3)
+    slow = PinocchioSubstepper(plant, q0, np.zeros(panda.nv), 1e-3, compiled_aba=False)
+    assert fast.compiled_aba and not slow.compiled_aba
+    tau = np.linspace(-5.0, 5.0, panda.nv)
+    for k in range(200):
+        t = 1e-3 * k
+        for stepper in (fast, slow):
+            if k % 4 == 0:
+                stepper.hold(t, tau * np.cos(t))
+            stepper.step(t)
+    assert np.ptp(fast.q - q0) > 1e-2  # it moved
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.v, slow.v, rtol=0, atol=1e-11)
