@@ -150,3 +150,59 @@ def test_the_stepped_loop_stops_where_a_check_at_every_sample_would():
     checked = run(lambda t, q, v: sc.controller(t, q, v))
     assert 0 < len(stepped) == len(checked) < 2001
     assert np.array_equal(stepped.q, checked.q) and np.all(np.abs(stepped.v) < 20.0)
+
+
+def _radau_path(solver_class, fun, y0, t_end):
+    solver = solver_class(fun, 0.0, y0, t_end, rtol=1e-8, atol=1e-10)
+    ts, ys = [], []
+    while solver.status == "running":
+        solver.step()
+        ts.append(solver.t)
+        ys.append(solver.y.copy())
+    return np.array(ts), np.array(ys), solver.nlu
+
+
+def test_our_radau_is_scipys_step_for_step():
+    """The LAPACK-direct Radau takes SciPy's steps and gives its numbers bit for bit (a stiff Van der Pol),
+    and a right-hand side that turns non-finite fails as SciPy's does."""
+    import scipy.integrate
+
+    from robust_ts.simulation.radau import Radau
+
+    def vdp(t, y):
+        return np.array([y[1], 1e3 * (1.0 - y[0] ** 2) * y[1] - y[0]])
+
+    t_a, y_a, nlu_a = _radau_path(Radau, vdp, np.array([2.0, 0.0]), 3000.0)
+    t_b, y_b, nlu_b = _radau_path(scipy.integrate.Radau, vdp, np.array([2.0, 0.0]), 3000.0)
+    assert len(t_a) > 100 and nlu_a == nlu_b > 10
+    hooked = Radau(vdp, 0.0, np.array([2.0, 0.0]), 1.0)
+    assert hooked.solve_lu is Radau._solve_lu and hooked.lu == hooked._lu  # the LAPACK-direct hooks ran
+    np.testing.assert_array_equal(t_a, t_b)
+    np.testing.assert_array_equal(y_a, y_b)
+
+    def blows_up(t, y):
+        return vdp(t, y) if t < 0.5 else np.array([np.nan, 0.0])
+
+    ends = []
+    for cls in (Radau, scipy.integrate.Radau):
+        solver = cls(blows_up, 0.0, np.array([2.0, 0.0]), 3.0, rtol=1e-8, atol=1e-10)
+        message = None
+        while solver.status == "running":
+            message = solver.step()
+        ends.append((solver.status, message, solver.t))
+    assert ends[0] == ends[1] and ends[0][0] == "failed" and ends[0][2] < 0.5
+
+
+def test_the_paper_case_is_unchanged_by_our_radau(monkeypatch):
+    """A continuous-time run of the paper's scenario: identical samples with SciPy's Radau."""
+    import scipy.integrate
+
+    import importlib
+
+    simulate_module = importlib.import_module("robust_ts.simulation.simulate")  # the module, not the function
+    sc = rts.scenarios.paper_two_link(duration=1.0)
+    ours = sc.run(analyse=False)
+    monkeypatch.setattr(simulate_module, "_solver_class", lambda method: scipy.integrate.Radau)
+    theirs = sc.run(analyse=False)
+    np.testing.assert_array_equal(ours.q, theirs.q)
+    np.testing.assert_array_equal(ours.tau, theirs.tau)

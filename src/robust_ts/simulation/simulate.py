@@ -375,12 +375,17 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
 
 
 def _solver_class(method: str) -> Any:
-    """SciPy's integrator class named ``method`` (the names ``solve_ivp`` takes)."""
+    """SciPy's integrator class named ``method`` (the names ``solve_ivp`` takes); ``"Radau"`` is
+    :class:`robust_ts.simulation.radau.Radau` (SciPy's, bit-identical, with direct LAPACK calls)."""
     import scipy.integrate as si
 
     names = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
     if method not in names:
         raise InvalidArgument(f"`method` must be one of {list(names)}, got {method!r}")
+    if method == "Radau":
+        from robust_ts.simulation.radau import Radau
+
+        return Radau
     return getattr(si, method)
 
 
