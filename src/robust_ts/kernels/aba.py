@@ -29,40 +29,20 @@ from robust_ts.kernels.abi import BodyColumn, BodyInt, BodyWork, JointKind
 
 
 @njit(cache=True, inline="always")
-def _joint_rotation(a0: float, a1: float, a2: float, q: float) -> tuple[float, ...]:  # pragma: no cover
-    """``exp(q [a]×) = c I + s [a]× + (1 − c) a aᵀ`` (Rodrigues), row-major."""
-    c, s = np.cos(q), np.sin(q)
-    t = 1.0 - c
-    return (c + t * a0 * a0, t * a0 * a1 - s * a2, t * a0 * a2 + s * a1,
-            t * a0 * a1 + s * a2, c + t * a1 * a1, t * a1 * a2 - s * a0,
-            t * a0 * a2 - s * a1, t * a1 * a2 + s * a0, c + t * a2 * a2)  # fmt: skip
-
-
-@njit(cache=True, inline="always")
 def _placement(body: np.ndarray, kind: int, q: float) -> tuple[float, ...]:  # pragma: no cover
-    """``M_λi · exp(S q)``: the joint frame in its parent's, as ``(R row-major (9), p (3))``."""
-    B, a = BodyColumn.R, BodyColumn.AXIS
-    a0, a1, a2 = body[a], body[a + 1], body[a + 2]
+    """``M_λi · exp(S q)``: the joint frame in its parent's, as ``(R row-major (9), p (3))``
+    (:class:`~robust_ts.kernels.abi.BodyColumn`: ``B₂ + cos q B₀ + sin q B₁``, or a shift along ``R_λi a``)."""
+    B0, B1, B2, P, A = BodyColumn.B0, BodyColumn.B1, BodyColumn.B2, BodyColumn.P, BodyColumn.PARENT_AXIS
     if kind == JointKind.REVOLUTE:
-        J = _joint_rotation(a0, a1, a2, q)
-        d0 = d1 = d2 = 0.0
-    else:
-        J = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        d0, d1, d2 = a0 * q, a1 * q, a2 * q
-    P = BodyColumn.P
-    out = (body[B + 0] * J[0] + body[B + 1] * J[3] + body[B + 2] * J[6],
-           body[B + 0] * J[1] + body[B + 1] * J[4] + body[B + 2] * J[7],
-           body[B + 0] * J[2] + body[B + 1] * J[5] + body[B + 2] * J[8],
-           body[B + 3] * J[0] + body[B + 4] * J[3] + body[B + 5] * J[6],
-           body[B + 3] * J[1] + body[B + 4] * J[4] + body[B + 5] * J[7],
-           body[B + 3] * J[2] + body[B + 4] * J[5] + body[B + 5] * J[8],
-           body[B + 6] * J[0] + body[B + 7] * J[3] + body[B + 8] * J[6],
-           body[B + 6] * J[1] + body[B + 7] * J[4] + body[B + 8] * J[7],
-           body[B + 6] * J[2] + body[B + 7] * J[5] + body[B + 8] * J[8],
-           body[P] + body[B + 0] * d0 + body[B + 1] * d1 + body[B + 2] * d2,
-           body[P + 1] + body[B + 3] * d0 + body[B + 4] * d1 + body[B + 5] * d2,
-           body[P + 2] + body[B + 6] * d0 + body[B + 7] * d1 + body[B + 8] * d2)  # fmt: skip
-    return out
+        c, s = np.cos(q), np.sin(q)
+        return (body[B2] + c * body[B0] + s * body[B1], body[B2 + 1] + c * body[B0 + 1] + s * body[B1 + 1],
+                body[B2 + 2] + c * body[B0 + 2] + s * body[B1 + 2], body[B2 + 3] + c * body[B0 + 3] + s * body[B1 + 3],
+                body[B2 + 4] + c * body[B0 + 4] + s * body[B1 + 4], body[B2 + 5] + c * body[B0 + 5] + s * body[B1 + 5],
+                body[B2 + 6] + c * body[B0 + 6] + s * body[B1 + 6], body[B2 + 7] + c * body[B0 + 7] + s * body[B1 + 7],
+                body[B2 + 8] + c * body[B0 + 8] + s * body[B1 + 8], body[P], body[P + 1], body[P + 2])  # fmt: skip
+    return (body[B0], body[B0 + 1], body[B0 + 2], body[B0 + 3], body[B0 + 4], body[B0 + 5],
+            body[B0 + 6], body[B0 + 7], body[B0 + 8],
+            body[P] + q * body[A], body[P + 1] + q * body[A + 1], body[P + 2] + q * body[A + 2])  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -130,11 +110,15 @@ def _root_to_tip(bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, q: np.ndar
         root = parent < 0
         pw = W[0] if root else W[parent]
         _world_placement(w, pw, _placement(body, kind, q[k]), root)
-        a, R, P = BodyColumn.AXIS, BodyWork.R, BodyWork.P
+        # the axis in the world, w = ⁰R_λ (R_λi a) (a rotation about a leaves a where it is)
+        a, R, P = BodyColumn.PARENT_AXIS, BodyWork.R, BodyWork.P
         a0, a1, a2 = body[a], body[a + 1], body[a + 2]
-        w0 = w[R] * a0 + w[R + 1] * a1 + w[R + 2] * a2
-        w1 = w[R + 3] * a0 + w[R + 4] * a1 + w[R + 5] * a2
-        w2 = w[R + 6] * a0 + w[R + 7] * a1 + w[R + 8] * a2
+        if root:
+            w0, w1, w2 = a0, a1, a2
+        else:
+            w0 = pw[R] * a0 + pw[R + 1] * a1 + pw[R + 2] * a2
+            w1 = pw[R + 3] * a0 + pw[R + 4] * a1 + pw[R + 5] * a2
+            w2 = pw[R + 6] * a0 + pw[R + 7] * a1 + pw[R + 8] * a2
         if kind == JointKind.REVOLUTE:
             px, py, pz = w[P], w[P + 1], w[P + 2]
             s = (py * w2 - pz * w1, pz * w0 - px * w2, px * w1 - py * w0, w0, w1, w2)
@@ -229,7 +213,12 @@ def _accelerations(ints: np.ndarray, W: np.ndarray, gravity: np.ndarray, ddq: np
             w[A + r] += w[S + r] * qdd
 
 
-@njit(cache=True)
+#: Floating-point freedoms the pass may take: fused multiply-adds and reassociation (≈17 % faster), never
+#: ``nnan``/``ninf``: a NaN state still comes out as NaN for the divergence checks.
+_FAST = {"contract", "reassoc", "nsz", "arcp"}
+
+
+@njit(cache=True, fastmath=_FAST)
 def articulated_body_acceleration(
     bodies: np.ndarray, ints: np.ndarray, gravity: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
     W: np.ndarray, ddq: np.ndarray,

@@ -276,19 +276,26 @@ class JointKind(IntEnum):
 
 class BodyColumn(IntEnum):
     """Columns of the model block of :func:`~robust_ts.kernels.aba.articulated_body_acceleration` (row ``i``:
-    Pinocchio's joint ``i + 1``): its placement in the parent joint's frame, axis, body inertia and armature."""
+    Pinocchio's joint ``i + 1``): its placement ``(R_λi, p_λi)`` in the parent joint's frame with the joint's
+    motion folded in, its axis, body inertia and armature.
 
-    R = 0  #: placement rotation ``R_λi`` (9, row-major)
-    P = 9  #: placement translation ``p_λi`` (3)
-    AXIS = 12  #: the joint axis ``a`` in the joint frame (3)
-    MASS = 15  #: body mass m [kg]
-    LEVER = 16  #: centre of mass c in the joint frame (3) [m]
-    INERTIA = 19  #: rotational inertia about the centre of mass, in the joint frame (9, row-major) [kg m²]
-    ARMATURE = 28  #: rotor armature added to the joint's articulated inertia D [kg m²]
+    A revolute joint's frame in its parent's is ``R_λi exp(q [a]×) = B₂ + cos q B₀ + sin q B₁`` (Rodrigues)
+    with the constants ``B₀ = R_λi (I − a aᵀ)``, ``B₁ = R_λi [a]×``, ``B₂ = R_λi a aᵀ``; a prismatic joint's is
+    ``(R_λi, p_λi + q R_λi a)`` (``B₀ = R_λi``)."""
+
+    B0 = 0  #: ``R_λi (I − a aᵀ)``, or ``R_λi`` for a prismatic joint (9, row-major)
+    B1 = 9  #: ``R_λi [a]×`` (9)
+    B2 = 18  #: ``R_λi a aᵀ`` (9)
+    P = 27  #: placement translation ``p_λi`` (3)
+    PARENT_AXIS = 30  #: ``R_λi a``: the axis in the parent joint's frame (3)
+    MASS = 33  #: body mass m [kg]
+    LEVER = 34  #: centre of mass c in the joint frame (3) [m]
+    INERTIA = 37  #: rotational inertia about the centre of mass, in the joint frame (9, row-major) [kg m²]
+    ARMATURE = 46  #: rotor armature added to the joint's articulated inertia D [kg m²]
 
 
 #: Columns of the articulated-body model block.
-N_BODY_COLUMNS = 29
+N_BODY_COLUMNS = 47
 
 
 class BodyInt(IntEnum):

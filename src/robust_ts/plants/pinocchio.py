@@ -198,9 +198,15 @@ def articulated_model(model: pin.Model) -> tuple[np.ndarray, np.ndarray] | None:
             return None
         kind, axis = known
         row, placement, inertia = bodies[j - 1], model.jointPlacements[j], model.inertias[j]
-        row[C.R : C.R + 9] = placement.rotation.ravel()
-        row[C.P : C.P + 3] = placement.translation
-        row[C.AXIS : C.AXIS + 3] = np.asarray(joint.extract().axis).ravel() if axis is None else axis
+        a = np.asarray(joint.extract().axis).ravel() if axis is None else np.array(axis)
+        R = placement.rotation
+        if kind == JointKind.REVOLUTE:  # R exp(q [a]×) = R a aᵀ + cos q R (I − a aᵀ) + sin q R [a]×
+            row[C.B0 : C.B0 + 9] = (R - np.outer(R @ a, a)).ravel()
+            row[C.B1 : C.B1 + 9] = (R @ pin.skew(a)).ravel()
+            row[C.B2 : C.B2 + 9] = np.outer(R @ a, a).ravel()
+        else:
+            row[C.B0 : C.B0 + 9] = R.ravel()
+        row[C.P : C.P + 3], row[C.PARENT_AXIS : C.PARENT_AXIS + 3] = placement.translation, R @ a
         row[C.MASS], row[C.LEVER : C.LEVER + 3] = inertia.mass, inertia.lever
         row[C.INERTIA : C.INERTIA + 9] = inertia.inertia.ravel()
         row[C.ARMATURE] = model.armature[joint.idx_v]
