@@ -93,15 +93,17 @@ def gram(X: np.ndarray, first: int, count: int, G: np.ndarray) -> None:  # pragm
 
 @njit(cache=True)
 def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -> None:  # pragma: no cover
-    """Householder reduction of a small symmetric ``A`` to tridiagonal ``(d, e)`` (``T``: scratch).
+    """Householder reduction of a small symmetric ``A`` to tridiagonal ``(d, e)`` (``T``: scratch; ``T`` may be ``A``).
 
     ``T ← H T H`` with ``H = I − β v vᵀ``: ``p = β T v``, ``q = p − ½β(vᵀp) v``,
-    ``T ← T − v qᵀ − q vᵀ``; ``e[i]`` couples ``i`` and ``i + 1``.
+    ``T ← T − v qᵀ − q vᵀ``; ``e[i]`` couples ``i`` and ``i + 1``. Only the lower triangle of ``A``
+    is read and only that of ``T`` is kept (``T v`` reads each entry below the diagonal for both
+    of its places).
     """
     m = A.shape[0]
     for i in range(m):
         e[i] = 0.0
-        for j in range(m):
+        for j in range(i + 1):
             T[i, j] = A[i, j]
     for k in range(m - 2):
         s = 0.0
@@ -115,19 +117,26 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
         # v = x − α e₁ (kept in column k below the diagonal), vᵀv = 2(s − α x₀)
         T[k + 1, k] = x0 - alpha
         beta = 1.0 / (s - alpha * x0)
+        for i in range(k + 1, m):  # T₂₂ v into e[k+1:], from the lower triangle
+            e[i] = 0.0
+        for j in range(k + 1, m):
+            vj = T[j, k]
+            acc = T[j, j] * vj
+            for i in range(j + 1, m):
+                acc += T[i, j] * T[i, k]
+                e[i] += T[i, j] * vj
+            e[j] += acc
         vp = 0.0
-        for i in range(k + 1, m):  # p = β T₂₂ v into e[k+1:]
-            acc = 0.0
-            for j in range(k + 1, m):
-                acc += T[i, j] * T[j, k]
-            e[i] = beta * acc
+        for i in range(k + 1, m):  # p = β T₂₂ v
+            e[i] *= beta
             vp += T[i, k] * e[i]
         half = 0.5 * beta * vp
         for i in range(k + 1, m):
             e[i] -= half * T[i, k]
         for i in range(k + 1, m):
-            for j in range(k + 1, m):
-                T[i, j] -= T[i, k] * e[j] + e[i] * T[j, k]
+            vi, qi = T[i, k], e[i]
+            for j in range(k + 1, i + 1):
+                T[i, j] -= vi * e[j] + qi * T[j, k]
         e[k] = alpha
     if m >= 2:
         e[m - 2] = T[m - 1, m - 2]
