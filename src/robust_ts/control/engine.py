@@ -342,9 +342,9 @@ class LawEngine:
         """The hot path as a closure (no attribute lookups): ``crba``, ``nonLinearEffects``, one kernel call.
 
         Without ``checked``: the step, no input checks (``compute``). With it (the step behind the full input
-        checks): the public call, whose fast path checks only that ``q`` and ``v`` are arrays. Pinocchio
-        rejects a wrong size and the kernel's one signature (:func:`~robust_ts.kernels.step.task_step_at`) a
-        wrong dtype or dimension, by raising; the call then hands its arguments to ``checked``, which raises
+        checks): the public call, whose fast path checks nothing itself. Pinocchio rejects what is not an
+        array or has the wrong size, the kernel's one signature (:func:`~robust_ts.kernels.step.task_step_at`)
+        a wrong dtype or dimension, by raising; the call then hands its arguments to ``checked``, which raises
         the ``InvalidArgument`` that says what is wrong (or converts, e.g. a list, and steps).
         """
         from robust_ts._validate import raise_not_finite
@@ -356,7 +356,7 @@ class LawEngine:
         fill = self._fill_reference if "reference" in self.python_pieces else None
         posture = self._posture_difference if self._ic[Flag.POSTURE_GIVEN] else None
         python = phi is not None or fill is not None or posture is not None
-        asarray, ndarray = np.asarray, np.ndarray
+        asarray = np.asarray
         # plain ints: `int & IntEnum member` looks the member up every step
         singular, nonfinite = int(Status.SINGULAR), int(Status.NONFINITE_INPUT)
         me = self
@@ -393,18 +393,15 @@ class LawEngine:
 
         def call(t: Any, q: Any, v: Any) -> np.ndarray:
             """``ctrl(t, q, v)``: the step, with the input checks (see above); returns the reused τ buffer."""
-            if type(q) is not ndarray or type(v) is not ndarray:
-                return slow(t, q, v)
-            me._t = t
-            if python:
-                pieces(t, q)
             try:
+                if python:
+                    pieces(t, q)
                 crba(model, data, q, world)
                 nle(model, data, q, v)
                 status = at(t, q, v, address)
-            except Exception:  # a size, dtype or dimension Pinocchio or the signature rejects: the full checks
+            except Exception:  # not arrays, or a size, dtype or dimension Pinocchio or the signature rejects
                 return slow(t, q, v)
-            me.status = status
+            me._t, me.status = t, status
             if status:
                 if status & singular:
                     me._warn_singular(t)
