@@ -125,3 +125,20 @@ def test_the_compiled_substep_integrates_as_pin_aba_does(panda, disturbance):
     assert np.ptp(fast.q - q0) > 1e-2  # it moved
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.v, slow.v, rtol=0, atol=1e-11)
+
+
+def test_advance_is_hold_then_step(panda):
+    """The fused ``advance(t, τ)`` (one compiled call) gives hold(t, τ); step(t) bit for bit."""
+    plant = rts.Plant(panda, Friction(0.5, 0.2), SinusoidalDisturbance(0.3, 0.2, 2.0, nv=panda.nv))
+    q0 = pin.neutral(panda.model) + 0.1
+    fused = PinocchioSubstepper(plant, q0, np.zeros(panda.nv), 1e-3)
+    apart = PinocchioSubstepper(plant, q0, np.zeros(panda.nv), 1e-3)
+    for k in range(50):
+        t, tau = 1e-3 * k, np.linspace(-5.0, 5.0, panda.nv) * np.cos(1e-3 * k)
+        fused.advance(t, tau)
+        apart.hold(t, tau)
+        apart.step(t)
+    np.testing.assert_array_equal(fused.q, apart.q)
+    np.testing.assert_array_equal(fused.v, apart.v)
+    np.testing.assert_array_equal(fused.tau, apart.tau)
+    assert np.ptp(fused.q - q0) > 1e-3

@@ -203,6 +203,10 @@ class Substepper(Protocol):
         """One substep over ``[t, t + h]`` with the held torque."""
         ...
 
+    def advance(self, t: float, tau: np.ndarray) -> None:
+        """``hold(t, tau)`` then ``step(t)`` (a control period of one substep), possibly in one call."""
+        ...
+
 
 @runtime_checkable
 class SteppingPlant(Plant, Protocol):

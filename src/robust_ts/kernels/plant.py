@@ -144,20 +144,20 @@ def rk4_stage_at(k: int, address: int) -> None:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def rk4_begin_at(address: int, tau: np.ndarray) -> None:  # pragma: no cover - compiled
-    """Hold ``tau`` (row ``tau`` of ``X``) and prepare RK4 stage 0: :func:`rk4_stage` ``(−1, …)`` after the copy."""
+def rk4_begin_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
+    """Hold ``tau`` (row ``TAU`` of ``X``) from time ``t`` and prepare RK4 stage 0: :func:`rk4_stage` ``(−1, …)``
+    after the copy."""
     X, sizes = _blocks(address)
+    X[RK4Row.CONSTANTS, RK4Constant.T] = t
     for i in range(sizes[RK4Int.N]):
         X[RK4Row.TAU, i] = tau[i]
     rk4_stage(-1, X, sizes)
 
 
-@njit(cache=True)
-def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
-    """One whole RK4 substep, stage 0 prepared (:func:`rk4_begin_at` or ``rk4_stage_at(−1, …)``): four
-    :func:`~robust_ts.kernels.aba.articulated_body_acceleration` passes into row ``ACC`` (where
-    ``RK4Int.DDQ_ADDRESS`` points), each finished by :func:`rk4_stage`."""
-    X, sizes = _blocks(address)
+@njit(cache=True, inline="always")
+def _compiled_substep(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Stage 0 prepared: four :func:`~robust_ts.kernels.aba.articulated_body_acceleration` passes into row
+    ``ACC`` (where ``RK4Int.DDQ_ADDRESS`` points), each finished by :func:`rk4_stage`."""
     n, bodies = sizes[RK4Int.N], sizes[RK4Int.BODIES]
     model = carray(as_pointer(sizes[RK4Int.BODY_ADDRESS]), (bodies, N_BODY_COLUMNS))
     ints = carray(as_int_pointer(sizes[RK4Int.BODY_INT_ADDRESS]), (bodies, N_BODY_INTS))
@@ -168,3 +168,22 @@ def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
     for k in range(4):
         articulated_body_acceleration(model, ints, gravity, q, v, net, W, acc)
         rk4_stage(k, X, sizes)
+
+
+@njit(cache=True)
+def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
+    """One whole RK4 substep with the compiled articulated-body pass, stage 0 prepared (:func:`rk4_begin_at`
+    or ``rk4_stage_at(−1, …)``)."""
+    X, sizes = _blocks(address)
+    _compiled_substep(X, sizes)
+
+
+@njit(cache=True)
+def rk4_advance_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
+    """:func:`rk4_begin_at` then :func:`rk4_substep_at`: hold ``tau`` from ``t`` and take one substep, in one call."""
+    X, sizes = _blocks(address)
+    X[RK4Row.CONSTANTS, RK4Constant.T] = t
+    for i in range(sizes[RK4Int.N]):
+        X[RK4Row.TAU, i] = tau[i]
+    rk4_stage(-1, X, sizes)
+    _compiled_substep(X, sizes)

@@ -601,6 +601,11 @@ class MuJoCoSubstepper:
         mujoco_begin(X, self._sizes, tau)
         self._held_at = t if self._disturbance_fn is None else _NOT_HELD
 
+    def advance(self, t: float, tau: np.ndarray) -> None:
+        """:meth:`hold` then :meth:`step` at ``t``."""
+        self.hold(t, tau)
+        self.step(t)
+
     def step(self, t: float) -> None:
         """One RK4 substep over ``[t, t + h]`` with the held τ (``q``, ``v`` in place)."""
         X, sizes, forward, m, d = self._views

@@ -28,7 +28,7 @@ from robust_ts.kernels.abi import (
     RK4Int,
     RK4Row,
 )
-from robust_ts.kernels.plant import friction_input, rk4_begin_at, rk4_stage_at, rk4_substep_at
+from robust_ts.kernels.plant import friction_input, rk4_advance_at, rk4_begin_at, rk4_stage_at, rk4_substep_at
 from robust_ts.model.robot import RobotModel
 from robust_ts.plants.friction import Disturbance, Friction, SinusoidalDisturbance
 
@@ -292,20 +292,32 @@ class PinocchioSubstepper:
                        X[R.NET, :nv], pin.Convention.WORLD)  # fmt: skip
         self._held_at = _NOT_HELD  # the time of the hold() whose stage 0 is prepared
         self._shape = self.tau.shape
+        self._fused = self.compiled_aba and fn is None  # advance() is one compiled call
 
     def hold(self, t: float, tau: np.ndarray) -> None:
         """Hold ``tau`` from time ``t`` on and prepare stage 0 at the current state, in one compiled call.
 
         ``tau``: any array-like assignable to ``(nv,)`` (as ``self.tau[:] = tau``; a wrong shape raises).
         """
-        X = self._X
-        X[RK4Row.CONSTANTS, RK4Constant.T] = t
         if type(tau) is not np.ndarray or tau.dtype is not _FLOAT64 or tau.shape != self._shape:
             self.tau[:] = tau  # any array-like τ; the compiled copy then reads the checked buffer
             tau = self.tau
-        rk4_begin_at(self._address, tau)
+        rk4_begin_at(self._address, tau, t)
         # Stage 0 is ready unless T_d is a Python function (its rows are filled per step).
         self._held_at = t if self._disturbance_fn is None else _NOT_HELD
+
+    def advance(self, t: float, tau: np.ndarray) -> None:
+        """:meth:`hold` then :meth:`step` at ``t``: one compiled call when the articulated-body pass is compiled
+        and ``T_d`` is not a Python function (the 1 kHz loop's tick when a control period is one substep)."""
+        if not self._fused:
+            self.hold(t, tau)
+            self.step(t)
+            return
+        if type(tau) is not np.ndarray or tau.dtype is not _FLOAT64 or tau.shape != self._shape:
+            self.tau[:] = tau
+            tau = self.tau
+        rk4_advance_at(self._address, tau, t)
+        self._held_at = _NOT_HELD
 
     def step(self, t: float) -> None:
         """One RK4 substep over ``[t, t + h]`` of ``(q̇, v̇) = (v, q̈)`` with the held τ (``q``, ``v`` in place)."""

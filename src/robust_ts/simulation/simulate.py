@@ -452,7 +452,7 @@ class SampledLoop:
         self.stepper = stepper
         if stepper is not None:  # the plant's own substep: its state is the loop's
             self.delta, self.v, self.tau = stepper.q, stepper.v, stepper.tau
-            self._hold, self._step = stepper.hold, stepper.step
+            self._hold, self._step, self._advance = stepper.hold, stepper.step, stepper.advance
         else:
             self.delta, self.v, self.tau = np.zeros(nv), np.zeros(nv), np.zeros(nv)
             if self.euclidean:
@@ -511,11 +511,11 @@ class SampledLoop:
         """One control period: a controller call, then ``n_sub`` plant substeps."""
         if self.stepper is not None:  # control() and plant_step() without their own calls (hot loop)
             t, h, step = self.t, self.h, self._step
-            self._hold(t, self.compute(t, self.delta, self.v))
             if self.n_sub == 1:
-                step(t)
+                self._advance(t, self.compute(t, self.delta, self.v))
                 self.t = t + h
                 return
+            self._hold(t, self.compute(t, self.delta, self.v))
             for _ in range(self.n_sub):
                 step(t)
                 t = t + h
@@ -610,18 +610,25 @@ def _run_stepped(loop: SampledLoop, compute: Controller, max_velocity: float, n_
         if bad >= 0:
             raise _Diverged.bad_state(bad * every * per_control * h, bad)
 
+    def diverged_first(t: float) -> None:
+        """Before an exception of the controller or the plant goes up: a divergence it may come from."""
+        check(k)
+        if bad_state(q, v, max_velocity):
+            raise _Diverged.bad_state(t, k) from None
+
+    advance = stepper.advance if per_control == 1 else None  # hold and the one substep in one call
     for c in range(n_control + 1):
         t = c * per_control * h  # the clock of _run_sampled: no drift over long runs
         try:
-            hold(t, compute(t, q, v))
+            u = compute(t, q, v)
+            if advance is None or c == n_control:
+                hold(t, u)
         except Exception:
-            check(k)
-            if bad_state(q, v, max_velocity):
-                raise _Diverged.bad_state(t, k) from None
+            diverged_first(t)
             raise
         append(t)
         if c % every == 0:
-            Q[k], V[k], TAU[k] = q, v, tau
+            Q[k], V[k], TAU[k] = q, v, tau if advance is None else u  # (q, v) at t, the τ held from t
             sample(c)
             k += 1
             if k - checked == CHECK_EVERY:
@@ -631,6 +638,13 @@ def _run_stepped(loop: SampledLoop, compute: Controller, max_velocity: float, n_
                     budget.tick(t, k)
         if c == n_control:
             break
+        if advance is not None:
+            try:
+                advance(t, u)
+            except Exception:  # e.g. a τ of the wrong shape, as hold() raises it above
+                diverged_first(t)
+                raise
+            continue
         for _ in range(per_control):
             step(t)
             t = t + h
