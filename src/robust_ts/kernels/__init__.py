@@ -7,5 +7,6 @@
 - :mod:`~robust_ts.kernels.tasks`: position and pose task errors, the task metric;
 - :mod:`~robust_ts.kernels.law`: Eq. 18 + 42 with the operational-space core;
 - :mod:`~robust_ts.kernels.step`: one control step and its packed entry point;
-- :mod:`~robust_ts.kernels.plant`: RK4 stages of the simulated plant.
+- :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
+- :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant.
 """
