@@ -83,7 +83,8 @@ def test_the_compiled_pass_is_pinocchios_aba(name):
     for q, v, tau in _states(model, rng, 40):
         ours = aba(q, v, tau)
         scale = 1.0 + np.max(np.abs(ours))
-        np.testing.assert_allclose(ours, pin.aba(model, data, q, v, tau, pin.Convention.WORLD), rtol=0, atol=1e-11 * scale)
+        world = pin.aba(model, data, q, v, tau, pin.Convention.WORLD)
+        np.testing.assert_allclose(ours, world, rtol=0, atol=1e-11 * scale)
         np.testing.assert_allclose(ours, pin.aba(model, data, q, v, tau), rtol=0, atol=1e-11 * scale)
     # and it is M⁻¹ (τ − h): one exact identity more, from CRBA and RNEA
     M = pin.crba(model, data, q)
@@ -109,7 +110,10 @@ def test_joints_it_does_not_know_keep_pinocchio():
 @pytest.mark.parametrize("disturbance", ["sinusoid", "python"])
 def test_the_compiled_substep_integrates_as_pin_aba_does(panda, disturbance):
     """200 substeps with friction and a disturbance: the one-call substep and four ``pin.aba`` calls agree."""
-    td = SinusoidalDisturbance(0.3, 0.2, 2.0, nv=panda.nv) if disturbance == "sinusoid" else (lambda t: np.full(panda.nv, np.sin(t)))
+    if disturbance == "sinusoid":
+        td = SinusoidalDisturbance(0.3, 0.2, 2.0, nv=panda.nv)
+    else:
+        td = lambda t: np.full(panda.nv, np.sin(t))  # noqa: E731
     plant = rts.Plant(panda, Friction(0.5, 0.2), td)
     q0 = pin.neutral(panda.model) + 0.1
     fast = PinocchioSubstepper(plant, q0, np.zeros(panda.nv), 1e-3)

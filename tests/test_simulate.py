@@ -195,9 +195,9 @@ def test_our_radau_is_scipys_step_for_step():
 
 def test_the_paper_case_is_unchanged_by_our_radau(monkeypatch):
     """A continuous-time run of the paper's scenario: identical samples with SciPy's Radau."""
-    import scipy.integrate
-
     import importlib
+
+    import scipy.integrate
 
     simulate_module = importlib.import_module("robust_ts.simulation.simulate")  # the module, not the function
     sc = rts.scenarios.paper_two_link(duration=1.0)

@@ -101,7 +101,9 @@ def _world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pra
 
 
 @njit(cache=True, inline="always")
-def _root_to_tip(bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, q: np.ndarray, v: np.ndarray) -> None:  # pragma: no cover
+def _root_to_tip(
+    bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, q: np.ndarray, v: np.ndarray
+) -> None:  # pragma: no cover - compiled
     """Pass 1: placements, motion subspaces, velocities, bias accelerations, body inertias and bias forces."""
     S, V, C, PA = BodyWork.S, BodyWork.V, BodyWork.C, BodyWork.PA
     for i in range(bodies.shape[0]):
@@ -220,8 +222,14 @@ _FAST = {"contract", "reassoc", "nsz", "arcp"}
 
 @njit(cache=True, fastmath=_FAST)
 def articulated_body_acceleration(
-    bodies: np.ndarray, ints: np.ndarray, gravity: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
-    W: np.ndarray, ddq: np.ndarray,
+    bodies: np.ndarray,
+    ints: np.ndarray,
+    gravity: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    W: np.ndarray,
+    ddq: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """``ddq ← q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))``: the three passes of the module docstring.
 

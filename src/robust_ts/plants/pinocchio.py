@@ -22,7 +22,6 @@ from robust_ts.kernels.abi import (
     N_BODY_WORK,
     N_RK4_CONSTANTS,
     BodyColumn,
-    BodyInt,
     JointKind,
     RK4Constant,
     RK4Int,
@@ -281,7 +280,8 @@ class PinocchioSubstepper:
             self._work = np.zeros((len(self._bodies), N_BODY_WORK))
             sizes[RK4Int.DDQ_ADDRESS] = X[R.ACC].ctypes.data
             sizes[RK4Int.BODIES] = len(self._bodies)
-            sizes[RK4Int.BODY_ADDRESS], sizes[RK4Int.BODY_INT_ADDRESS] = self._bodies.ctypes.data, self._ints.ctypes.data
+            sizes[RK4Int.BODY_ADDRESS] = self._bodies.ctypes.data
+            sizes[RK4Int.BODY_INT_ADDRESS] = self._ints.ctypes.data
             sizes[RK4Int.BODY_WORK_ADDRESS] = self._work.ctypes.data
         else:  # rk4_stage reads aba's result from data.ddq, by address (Data never reallocates it)
             self._ddq = data.ddq
