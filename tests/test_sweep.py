@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 from functools import partial
@@ -189,6 +190,16 @@ def test_cli_sweep(tmp_path, capsys):
     df = pd.read_parquet(out)
     assert sorted(df["sample"]) == [0, 1] and df["faults"].eq("latency=2,saturation=300").all()
     assert Path(out, "_sweep.json").exists()
+
+
+def test_cli_sweep_on_mujoco(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "sweep.parquet"
+    code = main(["sweep", "--scenario", "tuned", "--n", "1", "--out", str(out), "--workers", "1", "--duration", "0.2",
+                 "--plant", "mujoco", "--no-progress"])  # fmt: skip
+    assert code == 0
+    assert "1 samples of 'tuned' on mujoco" in capsys.readouterr().out
+    assert json.loads(Path(out, "_sweep.json").read_text())["plant"] == "mujoco"
 
 
 def test_cli_sweep_on_a_dask_scheduler(client, tmp_path, capsys):

@@ -444,12 +444,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     wall = time.perf_counter()
     try:
         df = sweep(args.scenario, n=args.n, seed=args.seed, faults=faults, executor=executor, out=args.out,
-                   sample_period=args.sample_period, progress=not args.no_progress, **kwargs)  # fmt: skip
+                   sample_period=args.sample_period, progress=not args.no_progress, plant=args.plant,
+                   **kwargs)  # fmt: skip
     finally:
         if client is not None:
             client.close()
     wall = time.perf_counter() - wall
-    print(f"robust-ts sweep: {len(df)} samples of {args.scenario!r} (seed {args.seed}) in {wall:.1f} s -> {args.out}/")
+    what = f"{len(df)} samples of {args.scenario!r}" + ("" if args.plant == "pinocchio" else f" on {args.plant}")
+    print(f"robust-ts sweep: {what} (seed {args.seed}) in {wall:.1f} s -> {args.out}/")
     cols = ["rms_error", "max_error", "final_error", "max_torque", "max_delta_A_over_rho"]
     print(df[cols].describe().loc[["mean", "50%", "max"]].to_string())
     counts = {c: int((df[c] > 0).sum()) for c in ("rho_violations", "eigen_violations", "lyapunov_violations")}
@@ -571,6 +573,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample-period", type=positive_float, default=0.01,
                    help="recorded sample spacing [s] (default: 0.01)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--plant", choices=("pinocchio", "mujoco"), default="pinocchio",
+                   help="physics engine of every sample (mujoco: pip install 'robust_ts[mujoco]')")  # fmt: skip
     p.set_defaults(func=cmd_sweep)
     return parser
 
