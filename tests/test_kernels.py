@@ -96,3 +96,26 @@ def test_extreme_eigvals_equal_lapack(rng):
         for psd in (False, True) if lam[0] >= -tol else (False,):
             lo, hi = extreme_eigvals(A, np.empty((m, m)), np.empty(m), np.empty(m), psd)
             assert abs(lo - lam[0]) <= tol and abs(hi - lam[-1]) <= tol, (A, psd, lo, hi, lam)
+
+
+@pytest.mark.parametrize("block", [1, 2, 3, 4])
+def test_a_column_already_reduced_leaves_no_scratch_in_the_tridiagonal(rng, block):
+    """Regression: when column k = block − 1 of a block-diagonal matrix is already zero below the diagonal
+    (from the start for block 1, after earlier reflections otherwise), its coupling e[k] is 0: no scratch
+    the caller's ``e`` held (large garbage here) leaks into the tridiagonal (that gave a wrong λ_min)."""
+    from robust_ts.kernels.linalg import extreme_eigvals, tridiagonalize
+
+    m, k = 6, block - 1
+    B, C = rng.normal(size=(block, block)), rng.normal(size=(m - block, m - block))
+    A = np.zeros((m, m))
+    A[:block, :block] = B + B.T
+    A[block:, block:] = C @ C.T + 0.1 * np.eye(m - block)
+    T, d, e = np.empty((m, m)), np.empty(m), np.full(m, 1e6)
+    tridiagonalize(A, T, d, e)
+    assert e[k] == 0.0
+    tri = np.diag(d) + np.diag(e[:-1], 1) + np.diag(e[:-1], -1)
+    scale = np.abs(A).max()
+    np.testing.assert_allclose(np.linalg.eigvalsh(tri), np.linalg.eigvalsh(A), rtol=0, atol=1e-12 * scale)
+    lo, hi = extreme_eigvals(A, T, d, np.full(m, 1e6))
+    lam = np.linalg.eigvalsh(A)
+    assert abs(lo - lam[0]) <= 1e-12 * scale and abs(hi - lam[-1]) <= 1e-12 * scale
