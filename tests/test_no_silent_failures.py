@@ -173,6 +173,16 @@ def test_rotation_rows_are_true_mrad_and_the_window_is_named(capsys):
     assert "last 5 s" not in out and "over the whole run" in out
 
 
+def test_a_law_without_robust_term_says_it_is_uncertified(two_link_case_rho0, two_link_case):
+    """The paper's ρ = 0 contrast drifts by metres: still "ok" (nothing it claims failed), but a note says
+    that nothing certifies it; the robust run has no such note."""
+    s0 = rts.summary(two_link_case_rho0)
+    assert s0["status"] == "ok" and max(s0["rms_error"].values()) > 0.1
+    note = [n for n in s0["notes"] if n["code"] == "uncertified"]
+    assert len(note) == 1 and "rho = 0" in note[0]["message"] and not note[0]["failed"]
+    assert "uncertified" not in [n["code"] for n in rts.summary(two_link_case[1])["notes"]]
+
+
 # ------------------------------------------------------------------ singularity without loss
 def test_stretched_start_finishes_analysed_and_reported():
     sc = scenarios.paper_two_link(duration=1.0)

@@ -12,7 +12,8 @@ A finished run *fails* when
 
 and it is **diverged** when the simulation stopped early (``SimulationDiverged``, the partial result).
 A run that passed near a singularity (``σ`` below 0.05, or ``J M⁻¹ Jᵀ`` rank deficient where the analysis
-used a pseudo-inverse) gets a *note*, not a failure.
+used a pseudo-inverse) gets a *note*, not a failure; so does a law with no robust term (**uncertified**:
+``ρ = 0`` at every sample, e.g. the paper's ρ = 0 contrast or a baseline), whose error nothing bounds.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ class Finding:
     """One thing a run did wrong (or a note about it).
 
     Attributes:
-        code: ``"diverged"``, ``"left_workspace"``, ``"bound_violated"``, ``"saturated"`` or ``"singular"``.
+        code: ``"diverged"``, ``"left_workspace"``, ``"bound_violated"``, ``"saturated"``, ``"singular"`` or
+            ``"uncertified"``.
         message: What happened, with the numbers.
         fix: The likely fix.
         failed: Whether it fails the run (notes do not).
@@ -126,6 +128,14 @@ def assess(result: Any) -> list[Finding]:
                 "with larger effort limits",
             ))  # fmt: skip
     out += _singular(result)
+    if result.rho is not None and not robust:
+        out.append(Finding(
+            "uncertified",
+            "no robust term (rho = 0 at every sample): nothing certifies this run, and its tracking error is not "
+            "bounded by the paper's Lemma",
+            "a rho > 0 that covers the uncertainty (rho='derived', DerivedRho) for a certified run",
+            failed=False,
+        ))  # fmt: skip
     return out
 
 
