@@ -382,3 +382,17 @@ def test_call_checks_its_input_like_the_controllers(tuned):
     np.testing.assert_array_equal(ctrl.measured[1], q0)
     with pytest.raises(ValueError, match="read-only"):
         ctrl.missed[0] = True  # the pattern is drawn once (read-only)
+
+
+def test_saturation_alone_in_continuous_time_sees_the_live_state():
+    """Saturation has no clock: in a continuous-time run the wrapped law sees the state at every call (it was
+    given a 'period' as long as the run, and saw the first state throughout). With a limit never reached, the
+    wrapped run is the plain one."""
+    paper = rts.scenarios.paper_two_link(duration=0.5)
+    wrapped = rts.apply_faults(paper, [rts.simulation.TorqueSaturation(1e6)], np.random.default_rng(0))
+    assert wrapped.controller.period is None
+    plain, faulty = paper.run(analyse=False), wrapped.run(analyse=False)
+    np.testing.assert_array_equal(faulty.q, plain.q)
+    np.testing.assert_array_equal(faulty.tau, plain.tau)
+    with pytest.raises(rts.InvalidArgument, match="need a `period`"):
+        rts.simulation.FaultyController(paper.controller, None, 0.5, latency=1)

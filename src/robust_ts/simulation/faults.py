@@ -240,7 +240,8 @@ class FaultyController:
 
     Args:
         controller: The wrapped controller.
-        period: The control period ``dt`` in [s] the faults are clocked by.
+        period: The control period ``dt`` in [s] the faults are clocked by, or ``None`` for a wrapper with no
+            clocked fault (only ``torque_limit``): the wrapped controller then sees the state of every call.
         duration: Longest time the wrapper is used for in [s] (sizes the noise arrays).
         latency: Delay ``d`` in periods.
         encoder_std, velocity_std: Encoder noise in [rad], [rad/s].
@@ -276,7 +277,7 @@ class FaultyController:
     def __init__(
         self,
         controller: Any,
-        period: float,
+        period: float | None,
         duration: float,
         *,
         latency: int = 0,
@@ -291,16 +292,19 @@ class FaultyController:
     ) -> None:
         self.controller = controller
         self._compute = controller.compute if isinstance(controller, SteppedController) else controller
-        self.period = positive(period, "period")
+        self.period = None if period is None else positive(period, "period")
         duration = positive(duration, "duration")
         self.latency = int(latency)
         if self.latency < 0:
             raise InvalidArgument(f"`latency` must be a non-negative integer, got {latency!r}")
+        if period is None and (self.latency or encoder_std > 0 or velocity_std > 0 or task_std > 0
+                               or missed_probability > 0):  # fmt: skip
+            raise InvalidArgument("latency, noise and missed cycles need a `period` (only torque_limit has no clock)")
         rng = rng if rng is not None else np.random.default_rng()
         space = controller if isinstance(controller, TaskSpaceController) else None
         model = space.model if space is not None else None
         nv = nv if nv is not None else (model.nv if model is not None else None)
-        n_periods = int(np.ceil(duration / self.period + 1e-9)) + 2
+        n_periods = 3 if self.period is None else int(np.ceil(duration / self.period + 1e-9)) + 2
         # The draws, in this order, are the wrapper's whole randomness (a sweep's rows depend on it).
         self._q_noise: np.ndarray | None = None
         self._v_noise: np.ndarray | None = None
@@ -384,7 +388,7 @@ class FaultyController:
         o_lim = o_out + nv
         block = np.zeros(o_lim + nv)
         ints = block.view(np.int64)  # the header and missed[k] are integers, the rest floats
-        block[_F_PERIOD] = self.period
+        block[_F_PERIOD] = np.inf if self.period is None else self.period  # no clock: one period, k = 0
         block[_F_T] = np.nan
         if noise is not None:
             block[o_noise:o_last] = noise.ravel()
@@ -395,6 +399,7 @@ class FaultyController:
         ints[_I_NQ], ints[_I_NV], ints[_I_ROWS] = nq, nv, rows
         ints[_I_N_NOISE], ints[_I_N_MISSED] = n_noise, len(missed)
         ints[_I_KEEP_LAST] = keep_last
+        ints[_I_LIVE] = self.period is None
         ints[_I_O_MEAS], ints[_I_O_SCRATCH], ints[_I_O_RING] = o_meas, o_scratch, o_ring
         ints[_I_O_NOISE], ints[_I_O_LAST], ints[_I_O_OUT], ints[_I_O_LIM] = o_noise, o_last, o_out, o_lim
         ints[_I_MISSED:o_meas] = missed
@@ -484,7 +489,7 @@ class FaultyController:
         """``q̃ += J⁺ n_x`` in place (``J`` of the known model at the measured ``q̃``)."""
         model, task = self.controller.model, self.controller.task
         terms = model._terms(qm, vm, self._fid)
-        J = task.state(terms, vm, self.controller.reference(k * self.period)).J
+        J = task.state(terms, vm, self.controller.reference(k * self.period)).J  # type: ignore[operator]  # clocked
         noise: np.ndarray = self._x_noise  # type: ignore[assignment]  # only called with task noise on
         qm += np.linalg.pinv(J) @ noise[min(k, len(noise) - 1)]
 
@@ -543,7 +548,7 @@ class FaultyController:
 # (n_q, n_v)), the last applied torque (kept for holding), the clipped torque, τ_max.
 (_I_NQ, _I_NV, _I_ROWS, _I_COUNT, _I_RING_K, _I_STARTED, _I_K_LAST, _I_HELD, _I_K, _I_N_NOISE, _I_N_MISSED,
  _I_MEASURED, _I_KEEP_LAST, _I_O_MEAS, _I_O_SCRATCH, _I_O_RING, _I_O_NOISE, _I_O_LAST, _I_O_OUT, _I_O_LIM,
- _F_PERIOD, _F_T, _I_MISSED) = range(23)  # fmt: skip
+ _I_LIVE, _F_PERIOD, _F_T, _I_MISSED) = range(24)  # fmt: skip
 _MODE_COMPUTE, _MODE_CHECKED, _MODE_MEASURE = 0, 1, 2
 _R_OK, _R_HELD, _R_HELD_NEW, _R_NONFINITE, _R_SHAPE, _R_TIME, _R_INDEX = range(7)
 
@@ -553,7 +558,8 @@ def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, mo
     """Feed ``(q, v)`` to the latency ring and write the measured state; returns an ``_R_*`` code.
 
     Period ``k = ⌊t/dt + 10⁻⁶⌋``. The ring takes ``(q, v)`` when ``k`` differs from the last
-    fed period; the measured state is its oldest entry plus the noise of period ``k``. In the
+    fed period, or at every call when the wrapper has no clock (``_I_LIVE``: saturation only);
+    the measured state is its oldest entry plus the noise of period ``k``. In the
     compute modes a new period is also checked against ``missed[k]`` (``_R_HELD_NEW``; later
     calls in a held period return ``_R_HELD``) and the measured state goes to the measured slot,
     in ``_MODE_MEASURE`` to the scratch slot. ``_MODE_CHECKED`` first refuses non-finite input.
@@ -577,7 +583,7 @@ def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, mo
     k = int(x)
     w, rows = nq + nv, ints[_I_ROWS]
     count = ints[_I_COUNT]
-    if count == 0 or ints[_I_RING_K] != k:
+    if count == 0 or ints[_I_RING_K] != k or ints[_I_LIVE] != 0:
         base = ints[_I_O_RING] + (count % rows) * w
         for j in range(nq):
             block[base + j] = q[j]
@@ -691,7 +697,7 @@ def apply_faults(
                     f"`faults` {names} need a control period: the scenario is continuous-time; "
                     "build it with control_period=DT or pass period=DT"
                 )
-            dt = scenario.duration  # saturation only: no clock needed
+            dt = None  # saturation only: no clock, the wrapped law sees the state of every call
         enc = kinds.get(EncoderNoise)
         sat = kinds.get(TorqueSaturation)
         controller = FaultyController(
