@@ -143,15 +143,20 @@ def rk4_stage_at(k: int, address: int) -> None:  # pragma: no cover - compiled
     rk4_stage(k, X, sizes)
 
 
-@njit(cache=True)
-def rk4_begin_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
-    """Hold ``tau`` (row ``TAU`` of ``X``) from time ``t`` and prepare RK4 stage 0: :func:`rk4_stage` ``(−1, …)``
-    after the copy."""
-    X, sizes = _blocks(address)
+@njit(cache=True, inline="always")
+def _hold(X: np.ndarray, sizes: np.ndarray, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
+    """Hold ``tau`` (row ``TAU`` of ``X``) from time ``t`` and prepare RK4 stage 0 (:func:`rk4_stage` ``(−1, …)``)."""
     X[RK4Row.CONSTANTS, RK4Constant.T] = t
     for i in range(sizes[RK4Int.N]):
         X[RK4Row.TAU, i] = tau[i]
     rk4_stage(-1, X, sizes)
+
+
+@njit(cache=True)
+def rk4_begin_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
+    """Hold ``tau`` from time ``t`` and prepare RK4 stage 0 (:func:`_hold`), with the blocks at ``address``."""
+    X, sizes = _blocks(address)
+    _hold(X, sizes, tau, t)
 
 
 @njit(cache=True, inline="always")
@@ -182,8 +187,5 @@ def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
 def rk4_advance_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
     """:func:`rk4_begin_at` then :func:`rk4_substep_at`: hold ``tau`` from ``t`` and take one substep, in one call."""
     X, sizes = _blocks(address)
-    X[RK4Row.CONSTANTS, RK4Constant.T] = t
-    for i in range(sizes[RK4Int.N]):
-        X[RK4Row.TAU, i] = tau[i]
-    rk4_stage(-1, X, sizes)
+    _hold(X, sizes, tau, t)
     _compiled_substep(X, sizes)
