@@ -100,24 +100,30 @@ def case(request):
     """The controller, its recorded bound calls at seeded random states, and a kernel on a data of its own."""
     ctrl, draw = CASES[request.param]()
     rho = ctrl.rho
-    rec = Recorder(rho)
-    with pytest.warns(PythonPathWarning, match="rho"):
-        ctrl = ctrl.replace(rho=rec)
-    rng = np.random.default_rng(20240917)
     q0 = np.zeros(ctrl.model.nv) if ctrl.model.nv != 2 else np.array([0.9, -1.3])
+    calls = _recorded_calls(ctrl, draw, np.random.default_rng(20240917), q0, 5.0)
+    model = rho.model
+    data = model.createData()
+    return request.param, rho, calls, model, data, DerivedRhoKernel(rho, data)
+
+
+def _recorded_calls(ctrl, draw, rng, q0, t_max):
+    """The bound's calls (``Recorder``) at :data:`STATES` seeded random states ``draw(rng, q0)`` and times in
+    ``[0, t_max)``, keeping only those whose task Jacobian has cond ≤ :data:`MAX_COND`."""
+    rec = Recorder(ctrl.rho)
+    with pytest.warns(PythonPathWarning, match="rho"):
+        recorded = ctrl.replace(rho=rec)
     kept = 0
     while kept < STATES:
         q, v = draw(rng, q0)
-        with warnings.catch_warnings():  # random UR5 states come near singular ones (filtered below)
+        with warnings.catch_warnings():  # random arm states come near singular ones (filtered below)
             warnings.simplefilter("ignore", rts.control.SingularityWarning)
-            ctrl(float(rng.uniform(0.0, 5.0)), q, v)
+            recorded(float(rng.uniform(0.0, t_max)), q, v)
         if np.linalg.cond(rec.calls[-1][0].task.J) > MAX_COND:
             rec.calls.pop()
         else:
             kept += 1
-    model = rho.model
-    data = model.createData()
-    return request.param, rho, rec.calls, model, data, DerivedRhoKernel(rho, data)
+    return rec.calls
 
 
 def _fill(model, data, q, v):
@@ -279,22 +285,9 @@ def general_case(request):
     q0 = np.asarray(q0, float)
     rho = ctrl.rho
     assert isinstance(rho, DerivedRho)
-    rec = Recorder(rho)
-    with pytest.warns(PythonPathWarning, match="rho"):
-        recorded = ctrl.replace(rho=rec)
-    rng = np.random.default_rng(20251215)
-    kept = 0
-    while kept < STATES:
-        q, v = _arm_state(0.3, 1.0)(rng, q0)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", rts.control.SingularityWarning)
-            recorded(float(rng.uniform(0.0, 2.0)), q, v)
-        if np.linalg.cond(rec.calls[-1][0].task.J) > MAX_COND:
-            rec.calls.pop()
-        else:
-            kept += 1
+    calls = _recorded_calls(ctrl, _arm_state(0.3, 1.0), np.random.default_rng(20251215), q0, 2.0)
     data = rho.model.createData()
-    return request.param, ctrl, rho, rec.calls, data, DerivedRhoKernel(rho, data)
+    return request.param, ctrl, rho, calls, data, DerivedRhoKernel(rho, data)
 
 
 def _assert_terms(got, expected, name, rtol=1e-9):
