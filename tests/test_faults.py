@@ -396,3 +396,29 @@ def test_saturation_alone_in_continuous_time_sees_the_live_state():
     np.testing.assert_array_equal(faulty.tau, plain.tau)
     with pytest.raises(rts.InvalidArgument, match="need a `period`"):
         rts.simulation.FaultyController(paper.controller, None, 0.5, latency=1)
+
+
+def test_a_wrapper_pickled_mid_run_goes_on_as_the_original(tuned):
+    """A copy by pickle (what Dask sends to a worker) keeps the draws, the latency ring, the clock and the held
+    torque: from the same calls on, the copy and the original return the same torques to the bit, missed
+    cycles included."""
+    import pickle
+
+    faults = [rts.simulation.Latency(2), rts.simulation.EncoderNoise(1e-3), rts.simulation.MissedCycles(0.3),
+              rts.simulation.TorqueSaturation(30.0)]  # fmt: skip
+    sc = rts.apply_faults(tuned, faults, np.random.default_rng(3), period=1e-3)
+    ctrl, q0 = sc.controller, np.asarray(tuned.q0, float)
+
+    def state(k: int) -> tuple[float, np.ndarray, np.ndarray]:
+        return k * 1e-3, q0 + 1e-3 * k, np.array([0.1, -0.2 + 1e-3 * k])
+
+    for k in range(7):
+        ctrl(*state(k))
+    copy = pickle.loads(pickle.dumps(sc)).controller
+    assert copy.missed[7:40].any() and (copy.missed == ctrl.missed).all()
+    for k in range(7, 40):
+        np.testing.assert_array_equal(copy(*state(k)), ctrl(*state(k)))
+    assert copy.measured[0] == ctrl.measured[0]
+    fresh = pickle.loads(pickle.dumps(rts.simulation.FaultyController(Recorder(), DT, 1.0, latency=1)))
+    run_clock(fresh, 3)  # a wrapper not yet called sets itself up at its first call, as before
+    assert [round(q[0], 12) for _, q, _ in fresh.controller.seen] == [0.0, 0.0, 0.01]  # one period late

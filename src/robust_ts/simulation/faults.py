@@ -354,6 +354,33 @@ class FaultyController:
             return None
         return float(block[_F_T]), self._qm.copy(), self._vm.copy()
 
+    # ------------------------------------------------------------------ pickling
+    #: Built by :meth:`_setup` from the sizes and the block: views into the block and the step closures.
+    _DERIVED = ("compute", "_checked", "_compute", "_block", "_ints", "_qm", "_vm", "_scratch_q", "_scratch_v",
+                "_out", "_last_tau", "_limited", "_keep_last", "_held")  # fmt: skip
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What a copy needs: the settings, the draws and the step's state (the block), not its closures
+        and views (a view would come back as an array of its own, no longer in the block)."""
+        state = {k: v for k, v in self.__dict__.items() if k not in FaultyController._DERIVED}
+        block = self.__dict__.get("_block")
+        state["_saved"] = None if block is None else (block.copy(), list(self._held))
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild the block's views and the closures, then restore the block and the held torque."""
+        saved = state.pop("_saved")
+        self.__dict__.update(state)
+        inner = self.controller
+        self._compute = inner.compute if isinstance(inner, SteppedController) else inner
+        self._block = self._ints = None
+        if saved is not None:
+            block, held = saved
+            assert self._q_shape is not None and self._v_shape is not None  # set with the block
+            self._setup(np.zeros(self._q_shape), np.zeros(self._v_shape))
+            self._block[:] = block  # type: ignore[index]  # set up just above
+            self._held[:] = held
+
     # ------------------------------------------------------------------ set-up
     def _setup(self, q: np.ndarray, v: np.ndarray) -> None:
         """Allocate the block and the ints of the compiled step for ``nq``, ``nv`` of the first call."""
@@ -410,6 +437,7 @@ class FaultyController:
         self._limited = limit is not None
         self._keep_last = keep_last
         held: list[Any] = [False, None]  # [a torque was computed, the held torque]: shared by both steps
+        self._held = held
         self.compute = self._make_step(block, _MODE_COMPUTE, held)  # type: ignore[method-assign,assignment]
         self._checked = self._make_step(block, _MODE_CHECKED, held)  # type: ignore[method-assign,assignment]
 
