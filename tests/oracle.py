@@ -16,9 +16,8 @@ recomputes everything else from Pinocchio with fresh ``pin.Data`` objects:
   (checked against ``pin.Jlog3``) and ``d/dt J_log`` by the closed form derived in
   :func:`jlog3_dot` (no finite differences). Pinocchio's ``Jlog3`` and ``Hlog3``
   lose digits to cancellation for rotation errors of about 1e-4 … 2e-3 rad
-  (``Jlog3`` up to 2e-9 absolute, ``Hlog3`` up to 4e-4 relative at 1e-3 rad), where
-  the library's readable path uses them; ``so3="pinocchio"`` computes the task
-  state with them instead (the formulas ``PoseTask``'s docstring names).
+  (``Jlog3`` up to 2e-9 absolute, ``Hlog3`` up to 4e-4 relative at 1e-3 rad); the
+  library uses neither (its closed forms match these to ~1e-13).
 
 The law (``RobustTaskSpaceController``), in the task coordinates ``x' = S x``
 (``S`` = ``task_metric`` or ``I``)::
@@ -117,30 +116,13 @@ def robot_terms(robot: Any, frame: str, q: np.ndarray, v: np.ndarray) -> dict[st
     return {"M": M, "h": h, "J6": J6, "dJv6": dJv, "R": np.array(pose.rotation), "p": np.array(pose.translation)}
 
 
-#: Below this rotation-error angle [rad] Pinocchio's ``Jlog3`` (≤ 2e-9 absolute, 1e-4 … 2e-3 rad) and
-#: ``Hlog3`` (relative error ~4e-4 at 1e-3 rad, 4e-6 at 1.6e-3, 4e-10 at 2.5e-3) lose accuracy.
-PINOCCHIO_SO3_BAND = 3e-3
-
-
-def _hlog_pinocchio(R_e: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, w_e: np.ndarray) -> np.ndarray:
-    """``H_log w_e`` as ``PoseTask``'s docstring documents it: ``pin.Hlog3`` above 1e-3 rad, else its series."""
-    if float(np.linalg.norm(theta)) > 1e-3:
-        return np.array(pin.Hlog3(R_e, w_e)) @ w_e
-    S, Sd = skew(theta), skew(dtheta)
-    return (0.5 * Sd + (Sd @ S + S @ Sd) / 12.0) @ w_e
-
-
-def task_state(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str = "exact") -> dict[str, Any]:
+def task_state(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray) -> dict[str, Any]:
     """``e, ė, J, drift`` of the controller's task at ``(t, q, v)`` (before the task metric), with the terms.
 
-    ``ė = ẋ_d − J q̇`` and ``ë = drift − J q̈`` exactly. ``so3`` chooses ``J_log`` and its derivative:
-    ``"exact"`` (:func:`jlog3`, :func:`jlog3_dot`: closed forms, accurate to round-off at every angle) or
-    ``"pinocchio"`` (``pin.Jlog3`` and ``pin.Hlog3``, the formulas ``PoseTask``'s docstring names; they
-    differ from the exact ones by up to ~1e-8 below :data:`PINOCCHIO_SO3_BAND`).
+    ``ė = ẋ_d − J q̇`` and ``ë = drift − J q̈`` exactly; ``J_log`` and its derivative by :func:`jlog3` and
+    :func:`jlog3_dot` (closed forms, accurate to round-off at every angle).
     ``rotation_angle`` is ``‖log3(R_d Rᵀ)‖`` (NaN for a position task).
     """
-    if so3 not in ("exact", "pinocchio"):
-        raise ValueError(f"so3 must be 'exact' or 'pinocchio', got {so3!r}")
     task = ctrl.task
     frame = task.frame or ctrl.model.ee_frame
     T = robot_terms(ctrl.model, frame, q, v)
@@ -164,7 +146,7 @@ def task_state(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str = "ex
         # Orientation: R_e = R_d Rᵀ, Ṙ_e = R_e [w_e] with the body velocity w_e = R_eᵀ ω_d − ω.
         R_e = R_d @ R.T
         theta = np.array(pin.log3(R_e))
-        Jl = jlog3(theta) if so3 == "exact" else np.array(pin.Jlog3(R_e))
+        Jl = jlog3(theta)
         a_w = R_e.T @ nu_d[3:]
         w_e = a_w - Jw @ v
         dtheta = Jl @ w_e
@@ -173,7 +155,7 @@ def task_state(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str = "ex
         e6 = np.concatenate((p_d - p, L * theta))
         de6 = np.concatenate((nu_d[:3] - Jv @ v, L * dtheta))
         J6t = np.vstack((Jv, L * (Jl @ Jw)))
-        Hw = jlog3_dot(theta, dtheta) @ w_e if so3 == "exact" else _hlog_pinocchio(R_e, theta, dtheta, w_e)
+        Hw = jlog3_dot(theta, dtheta) @ w_e
         drift6 = np.concatenate((a_d[:3] - dJv6[:3], L * (Hw + Jl @ dw_free)))
         e, de, J, drift = e6[rows], de6[rows], J6t[rows], drift6[rows]
         angle = float(np.linalg.norm(theta))
@@ -313,22 +295,22 @@ def general_derived_rho(rho: DerivedRho, ctrl: Any, q: np.ndarray, v: np.ndarray
 
 
 # ------------------------------------------------------------------------------------ the oracle
-def oracle(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str = "exact") -> tuple[np.ndarray, dict]:
+def oracle(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, dict]:
     """``(τ, diagnostics)`` of ``ctrl`` at ``(t, q, v)``, recomputed from the controller's public settings.
 
     ``ctrl`` is a :class:`~robust_ts.RobustTaskSpaceController` (diagnostics: every field of
     ``ControllerDiagnostics``) or an :class:`~robust_ts.OperationalSpaceController`
     (``t, e, de, tau, sigma`` of ``BaselineDiagnostics``); both also get ``rotation_angle``
-    (see :func:`task_state`, which also explains ``so3``).
+    (see :func:`task_state`).
     """
     t, q, v = float(t), np.asarray(q, float), np.asarray(v, float)
     if isinstance(ctrl, OperationalSpaceController):
-        return _osc(ctrl, t, q, v, so3)
-    return _robust(ctrl, t, q, v, so3)
+        return _osc(ctrl, t, q, v)
+    return _robust(ctrl, t, q, v)
 
 
-def _robust(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str) -> tuple[np.ndarray, dict[str, Any]]:
-    ts = task_state(ctrl, t, q, v, so3)
+def _robust(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    ts = task_state(ctrl, t, q, v)
     M, h = ts["M"], ts["h"]
     e, de, J, drift = ts["e"], ts["de"], ts["J"], ts["drift"]
     S = ctrl.task_metric
@@ -406,9 +388,9 @@ def _robust(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str) -> tupl
     return tau, diag
 
 
-def _osc(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str) -> tuple[np.ndarray, dict[str, Any]]:
+def _osc(ctrl: Any, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
     """Khatib: ``f = Λ(ẍ_d − J̇q̇ + K_d ė + K_p e) + Λ J M⁻¹ h``, same null-space posture."""
-    ts = task_state(ctrl, t, q, v, so3)
+    ts = task_state(ctrl, t, q, v)
     M, h, e, de, J, drift = ts["M"], ts["h"], ts["e"], ts["de"], ts["J"], ts["drift"]
     m, n = J.shape
     Minv = _spd_inv(M)

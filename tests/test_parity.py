@@ -14,12 +14,10 @@ away from rank loss (``σ > 1e-4``; a filter that practically never triggers);
 a third of them lie within 1e-2 or 1e-3 of the spread around the start, so that
 errors (and rotation errors) are small too.
 
-Pose tasks: for a rotation error below ``oracle.PINOCCHIO_SO3_BAND`` (3e-3 rad)
-agreement with the oracle evaluated on Pinocchio's ``Jlog3``/``Hlog3`` is also
-accepted. Those lose digits there (τ off by up to ~1.5e-8 relative for errors of
-1e-4 … 1e-3 rad, ~3e-10 up to 3e-3 rad); the compiled law does not use them (it
-matches the exact oracle to ~1e-13), a user's Python task built on
-:meth:`~robust_ts.tasks.PoseTask.state` would.
+Pose tasks: the oracle's ``J_log`` and ``d/dt J_log`` are closed forms, exact at every rotation error.
+Pinocchio's ``Jlog3``/``Hlog3`` would not do as the reference: they lose digits for errors of
+1e-4 … 2e-3 rad (τ off by up to ~1.5e-8 relative); the library uses neither (it matches the exact oracle
+to ~1e-13).
 
 ``PARITY_EXAMPLES`` (default 25) sets the number of hypothesis examples per configuration.
 """
@@ -39,7 +37,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import robust_ts as rts
-from oracle import PINOCCHIO_SO3_BAND, jlog3, jlog3_dot, oracle, task_state
+from oracle import jlog3, jlog3_dot, oracle, task_state
 from robust_ts.scenarios import paper_uncertainty
 
 RTOL = 1e-9
@@ -397,29 +395,14 @@ def _atol(name: str, diag: dict, ctrl: Any) -> float:
 
 
 def compare(runner: Any, ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, *, sigma_atol: float = 0.0) -> dict:
-    """Call ``runner`` and the oracle at one state; assert every field agrees; return the relative errors.
-
-    The oracle's exact SO(3) functions decide, except for a rotation error below
-    ``PINOCCHIO_SO3_BAND`` rad: there agreement with the oracle on Pinocchio's ``Jlog3``/``Hlog3``
-    (which lose up to ~1e-8 there) is accepted too. ``errors["so3"]`` says which one matched.
-    """
+    """Call ``runner`` and the oracle at one state; assert every field agrees; return the relative errors."""
     tau = np.array(runner(t, q, v), copy=True)
-    last = runner.last
-    try:
-        return {**_compare(tau, last, ctrl, t, q, v, "exact", sigma_atol), "so3": "exact"}
-    except AssertionError as exact_failure:
-        angle = oracle(ctrl, t, q, v)[1]["rotation_angle"]
-        if not angle < PINOCCHIO_SO3_BAND:
-            raise
-        try:
-            return {**_compare(tau, last, ctrl, t, q, v, "pinocchio", sigma_atol), "so3": "pinocchio"}
-        except AssertionError as pin_failure:
-            raise AssertionError(f"{exact_failure}\nwith Pinocchio's Jlog3/Hlog3 instead: {pin_failure}") from None
+    return _compare(tau, runner.last, ctrl, t, q, v, sigma_atol)
 
 
-def _compare(tau: np.ndarray, last: Any, ctrl: Any, t: float, q: np.ndarray, v: np.ndarray, so3: str,
+def _compare(tau: np.ndarray, last: Any, ctrl: Any, t: float, q: np.ndarray, v: np.ndarray,
              sigma_atol: float) -> dict:  # fmt: skip
-    tau_o, diag = oracle(ctrl, t, q, v, so3)
+    tau_o, diag = oracle(ctrl, t, q, v)
     osc = isinstance(ctrl, rts.OperationalSpaceController)
     errors: dict[str, float] = {}
     bad = []

@@ -169,16 +169,40 @@ def test_figure_eight_fill_pose_matches_call():
 
 
 @pytest.mark.parametrize("axes", ["full", "position", "position+yaw"])
-def test_compiled_pose_state_equals_the_reference(axes):
-    """``PoseTask.state_compiled`` (used to analyse long runs) returns what ``state`` computes."""
+def test_pose_state_equals_the_oracle_at_every_rotation_error(axes):
+    """``PoseTask.state`` against the oracle's closed forms of ``J_log`` and ``d/dt J_log`` (``tests/oracle.py``), to
+    1e-9, for rotation errors from 0 to 0.5 rad: 1e-4 … 2e-3 rad included, where ``pin.Jlog3`` and ``pin.Hlog3``
+    (which ``state`` used until it became the compiled kernel) lose digits (the drift off by up to ~4e-4)."""
+    from types import SimpleNamespace
+
+    from oracle import task_state
+
     sc = rts.scenarios.pose_scenario("panda", duration=1.0)
-    robot, ref = sc.controller.model, sc.controller.reference
+    robot = sc.controller.model
     task = rts.PoseTask(axes, rotation_scale=0.2)
     rng = np.random.default_rng(3)
-    for k in range(6):
-        q = sc.q0 + rng.normal(0, 0.2 if k else 1e-9, robot.nq)  # k = 0: error near zero (series branch)
+    for angle in (0.0, 1e-9, 1e-4, 3e-4, 1e-3, 2e-3, 0.05, 0.5):
+        q = sc.q0 + rng.normal(0, 0.2, robot.nq)
         v = rng.normal(0, 0.5, robot.nv)
-        terms = robot.terms(q, v)
-        a, b = task.state(terms, v, ref(0.3 * k)), task.state_compiled(terms, v, ref(0.3 * k))
-        for name in ("x", "e", "de", "J", "drift", "x_des"):
-            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-9, atol=1e-12, err_msg=name)
+        pose = robot.frame_pose(q)
+        axis = rng.normal(size=3)
+        R_d = pin.exp3(angle * axis / np.linalg.norm(axis)) @ pose.rotation
+        sample = (pin.SE3(R_d, pose.translation + rng.normal(0, 0.01, 3)), rng.normal(0, 0.3, 6), rng.normal(0, 1, 6))
+        ts = task.state(robot.terms(q, v), v, sample)
+        want = task_state(SimpleNamespace(task=task, model=robot, reference=lambda t, s=sample: s), 0.0, q, v)
+        for name in ("e", "de", "J", "drift"):
+            a, b = getattr(ts, name), want[name]
+            assert np.linalg.norm(a - b) <= 1e-9 * np.linalg.norm(b) + 1e-12, (angle, name, a - b)
+
+
+def test_pose_state_names_a_bad_reference():
+    task = rts.PoseTask("full")
+    sc = rts.scenarios.pose_scenario("panda", duration=1.0)
+    robot = sc.controller.model
+    terms, v = robot.terms(sc.q0, np.zeros(robot.nv)), np.zeros(robot.nv)
+    with pytest.raises(rts.InvalidArgument, match="SE3"):
+        task.state(terms, v, (np.eye(4), np.zeros(6), np.zeros(6)))
+    with pytest.raises(rts.InvalidArgument, match="6-D twist"):
+        task.state(terms, v, (terms.pose, np.zeros(3), np.zeros(6)))
+    with pytest.raises(rts.InvalidArgument, match="nv velocities"):
+        task.state(terms, np.zeros(3), (terms.pose, np.zeros(6), np.zeros(6)))

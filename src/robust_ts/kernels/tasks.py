@@ -203,7 +203,7 @@ def pose_state(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
     """:func:`pose_error` with fresh outputs, plus ``x`` and ``x_d`` (``p`` and ``L log3 R`` on ``rows``).
 
-    For analysing long runs (:meth:`robust_ts.tasks.PoseTask.state_compiled`), not the control step.
+    :meth:`robust_ts.tasks.PoseTask.state` (user code, the analysis of runs), not the control step.
     """
     n = v.shape[0]
     m = rows.shape[0]

@@ -193,8 +193,7 @@ class Result:
                 for i in range(n):
                     M[i] = pin.crba(model, data, q[i])
         else:
-            # A task may offer a compiled twin of ``state`` (equal to round-off) for long runs.
-            state = task.state_compiled
+            state = task.state
             for i in range(n):
                 terms = robot._terms(q[i], v[i], fid)
                 ts = state(terms, v[i], reference(float(t[i])))

@@ -91,10 +91,6 @@ class Task(ABC):
     def state(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
         """Error, its derivative, Jacobian and drift for ``reference = (x_d, ẋ_d, ẍ_d)``."""
 
-    def state_compiled(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
-        """:meth:`state` by compiled code where the task has it (used to analyse long runs); else :meth:`state`."""
-        return self.state(terms, v, reference)
-
 
 def check_vectors(task: Task, sample: tuple, sizes: tuple[int, int, int], expected: str) -> None:
     """Check that the entries of ``sample`` that are vectors have ``sizes`` and are finite; ``expected`` says what

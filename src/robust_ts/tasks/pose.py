@@ -9,6 +9,7 @@ import pinocchio as pin
 
 from robust_ts._validate import positive
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.tasks import pose_state
 from robust_ts.model.robot import Terms
 from robust_ts.tasks.base import Task, TaskState, check_vectors
 
@@ -21,26 +22,6 @@ POSE_AXES_PRESETS: dict[str, tuple[str, ...]] = {
     "position+yaw": ("x", "y", "z", "rz"),
     "full": ("x", "y", "z", "rx", "ry", "rz"),
 }
-
-
-def _skew(a: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-_SMALL_ANGLE = 1e-3
-
-
-def _hlog3(R: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, w: np.ndarray) -> np.ndarray:
-    r"""``d/dt J_log(R(t))`` for body velocity ``w`` (``θ = log3 R``, ``θ̇ = J_log w``).
-
-    Pinocchio's ``Hlog3`` divides by ``‖θ‖``; below 1e-3 rad the series
-    ``J_log(θ) = I + ½[θ] + (1/12)[θ]² + O(‖θ‖⁴)`` is used instead, whose
-    derivative is ``½[θ̇] + (1/12)([θ̇][θ] + [θ][θ̇])`` (error ``O(‖θ‖²‖θ̇‖)``).
-    """
-    if float(theta @ theta) > _SMALL_ANGLE**2:
-        return pin.Hlog3(R, w)
-    St, Sd = _skew(theta), _skew(dtheta)
-    return 0.5 * Sd + (Sd @ St + St @ Sd) / 12.0
 
 
 class PoseTask(Task):
@@ -63,8 +44,8 @@ class PoseTask(Task):
 
     .. math::  w_e = R_e^\top \omega_d - \omega ,
 
-    and Pinocchio's ``Jlog3`` is the derivative of ``log3`` along a body
-    velocity, so
+    and ``J_log`` (Pinocchio's ``Jlog3``) is the derivative of ``log3`` along a
+    body velocity, so
 
     .. math::  \dot e_R = L\,J_{\log}(R_e)\,(R_e^\top\omega_d - J_\omega \dot q),
                \qquad J_x^{R} = L\,J_{\log}(R_e)\,J_\omega .
@@ -77,9 +58,15 @@ class PoseTask(Task):
     .. math::  \ddot e_R = L\,\big[H_{\log}(R_e, w_e)\,w_e + J_{\log}(R_e)\,(\dot w_e + J_\omega \ddot q)\big]
                - J_x^{R}\ddot q
 
-    where ``H_log(R_e, w_e) = d/dt J_log(R_e(t))`` is Pinocchio's ``Hlog3``
-    (a series expansion near ``R_e = I``, where ``Hlog3`` is singular).
+    where ``H_log(R_e, w_e) = d/dt J_log(R_e(t))`` (Pinocchio's ``Hlog3``).
     The first bracket is the ``drift``; ``ë = drift − J_x q̈`` exactly.
+
+    ``J_log(θ) = I + ½[θ] + c(‖θ‖)[θ]²`` and its derivative are evaluated in
+    closed form (:mod:`robust_ts.kernels.so3`, with series where ``c`` would
+    cancel): accurate to round-off at every angle, where ``pin.Jlog3`` and
+    ``pin.Hlog3`` lose digits for errors of about 1e-4 … 2e-3 rad (``Hlog3``
+    ~4e-4 relative at 1e-3 rad). :meth:`state` is the control step's own
+    compiled kernel (:func:`~robust_ts.kernels.tasks.pose_state`).
 
     Args:
         axes: Rows to track: a preset (``"position"``, ``"position+yaw"``,
@@ -153,58 +140,24 @@ class PoseTask(Task):
         return x6[self.rows]
 
     def state(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
+        """``e, ė, J, drift`` (see the class docstring) and ``x, x_d`` on the task's rows, by the compiled kernel."""
         X_d, nu_d, a_d = reference
         if not isinstance(X_d, pin.SE3):
             raise InvalidArgument(
                 f"PoseTask needs a reference returning a pinocchio.SE3 pose, got {type(X_d).__name__}"
             )
-        L = self.rotation_scale
+        nu_d, a_d = np.asarray(nu_d, dtype=float), np.asarray(a_d, dtype=float)
+        if nu_d.shape != (6,) or a_d.shape != (6,):
+            raise InvalidArgument(f"PoseTask needs a 6-D twist and acceleration, got shapes {nu_d.shape}, {a_d.shape}")
+        J6, dJv = np.ascontiguousarray(terms.J, dtype=float), np.ascontiguousarray(terms.dJv, dtype=float)
+        v = np.ascontiguousarray(v, dtype=float)
+        if J6.shape != (6, v.shape[0]) or dJv.shape != (6,):
+            raise InvalidArgument(f"PoseTask needs a 6 × nv frame Jacobian and nv velocities, got J of shape "
+                                  f"{J6.shape} and v of shape {v.shape}")  # fmt: skip
         pose = terms.pose
-        Jf, dJv = terms.J, terms.dJv
-        e6 = np.empty(6)
-        de6 = np.empty(6)
-        drift6 = np.empty(6)
-        J6 = np.empty((6, Jf.shape[1]))
-        p = pose.translation
-        e6[:3] = X_d.translation - p
-        J6[:3] = Jf[:3]
-        de6[:3] = nu_d[:3] - Jf[:3] @ v
-        drift6[:3] = a_d[:3] - dJv[:3]
-        x6 = np.empty(6)
-        xd6 = np.empty(6)
-        x6[:3], xd6[:3] = p, X_d.translation
-        if self._has_rotation:
-            R, R_d = pose.rotation, X_d.rotation
-            R_e = R_d @ R.T
-            Jlog = pin.Jlog3(R_e)
-            Jw = Jf[3:]
-            Rt_wd = R_e.T @ nu_d[3:]
-            w_e = Rt_wd - Jw @ v
-            dw_e_free = R_e.T @ a_d[3:] - np.cross(w_e, Rt_wd) - dJv[3:]
-            theta = pin.log3(R_e)
-            dtheta = Jlog @ w_e
-            e6[3:] = L * theta
-            de6[3:] = L * dtheta
-            J6[3:] = L * (Jlog @ Jw)
-            drift6[3:] = L * (_hlog3(R_e, theta, dtheta, w_e) @ w_e + Jlog @ dw_e_free)
-            x6[3:] = L * pin.log3(R)
-            xd6[3:] = L * pin.log3(R_d)
-        else:
-            x6[3:] = xd6[3:] = e6[3:] = de6[3:] = drift6[3:] = 0.0
-            J6[3:] = 0.0
-        rows = self.rows
-        return TaskState(x=x6[rows], e=e6[rows], de=de6[rows], J=J6[rows], drift=drift6[rows], x_des=xd6[rows])
-
-    def state_compiled(self, terms: Terms, v: np.ndarray, reference: tuple) -> TaskState:
-        """:meth:`state` by the compiled kernel (same values to round-off; used to analyse long runs)."""
-        from robust_ts.kernels.tasks import pose_state
-
-        X_d, nu_d, a_d = reference
-        pose = terms.pose
-        rows = self._rows_int
         e, de, J, drift, x, x_des = pose_state(
-            np.ascontiguousarray(terms.J), np.ascontiguousarray(terms.dJv), pose.translation, pose.rotation, rows,
-            X_d.translation, X_d.rotation, np.asarray(nu_d, float), np.asarray(a_d, float), v, self.rotation_scale,
+            J6, dJv, pose.translation, pose.rotation, self._rows_int, X_d.translation, X_d.rotation, nu_d, a_d, v,
+            self.rotation_scale,
         )  # fmt: skip
         return TaskState(x=x, e=e, de=de, J=J, drift=drift, x_des=x_des)
 
