@@ -8,10 +8,10 @@ import pytest
 
 import robust_ts as rts
 from robust_ts.kernels.aba import articulated_body_acceleration
-from robust_ts.kernels.abi import N_BODY_WORK
+from robust_ts.kernels.abi import N_BODY_WORK, RK4Row
 from robust_ts.plants import Friction, SinusoidalDisturbance
 from robust_ts.plants.pinocchio import PinocchioSubstepper, articulated_model
-from robust_ts.scenarios import ARMS
+from robust_ts.scenarios import ARMS, LOCKED_JOINTS
 
 
 def _compiled_aba(model: pin.Model):
@@ -28,8 +28,14 @@ def _compiled_aba(model: pin.Model):
 
 
 def _states(model: pin.Model, rng: np.random.Generator, count: int):
-    lo = np.maximum(model.lowerPositionLimit, -np.pi)  # no limit (±inf or ±max float): a turn
-    hi = np.minimum(model.upperPositionLimit, np.pi)
+    """Joint angles and offsets (nv: a continuous joint's θ), velocities and torques."""
+    lo, hi = np.full(model.nv, -np.pi), np.full(model.nv, np.pi)  # no limit (±inf or ±max float): a turn
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.nq == joint.nv:
+            k, r = joint.idx_v, joint.idx_q
+            lo[k : k + joint.nv] = np.maximum(model.lowerPositionLimit[r : r + joint.nq], -np.pi)
+            hi[k : k + joint.nv] = np.minimum(model.upperPositionLimit[r : r + joint.nq], np.pi)
     for _ in range(count):
         yield rng.uniform(lo, hi), 3.0 * rng.standard_normal(model.nv), 20.0 * rng.standard_normal(model.nv)
 
@@ -63,25 +69,39 @@ def _loaded(name: str) -> pin.Model:
 #: Every shipped arm as ``any_arm`` loads it (fingers locked), the full Panda (its fingers are prismatic, one
 #: about a skew axis), Talos' arm (rotor armature) and a hand-built model with skew axes and a branch.
 MODELS = {
-    **{name: lambda name=name: rts.RobotModel.from_example_robot_data(name).model for name in ARMS},
+    **{
+        name: lambda name=name: (
+            rts.RobotModel.from_example_robot_data(name, locked_joints=LOCKED_JOINTS.get(name, ())).model
+        )
+        for name in ARMS
+    },
     "panda with fingers (prismatic)": lambda: _loaded("panda"),
     "talos_arm (armature)": lambda: _loaded("talos_arm"),
     "unaligned axes, a branch": _unaligned_chain,
 }
 
 
+def _configuration(model: pin.Model, theta: np.ndarray) -> np.ndarray:
+    """Pinocchio's configuration of the joint angles and offsets ``theta`` (``(cos θ, sin θ)``: continuous joints)."""
+    q = np.empty(model.nq)
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        th = theta[joint.idx_v]
+        q[joint.idx_q : joint.idx_q + joint.nq] = (np.cos(th), np.sin(th)) if joint.nq == 2 else th
+    return q
+
+
 @pytest.mark.parametrize("name", list(MODELS))
 def test_the_compiled_pass_is_pinocchios_aba(name):
-    """q̈ from kernels/aba.py equals ``pin.aba`` (both conventions) to round-off over random states."""
+    """q̈ from kernels/aba.py equals ``pin.aba`` (both conventions) to round-off over random states; a continuous
+    joint's angle θ is ``q = (cos θ, sin θ)`` for Pinocchio."""
     model = MODELS[name]()
-    if model.nq != model.nv:  # continuous joints (q = (cos, sin)): the RK4 substep is not compiled for them
-        assert articulated_model(model) is None
-        return
     data = model.createData()
     aba = _compiled_aba(model)
     rng = np.random.default_rng(0)
-    for q, v, tau in _states(model, rng, 40):
-        ours = aba(q, v, tau)
+    for theta, v, tau in _states(model, rng, 40):
+        ours = aba(theta, v, tau)
+        q = _configuration(model, theta)
         scale = 1.0 + np.max(np.abs(ours))
         world = pin.aba(model, data, q, v, tau, pin.Convention.WORLD)
         np.testing.assert_allclose(ours, world, rtol=0, atol=1e-11 * scale)
@@ -90,6 +110,16 @@ def test_the_compiled_pass_is_pinocchios_aba(name):
     M = pin.crba(model, data, q)
     np.testing.assert_allclose(M @ ours, tau - pin.nonLinearEffects(model, data, q, v), rtol=0,
                                atol=1e-9 * (1.0 + np.max(np.abs(tau))))  # fmt: skip
+
+
+def test_a_massless_subtree_gives_nan_as_pin_aba_does():
+    """Bravo 7's massless fingers (not locked): a zero articulated inertia gives NaN, as ``pin.aba``, not an
+    exception out of the compiled pass (the run's divergence check then names it)."""
+    model = rts.RobotModel.from_example_robot_data("bravo7_gripper").model
+    assert model.inertias[model.njoints - 1].mass == 0.0
+    q, v = np.zeros(model.nv), np.zeros(model.nv)
+    assert np.all(np.isnan(pin.aba(model, model.createData(), _configuration(model, q), v, v)))
+    assert not np.any(np.isfinite(_compiled_aba(model)(q, v, v)))
 
 
 def test_joints_it_does_not_know_keep_pinocchio():
@@ -146,3 +176,71 @@ def test_advance_is_hold_then_step(panda):
     np.testing.assert_array_equal(fused.v, apart.v)
     np.testing.assert_array_equal(fused.tau, apart.tau)
     assert np.ptp(fused.q - q0) > 1e-3
+
+
+def _continuous_plant() -> rts.Plant:
+    """Kinova's arm (three continuous joints, nq = 9, nv = 6) with friction and a sinusoidal disturbance."""
+    robot = rts.RobotModel.from_example_robot_data("kinova")
+    return rts.Plant(robot, Friction(0.5, 0.2), SinusoidalDisturbance(0.3, 0.2, 2.0, nv=robot.nv))
+
+
+class _LoopIntegrated(rts.Plant):
+    """The same plant without a substepper of its own: the loop integrates ``q₀ ⊕ δ`` with ``pin.integrate``."""
+
+    def substepper(self, q0, v0, h):
+        return None
+
+
+def test_continuous_joints_step_in_one_compiled_call_as_the_loop_integrates_them():
+    """nq ≠ nv (continuous joints): the compiled substep keeps the angles and writes ``q = (cos θ, sin θ)``; a 1 kHz
+    run of 0.5 s equals the loop's own RK4 on ``q₀ ⊕ δ`` with ``pin.aba`` (1e-12), ``q`` stays on the circles."""
+    plant = _continuous_plant()
+    robot, nv = plant.robot, plant.nv
+    stepper = plant.substepper(pin.neutral(robot.model), np.zeros(nv), 1e-3)
+    assert isinstance(stepper, PinocchioSubstepper) and stepper.compiled_aba and stepper.q.shape == (robot.nq,)
+    slow = _LoopIntegrated(robot, Friction(0.5, 0.2), SinusoidalDisturbance(0.3, 0.2, 2.0, nv=nv))
+    rng = np.random.default_rng(1)
+    q0 = _configuration(robot.model, rng.uniform(-np.pi, np.pi, nv))
+    phase = np.arange(nv)
+
+    def ctrl(t, q, v):  # open loop: the arm swings under gravity, friction and this
+        return 0.5 * np.sin(3.0 * t + phase)
+
+    a = rts.simulate(plant, ctrl, q0, np.zeros(nv), 0.5, control_period=1e-3, analyse=False)
+    b = rts.simulate(slow, ctrl, q0, np.zeros(nv), 0.5, control_period=1e-3, analyse=False)
+    assert np.ptp(b.v) > 1.0  # it moved
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-11)
+    for j in range(1, robot.model.njoints):
+        joint = robot.model.joints[j]
+        if joint.nq == 2:
+            c, s = a.q[:, joint.idx_q], a.q[:, joint.idx_q + 1]
+            np.testing.assert_allclose(c * c + s * s, 1.0, rtol=0, atol=4e-16)
+
+
+def test_a_written_configuration_is_where_the_next_substep_starts():
+    """The caller may write ``q`` between substeps (the contract): the next substep starts from it, as a new
+    substepper from that state does, to the bit; turn after turn the angles stay within [−π, π]."""
+    robot = rts.RobotModel.from_example_robot_data("kinova")
+    robot.model.gravity.linear = np.zeros(3)  # spinning freely: every joint goes round and round
+    plant = rts.Plant(robot)
+    nv, tau = plant.nv, np.zeros(plant.nv)
+    stepper = plant.substepper(pin.neutral(robot.model), np.full(nv, 3.0), 1e-3)
+    turns = np.zeros(nv)
+    for k in range(1500):
+        stepper.advance(1e-3 * k, tau)
+        turns += np.abs(stepper.v) * 1e-3 / (2.0 * np.pi)
+    angles = stepper._X[RK4Row.DELTA, :nv]
+    assert np.all(turns[[3, 5]] > 1.5) and np.all(np.abs(angles[[0, 3, 5]]) <= np.pi)  # continuous joints: round
+    q1 = _configuration(robot.model, np.linspace(-3.0, 3.0, nv))
+    stepper.q[:] = q1
+    stepper.v[:] = 0.5
+    fresh = plant.substepper(q1, np.full(nv, 0.5), 1e-3)
+    tau = np.linspace(-0.5, 0.5, nv)
+    for k in range(5):
+        stepper.advance(1e-3 * k, tau)
+        fresh.advance(1e-3 * k, tau)
+    np.testing.assert_array_equal(stepper.q, fresh.q)
+    np.testing.assert_array_equal(stepper.v, fresh.v)
+    with pytest.raises(rts.InvalidArgument, match="compiled articulated-body pass"):
+        PinocchioSubstepper(plant, q1, np.zeros(nv), 1e-3, compiled_aba=False)

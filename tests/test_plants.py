@@ -92,10 +92,16 @@ def test_which_plants_step_themselves(two_link):
     assert isinstance(stepper, Substepper) and stepper.h == 1e-3
     assert not isinstance(SwitchedPlant(plant, plant, 0.5), SteppingPlant)  # integrated by the loop
     continuous = rts.RobotModel.from_example_robot_data("double_pendulum_continuous")
-    p = rts.Plant(continuous)
-    assert isinstance(p, SteppingPlant) and p.substepper(pin.neutral(continuous.model), np.zeros(2), 1e-3) is None
-    loop = SampledLoop(p, lambda t, q, v: np.zeros(2), pin.neutral(continuous.model), np.zeros(2), 1e-3)
-    assert loop.delta.shape == (2,) and loop.q.shape == (4,)  # q = q₀ ⊕ δ on the generic path
+    stepper = rts.Plant(continuous).substepper(pin.neutral(continuous.model), np.zeros(2), 1e-3)
+    assert isinstance(stepper, Substepper) and stepper.q.shape == (4,)  # continuous joints: compiled too
+    model = pin.Model()  # a ball joint (quaternion, nq = 4, nv = 3): the loop integrates q₀ ⊕ δ itself
+    jid = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    model.appendBodyToJoint(jid, pin.Inertia(1.0, np.array([0.0, 0.0, -0.3]), np.eye(3) * 0.01), pin.SE3.Identity())
+    model.addFrame(pin.Frame("tool", jid, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.3])), pin.FrameType.OP_FRAME))
+    p = rts.Plant(rts.RobotModel(model, ee_frame="tool"))
+    assert isinstance(p, SteppingPlant) and p.substepper(pin.neutral(model), np.zeros(3), 1e-3) is None
+    loop = SampledLoop(p, lambda t, q, v: np.zeros(3), pin.neutral(model), np.zeros(3), 1e-3)
+    assert loop.delta.shape == (3,) and loop.q.shape == (4,)  # q = q₀ ⊕ δ on the generic path
 
 
 def test_the_loop_state_is_the_plant_steppers(two_link):

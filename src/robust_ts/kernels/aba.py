@@ -174,7 +174,7 @@ def _tip_to_root(bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, tau: np.nd
         for r in range(6):
             D += w[S + r] * w[U + r]
             Sp += w[S + r] * w[PA + r]
-        d_inv = 1.0 / D
+        d_inv = 1.0 / D if D != 0.0 else np.inf  # a massless subtree: inf, then NaN, as pin.aba (no exception)
         u = tau[ints[i, BodyInt.IDX_V]] - Sp
         w[BodyWork.D_INV], w[BodyWork.U_BIAS] = d_inv, u
         parent = ints[i, BodyInt.PARENT]

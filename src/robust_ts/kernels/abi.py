@@ -261,6 +261,15 @@ class RK4Int(IntEnum):
     BODY_ADDRESS = 6  #: address of its model block (:class:`BodyColumn` columns, one row per joint)
     BODY_INT_ADDRESS = 7  #: address of its int block (:class:`BodyInt` columns)
     BODY_WORK_ADDRESS = 8  #: address of its workspace (:class:`BodyWork` columns)
+    #: 1: the state row ``DELTA`` holds joint angles and the configuration (nq ≠ nv: continuous joints,
+    #: ``q = (cos θ, sin θ)``) lives at ``CONFIG_ADDRESS``; 0: ``DELTA`` is the configuration itself
+    CONFIG = 9
+    NQ = 10  #: nq
+    #: address of the configuration block, ``(2, nq)`` floats: row 0 ``q`` (the caller reads and writes it), row 1
+    #: the ``q`` the last substep wrote (a row 0 that differs from it was written by the caller)
+    CONFIG_ADDRESS = 11
+    #: address of the configuration map, ``(nv, 2)`` ints: per velocity index its ``idx_q`` and 1 if continuous
+    CONFIG_MAP_ADDRESS = 12
 
 
 #: Slots of the RK4 ``sizes`` array.
@@ -268,9 +277,11 @@ N_RK4_INTS = len(RK4Int)
 
 
 class JointKind(IntEnum):
-    """The joints the compiled articulated-body pass knows (1-DoF, ``nq = nv = 1``), along a unit axis ``a``."""
+    """The joints the compiled articulated-body pass knows (1-DoF: ``nv = 1``), along a unit axis ``a``."""
 
-    REVOLUTE = 0  #: rotation by q about ``a``: Pinocchio's RX, RY, RZ, RevoluteUnaligned
+    #: rotation by q about ``a``: Pinocchio's RX, RY, RZ, RevoluteUnaligned; also the continuous (unbounded)
+    #: RUBX, RUBY, RUBZ, whose angle θ the RK4 state holds (``q = (cos θ, sin θ)``)
+    REVOLUTE = 0
     PRISMATIC = 1  #: translation by q along ``a``: PX, PY, PZ, PrismaticUnaligned
 
 

@@ -92,6 +92,12 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
     ``X`` holds the rows of :class:`~robust_ts.kernels.abi.RK4Row` (``X.shape[1] ≥ max(n, N_RK4_CONSTANTS)``), the
     last one the constants :class:`~robust_ts.kernels.abi.RK4Constant`; ``sizes`` the ints
     :class:`~robust_ts.kernels.abi.RK4Int`. The hot loop calls it as :func:`rk4_stage_at`.
+
+    With :attr:`~robust_ts.kernels.abi.RK4Int.CONFIG` set (continuous joints, nq ≠ nv), ``δ`` holds the joint
+    angles: stage 0 first takes them from the configuration where the caller wrote it
+    (:func:`_angles_from_configuration`) and the last stage writes the configuration back
+    (:func:`_configuration_from_angles`). A continuous joint's rotation is a function of its angle alone, so
+    RK4 on the angle is RK4 on the joint's circle, as ``q₀ ⊕ δ`` would integrate it.
     """
     R, C = RK4Row, RK4Constant
     n = sizes[RK4Int.N]
@@ -111,8 +117,12 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
                 X[R.DELTA, i] += h / 6.0 * X[R.SUM_V, i]
                 X[R.V, i] += h / 6.0 * X[R.SUM_A, i]
         if k == 3:
+            if sizes[RK4Int.CONFIG] != 0:
+                _configuration_from_angles(X, sizes)
             return
     else:
+        if sizes[RK4Int.CONFIG] != 0:
+            _angles_from_configuration(X, sizes)
         for i in range(n):
             X[R.Q_STAGE, i] = X[R.DELTA, i]
             X[R.V_STAGE, i] = X[R.V, i]
@@ -126,6 +136,48 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
         else:
             td = X[row, i]
         X[R.NET, i] = X[R.TAU, i] - (X[R.VISCOUS, i] * vi + X[R.COULOMB, i] * np.tanh(vi / width) + td)
+
+
+@njit(cache=True, inline="always")
+def _configuration(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """The configuration block ``(2, nq)`` and the map ``(nv, 2)`` of :attr:`~robust_ts.kernels.abi.RK4Int.CONFIG`."""
+    config = carray(as_pointer(sizes[RK4Int.CONFIG_ADDRESS]), (2, sizes[RK4Int.NQ]))
+    return config, carray(as_int_pointer(sizes[RK4Int.CONFIG_MAP_ADDRESS]), (sizes[RK4Int.N], 2))
+
+
+@njit(cache=True)
+def _angles_from_configuration(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``θ`` (row ``DELTA``) from the configuration: ``q[idx_q]`` for a 1-DoF joint, ``atan2(s, c)`` for a
+    continuous one whose ``(c, s)`` differ from what the last substep wrote (the caller set it; else θ is
+    kept, to the bit)."""
+    config, qmap = _configuration(sizes)
+    for i in range(sizes[RK4Int.N]):
+        iq = qmap[i, 0]
+        if qmap[i, 1] == 0:
+            X[RK4Row.DELTA, i] = config[0, iq]
+            continue
+        c, s = config[0, iq], config[0, iq + 1]
+        if c != config[1, iq] or s != config[1, iq + 1]:
+            X[RK4Row.DELTA, i] = np.arctan2(s, c)
+            config[1, iq], config[1, iq + 1] = c, s
+
+
+@njit(cache=True)
+def _configuration_from_angles(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The configuration from ``θ`` (row ``DELTA``): ``q[idx_q] = θ``, or ``(cos θ, sin θ)`` for a continuous
+    joint, whose θ is first brought back into ``[−π, π]`` (it would lose digits growing turn after turn)."""
+    config, qmap = _configuration(sizes)
+    for i in range(sizes[RK4Int.N]):
+        iq, th = qmap[i, 0], X[RK4Row.DELTA, i]
+        if qmap[i, 1] == 0:
+            config[0, iq] = th
+            continue
+        if abs(th) > np.pi:
+            th -= 2.0 * np.pi * np.round(th / (2.0 * np.pi))
+            X[RK4Row.DELTA, i] = th
+        c, s = np.cos(th), np.sin(th)
+        config[0, iq], config[0, iq + 1] = c, s
+        config[1, iq], config[1, iq + 1] = c, s
 
 
 @njit(cache=True, inline="always")

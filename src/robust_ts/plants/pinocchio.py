@@ -132,9 +132,9 @@ class Plant:
 
     def substepper(self, q0: np.ndarray, v0: np.ndarray, h: float) -> PinocchioSubstepper | None:
         """This plant's compiled RK4 substep of length ``h`` from ``(q0, v0)``
-        (:class:`PinocchioSubstepper`), or ``None`` when nq ≠ nv (the caller integrates
-        :meth:`acceleration` on ``q₀ ⊕ δ`` itself)."""
-        if self.nq != self.nv:
+        (:class:`PinocchioSubstepper`), or ``None`` when nq ≠ nv through a joint the compiled pass does not know
+        (anything but continuous revolute joints): the caller then integrates :meth:`acceleration` on ``q₀ ⊕ δ``."""
+        if self.nq != self.nv and articulated_model(self.robot.model) is None:
             return None
         return PinocchioSubstepper(self, q0, v0, h)
 
@@ -180,13 +180,18 @@ _JOINTS: dict[str, tuple[JointKind, tuple[float, float, float] | None]] = {
     "JointModelPY": (JointKind.PRISMATIC, (0.0, 1.0, 0.0)),
     "JointModelPZ": (JointKind.PRISMATIC, (0.0, 0.0, 1.0)),
     "JointModelPrismaticUnaligned": (JointKind.PRISMATIC, None),
+    # continuous joints, q = (cos θ, sin θ): the pass takes θ (the RK4 substep keeps it, PinocchioSubstepper)
+    "JointModelRUBX": (JointKind.REVOLUTE, (1.0, 0.0, 0.0)),
+    "JointModelRUBY": (JointKind.REVOLUTE, (0.0, 1.0, 0.0)),
+    "JointModelRUBZ": (JointKind.REVOLUTE, (0.0, 0.0, 1.0)),
 }
 
 
 def articulated_model(model: pin.Model) -> tuple[np.ndarray, np.ndarray] | None:
     """The model blocks of :func:`~robust_ts.kernels.aba.articulated_body_acceleration` (float rows
     :class:`~robust_ts.kernels.abi.BodyColumn`, int rows :class:`~robust_ts.kernels.abi.BodyInt`, one per joint
-    in Pinocchio's order, parents first), or ``None`` if a joint is not one it knows (1-DoF revolute or prismatic)."""
+    in Pinocchio's order, parents first), or ``None`` if a joint is not one it knows (1-DoF revolute or prismatic,
+    continuous revolute). The pass reads each joint's angle or offset at the joint's velocity index."""
     n = model.njoints - 1
     bodies, ints = np.zeros((n, N_BODY_COLUMNS)), np.zeros((n, N_BODY_INTS), dtype=np.int64)
     C = BodyColumn
@@ -213,8 +218,23 @@ def articulated_model(model: pin.Model) -> tuple[np.ndarray, np.ndarray] | None:
     return bodies, ints
 
 
+def _configuration_blocks(model: pin.Model, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The configuration block ``(2, nq)`` (row 0: ``q0``; row 1: NaN, so that the first stage takes every angle
+    from ``q0``) and the map ``(nv, 2)`` (``idx_q``, 1 for a continuous joint) of
+    :attr:`~robust_ts.kernels.abi.RK4Int.CONFIG`."""
+    if q0.shape != (model.nq,):
+        raise InvalidArgument(f"`q0` must have shape ({model.nq},), got {q0.shape}")
+    config = np.full((2, model.nq), np.nan)
+    config[0] = q0
+    qmap = np.zeros((model.nv, 2), dtype=np.int64)
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        qmap[joint.idx_v] = joint.idx_q, int(joint.nq == 2)
+    return config, qmap
+
+
 class PinocchioSubstepper:
-    r"""The compiled RK4 substep of a :class:`Plant` with nq = nv (a :class:`~robust_ts.contracts.Substepper`).
+    r"""The compiled RK4 substep of a :class:`Plant` (a :class:`~robust_ts.contracts.Substepper`).
 
     With τ held (zero-order hold) over ``[t, t + h]``, one substep integrates
 
@@ -225,7 +245,10 @@ class PinocchioSubstepper:
     ``(t + h/2, q + h/2 v₁, v + h/2 a₁)``, ``(t + h/2, q + h/2 v₂, v + h/2 a₂)``,
     ``(t + h, q + h v₃, v + h a₃)``, then ``q += h/6 (v₁ + 2v₂ + 2v₃ + v₄)`` and
     ``v += h/6 (a₁ + 2a₂ + 2a₃ + a₄)``. ``q̇ = v`` holds exactly because nq = nv
-    (the position state is ``q`` itself).
+    (the position state is ``q`` itself). With continuous joints (nq ≠ nv, ``q = (cos θ, sin θ)``) the
+    position state is every joint's angle or offset, the articulated-body pass takes the angles, and ``q``
+    is written from them after each substep (a joint's rotation depends on its angle alone, so this is
+    the RK4 of ``q₀ ⊕ δ``); such plants need the compiled pass.
 
     All state lives in one block ``X`` (rows :class:`~robust_ts.kernels.abi.RK4Row`). When every joint is
     1-DoF revolute or prismatic (every shipped arm), a substep is one compiled call,
@@ -244,33 +267,43 @@ class PinocchioSubstepper:
     :meth:`hold`, or between substeps.
 
     Args:
-        plant: The plant (nq = nv); its ``robot.data`` is the workspace of ``aba``.
+        plant: The plant; its ``robot.data`` is the workspace of ``aba``.
         q0, v0: Initial state.
         h: Substep length in [s].
         compiled_aba: ``False`` keeps ``pin.aba`` even where the compiled pass knows every joint (the oracle).
 
     Attributes:
-        q, v: The state ``(nv,)``: views of ``X``, updated in place (copy to keep them).
+        q, v: The state ``(nq,)``, ``(nv,)``: views, updated in place (copy to keep them).
         tau: The held torque ``(nv,)``.
         h: The substep length in [s].
     """
 
     def __init__(self, plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, *, compiled_aba: bool = True) -> None:
-        if plant.nq != plant.nv:
-            raise InvalidArgument("the compiled RK4 substep needs nq = nv (1-DoF joints that are not `continuous`)")
-        nv = plant.nv
+        nq, nv = plant.nq, plant.nv
+        robot = plant.robot
+        blocks = articulated_model(robot.model) if compiled_aba or nq != nv else None
+        if nq != nv and (blocks is None or not compiled_aba):
+            raise InvalidArgument("the RK4 substep of a plant with nq ≠ nv needs the compiled articulated-body pass "
+                                  "(continuous revolute joints; not `compiled_aba=False`)")  # fmt: skip
         self.h = float(h)
         R = RK4Row
-        X, fn, sinusoid = rk4_block(plant, q0, v0, self.h)
+        q0 = np.asarray(q0, dtype=float)
+        X, fn, sinusoid = rk4_block(plant, q0 if nq == nv else np.zeros(nv), v0, self.h)
         self._X, self._disturbance_fn = X, fn  # fn: a Python T_d(t), or None (compiled)
-        self.q, self.v, self.tau = X[R.DELTA, :nv], X[R.V, :nv], X[R.TAU, :nv]
+        self.v, self.tau = X[R.V, :nv], X[R.TAU, :nv]
         self._nv = nv
-        robot = plant.robot
         data = robot.data
         self._sizes = sizes = np.zeros(len(RK4Int), dtype=np.int64)
         sizes[RK4Int.N], sizes[RK4Int.SINUSOID] = nv, int(sinusoid)
         sizes[RK4Int.X_ADDRESS], sizes[RK4Int.X_COLUMNS] = X.ctypes.data, X.shape[1]
-        blocks = articulated_model(robot.model) if compiled_aba else None
+        if nq == nv:
+            self.q = X[R.DELTA, :nv]
+        else:  # continuous joints: X holds the angles, the configuration lives in its own block (kernels.plant)
+            self._config, self._config_map = _configuration_blocks(robot.model, q0)
+            self.q = self._config[0]
+            sizes[RK4Int.CONFIG], sizes[RK4Int.NQ] = 1, nq
+            sizes[RK4Int.CONFIG_ADDRESS] = self._config.ctypes.data
+            sizes[RK4Int.CONFIG_MAP_ADDRESS] = self._config_map.ctypes.data
         #: True when a substep is one compiled call (the articulated-body pass in numba), False: four ``pin.aba``.
         self.compiled_aba = blocks is not None
         if blocks is not None:
