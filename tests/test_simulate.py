@@ -57,8 +57,10 @@ def test_incommensurate_periods_are_rejected(two_link):
 @pytest.mark.parametrize("period", [None, 1e-3])
 def test_divergence_raises_with_the_partial_result(two_link, period):
     plant = rts.Plant(two_link)
+    calls = []
 
     def runaway(t, q, v):
+        calls.append(t)
         return np.array([5e4, -5e4]) * (1 + t)
 
     with pytest.raises(rts.SimulationDiverged) as err:
@@ -67,6 +69,9 @@ def test_divergence_raises_with_the_partial_result(two_link, period):
     assert partial is not None and 0 < len(partial) < 5001
     assert partial.meta["status"] == "diverged"
     assert np.all(np.abs(partial.v) < 50.0)
+    # it stops at the step that went too fast (~1 ms in), not at the end of the integrator's 1 s chunk: that
+    # took 1.66 million controller calls of ever smaller stiff steps (45 s) before
+    assert len(calls) < 1000 and max(calls) < 0.01
 
 
 def test_bad_simulation_input(two_link):

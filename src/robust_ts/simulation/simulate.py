@@ -324,7 +324,9 @@ def _record(controller: Controller) -> object:
 def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TAU, diags,
                     method, rtol, atol, max_step, diverged, budget) -> int:  # fmt: skip
     """Integrate in chunks of about 1 s, each one SciPy solver stepped here (as ``solve_ivp`` with ``t_eval``
-    does), so that every step meets the budget, the stall check and the progress bar."""
+    does), so that every step meets the budget, the stall check, the progress bar and the divergence check
+    (a state gone NaN or too fast stops the run at that step, not at the end of its chunk: a stiff
+    blow-up otherwise kept the solver taking ever smaller steps for the rest of the second)."""
     nv = plant.nv
     acc = plant.acceleration
     solver_class = _solver_class(method)
@@ -360,6 +362,10 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
                 ts.append(t_eval[i:i_new])
                 ys.append(solver.dense_output()(t_eval[i:i_new]))
                 i = i_new
+            if diverged(config(solver.y[:nv]), solver.y[nv:]):
+                if ts:  # the samples up to here: store raises at the first bad one, if one is
+                    store(np.concatenate(ts), np.hstack(ys), k)
+                raise _Diverged.bad_state(float(solver.t), len(diags))
             try:
                 budget.step(solver.t, len(diags))
             except _Diverged as exc:  # keep what this chunk computed
