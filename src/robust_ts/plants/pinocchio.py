@@ -134,7 +134,7 @@ class Plant:
         """This plant's compiled RK4 substep of length ``h`` from ``(q0, v0)``
         (:class:`PinocchioSubstepper`), or ``None`` when nq ≠ nv through a joint the compiled pass does not know
         (anything but continuous revolute joints): the caller then integrates :meth:`acceleration` on ``q₀ ⊕ δ``."""
-        if self.nq != self.nv and articulated_model(self.robot.model) is None:
+        if self.nq != self.nv and not knows_every_joint(self.robot.model):
             return None
         return PinocchioSubstepper(self, q0, v0, h)
 
@@ -187,20 +187,24 @@ _JOINTS: dict[str, tuple[JointKind, tuple[float, float, float] | None]] = {
 }
 
 
+def knows_every_joint(model: pin.Model) -> bool:
+    """Whether :func:`articulated_model` knows every joint of ``model`` (it then returns its blocks, else ``None``)."""
+    return all(model.joints[j].shortname() in _JOINTS for j in range(1, model.njoints))
+
+
 def articulated_model(model: pin.Model) -> tuple[np.ndarray, np.ndarray] | None:
     """The model blocks of :func:`~robust_ts.kernels.aba.articulated_body_acceleration` (float rows
     :class:`~robust_ts.kernels.abi.BodyColumn`, int rows :class:`~robust_ts.kernels.abi.BodyInt`, one per joint
     in Pinocchio's order, parents first), or ``None`` if a joint is not one it knows (1-DoF revolute or prismatic,
     continuous revolute). The pass reads each joint's angle or offset at the joint's velocity index."""
+    if not knows_every_joint(model):
+        return None
     n = model.njoints - 1
     bodies, ints = np.zeros((n, N_BODY_COLUMNS)), np.zeros((n, N_BODY_INTS), dtype=np.int64)
     C = BodyColumn
     for j in range(1, model.njoints):
         joint = model.joints[j]
-        known = _JOINTS.get(joint.shortname())
-        if known is None:
-            return None
-        kind, axis = known
+        kind, axis = _JOINTS[joint.shortname()]
         row, placement, inertia = bodies[j - 1], model.jointPlacements[j], model.inertias[j]
         a = np.asarray(joint.extract().axis).ravel() if axis is None else np.array(axis)
         R = placement.rotation
@@ -281,8 +285,8 @@ class PinocchioSubstepper:
     def __init__(self, plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, *, compiled_aba: bool = True) -> None:
         nq, nv = plant.nq, plant.nv
         robot = plant.robot
-        blocks = articulated_model(robot.model) if compiled_aba or nq != nv else None
-        if nq != nv and (blocks is None or not compiled_aba):
+        blocks = articulated_model(robot.model) if compiled_aba else None
+        if nq != nv and blocks is None:
             raise InvalidArgument("the RK4 substep of a plant with nq ≠ nv needs the compiled articulated-body pass "
                                   "(continuous revolute joints; not `compiled_aba=False`)")  # fmt: skip
         self.h = float(h)
