@@ -343,6 +343,12 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
     log = diags.start(controller, plant, len(t_grid), every_sample_controlled=True)
     store = partial(_store_continuous, compute, controller, config, nv, Q, V, TAU, diags, diverged, log)
     chunk = max(1, int(round(1.0 / (t_grid[1] - t_grid[0])))) if len(t_grid) > 1 else 1  # ~1 s per solve
+
+    def keep(ts: list[np.ndarray], ys: list[np.ndarray], k0: int) -> None:
+        """Store the samples a chunk has so far before the run stops (``store`` raises at the first bad one)."""
+        if ts:
+            store(np.concatenate(ts), np.hstack(ys), k0)
+
     k, last = 0, len(t_grid) - 1
     while k < last:
         k1 = min(k + chunk, last)
@@ -354,8 +360,7 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
         while solver.status == "running":
             message = solver.step()
             if solver.status == "failed":
-                if ts:
-                    store(np.concatenate(ts), np.hstack(ys), k)
+                keep(ts, ys, k)
                 raise _Diverged(f"integrator failed: {message}", len(diags))
             i_new = int(np.searchsorted(t_eval, solver.t, side="right"))
             if i_new > i:
@@ -363,14 +368,12 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
                 ys.append(solver.dense_output()(t_eval[i:i_new]))
                 i = i_new
             if diverged(config(solver.y[:nv]), solver.y[nv:]):
-                if ts:  # the samples up to here: store raises at the first bad one, if one is
-                    store(np.concatenate(ts), np.hstack(ys), k)
+                keep(ts, ys, k)  # a bad sample up to here raises first, with its time
                 raise _Diverged.bad_state(float(solver.t), len(diags))
             try:
                 budget.step(solver.t, len(diags))
             except _Diverged as exc:  # keep what this chunk computed
-                if ts:
-                    store(np.concatenate(ts), np.hstack(ys), k)
+                keep(ts, ys, k)
                 raise _Diverged(str(exc), len(diags), stalled=exc.stalled) from None
         t_out, y_out = np.concatenate(ts), np.hstack(ys)
         store(t_out[:-1], y_out[:, :-1], k)
