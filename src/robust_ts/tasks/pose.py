@@ -99,9 +99,7 @@ class PoseTask(Task):
         self.axes = tuple(names)
         self.frame = frame
         self.rotation_scale = positive(rotation_scale, "rotation_scale")
-        self._rows = np.array([_POSE_ROWS[a] for a in self.axes])
-        self._rows_int = self._rows.astype(np.int64)
-        self._has_rotation = bool(np.any(self.rows >= 3))
+        self._rows = np.array([_POSE_ROWS[a] for a in self.axes], dtype=np.int64)
 
     @property
     def rows(self) -> np.ndarray:
@@ -151,12 +149,12 @@ class PoseTask(Task):
             raise InvalidArgument(f"PoseTask needs a 6-D twist and acceleration, got shapes {nu_d.shape}, {a_d.shape}")
         J6, dJv = np.ascontiguousarray(terms.J, dtype=float), np.ascontiguousarray(terms.dJv, dtype=float)
         v = np.ascontiguousarray(v, dtype=float)
-        if J6.shape != (6, v.shape[0]) or dJv.shape != (6,):
+        if v.ndim != 1 or J6.shape != (6, v.shape[0]) or dJv.shape != (6,):
             raise InvalidArgument(f"PoseTask needs a 6 × nv frame Jacobian and nv velocities, got J of shape "
                                   f"{J6.shape} and v of shape {v.shape}")  # fmt: skip
         pose = terms.pose
         e, de, J, drift, x, x_des = pose_state(
-            J6, dJv, pose.translation, pose.rotation, self._rows_int, X_d.translation, X_d.rotation, nu_d, a_d, v,
+            J6, dJv, pose.translation, pose.rotation, self._rows, X_d.translation, X_d.rotation, nu_d, a_d, v,
             self.rotation_scale,
         )  # fmt: skip
         return TaskState(x=x, e=e, de=de, J=J, drift=drift, x_des=x_des)
