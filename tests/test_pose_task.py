@@ -188,11 +188,16 @@ def test_pose_state_equals_the_oracle_at_every_rotation_error(axes):
         axis = rng.normal(size=3)
         R_d = pin.exp3(angle * axis / np.linalg.norm(axis)) @ pose.rotation
         sample = (pin.SE3(R_d, pose.translation + rng.normal(0, 0.01, 3)), rng.normal(0, 0.3, 6), rng.normal(0, 1, 6))
-        ts = task.state(robot.terms(q, v), v, sample)
+        terms = robot.terms(q, v)
+        ts = task.state(terms, v, sample)
         want = task_state(SimpleNamespace(task=task, model=robot, reference=lambda t, s=sample: s), 0.0, q, v)
         for name in ("e", "de", "J", "drift"):
             a, b = getattr(ts, name), want[name]
             assert np.linalg.norm(a - b) <= 1e-9 * np.linalg.norm(b) + 1e-12, (angle, name, a - b)
+        # the coordinates: [p; L log3(R)] of the frame and of the reference, on the task's rows
+        np.testing.assert_allclose(ts.x, task.coordinates(terms), rtol=1e-9, atol=1e-12)
+        x_des = np.concatenate((sample[0].translation, 0.2 * pin.log3(R_d)))[task.rows]
+        np.testing.assert_allclose(ts.x_des, x_des, rtol=1e-9, atol=1e-12)
 
 
 def test_pose_state_names_a_bad_reference():
