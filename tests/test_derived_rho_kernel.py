@@ -1,5 +1,6 @@
-"""The compiled DerivedRho (``robust_ts.kernels.derived_rho``) against ``DerivedRho.at``, ``DerivedRho.general_terms``
-(m ≤ n, an unknown payload), the oracle's independent general ρ and the torque regressor."""
+"""The compiled DerivedRho (``robust_ts.kernels.derived_rho``, ``general_rho``, ``body_shares``) against
+``DerivedRho.at``, ``DerivedRho.general_terms`` (m ≤ n, an unknown payload), the oracle's independent general ρ
+and the torque regressor."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pytest
 
 import robust_ts as rts
 from robust_ts.control.engine import PythonPathWarning
-from robust_ts.kernels.derived_rho import (
+from robust_ts.kernels.body_shares import (
     BODY_INERTIA,
     BODY_MASS,
     BODY_SIZE,
@@ -27,11 +28,11 @@ from robust_ts.kernels.derived_rho import (
     I_NV,
     OUT_RHO,
     TERMS,
-    DerivedRhoKernel,
     derived_rho_constants,
     friction_offset,
-    general_rho_kernel,
 )
+from robust_ts.kernels.derived_rho import DerivedRhoKernel
+from robust_ts.kernels.general_rho import general_rho_kernel
 from robust_ts.trajectories import PoseFigureEight
 from robust_ts.uncertainty import UncertaintySet
 from robust_ts.uncertainty.bounds import MassIntervalBounds

@@ -52,7 +52,8 @@ from robust_ts.kernels.abi import (
     Status,
     constants_offsets,
 )
-from robust_ts.kernels.derived_rho import I_REUSE_PAYLOAD, DerivedRhoKernel
+from robust_ts.kernels.body_shares import I_REUSE_PAYLOAD
+from robust_ts.kernels.derived_rho import DerivedRhoKernel
 from robust_ts.kernels.law import (
     SPEC_DAMPING,
     SPEC_LAM_MAX,

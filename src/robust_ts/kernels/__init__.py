@@ -6,6 +6,9 @@
 - :mod:`~robust_ts.kernels.frames`: a frame's placement, Jacobian and ``J̇q̇`` from joint buffers;
 - :mod:`~robust_ts.kernels.tasks`: position and pose task errors, the task metric;
 - :mod:`~robust_ts.kernels.law`: Eq. 18 + 42 with the operational-space core;
+- :mod:`~robust_ts.kernels.body_shares`: each body's share of ``h`` and the derived ρ's buffer layouts;
+- :mod:`~robust_ts.kernels.derived_rho`: the derived ρ of Eq. 26–27 (m = n) and its buffers' holder;
+- :mod:`~robust_ts.kernels.general_rho`: the general derived ρ (m ≤ n, a payload);
 - :mod:`~robust_ts.kernels.step`: one control step and its packed entry point;
 - :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
 - :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant.

@@ -29,8 +29,10 @@ from robust_ts.kernels.abi import (
     constants_offsets,
     out_offsets,
 )
-from robust_ts.kernels.derived_rho import ADDR_WIDTH, I_REUSE_PAYLOAD, derived_rho_kernel, general_rho_kernel
+from robust_ts.kernels.body_shares import ADDR_WIDTH, I_REUSE_PAYLOAD
+from robust_ts.kernels.derived_rho import derived_rho_kernel
 from robust_ts.kernels.frames import frame_terms, point_jacobian
+from robust_ts.kernels.general_rho import general_rho_kernel
 from robust_ts.kernels.law import (
     SPEC_LAM_MAX,
     SPEC_LAM_MIN,
@@ -186,7 +188,7 @@ def task_step(
             (:func:`~robust_ts.kernels.derived_rho.derived_rho_kernel`), or ``None``.
         pose, payload: ``None`` for a position task, for no payload bound; anything else otherwise.
         general: With ``derived``: ``None`` for Eq. 26–27 (m = n, no payload, :attr:`RhoKind.DERIVED`), anything
-            else for the general derived ρ (:func:`~robust_ts.kernels.derived_rho.general_rho_kernel`, m ≤ n and
+            else for the general derived ρ (:func:`~robust_ts.kernels.general_rho.general_rho_kernel`, m ≤ n and
             a payload, :attr:`RhoKind.DERIVED_GENERAL`; it reuses the law's ``λ_min, λ_max`` of ``Φ`` and ``τ₀``).
 
     ``None`` arguments are pruned before typing: a step compiles only the pieces its

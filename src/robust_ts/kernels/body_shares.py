@@ -1,0 +1,263 @@
+r"""What both derived-ρ kernels read and write: their buffers' layouts, the constants of a
+:class:`~robust_ts.uncertainty.rho.DerivedRho`, where ``data`` keeps each body's state, and each body's share of the
+inverse dynamics.
+
+After ``pin.crba(model, data, q, pin.Convention.WORLD)`` and ``pin.nonLinearEffects(model, data, q, v)``, ``data``
+holds for every joint ``i`` its placement ``oMi[i] = (R_i, p_i)``, its local velocity ``v_i = data.v[i]``, its local
+acceleration with gravity ``a_gf,i = data.a_gf[i]`` (with q̈ = 0) and the world joint Jacobians ``data.J``: all a
+body's share ``h_i`` (and its gravity share ``g_i``) needs (:func:`body_shares_into`). The kernels are
+:func:`~robust_ts.kernels.derived_rho.derived_rho_kernel` (Eq. 26–27, m = n) and
+:func:`~robust_ts.kernels.general_rho.general_rho_kernel` (m ≤ n, a payload).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import carray, farray, njit
+
+from robust_ts.kernels.pointers import as_pointer as _as_pointer
+from robust_ts.kernels.pointers import matrix_view
+
+__all__ = [
+    "ADDR_ACCELERATION", "ADDR_ROTATION", "ADDR_TRANSLATION", "ADDR_VELOCITY", "ADDR_WIDTH", "BODY_INERTIA",
+    "BODY_LEVER", "BODY_MASS", "BODY_SIZE", "F_C_M", "F_GRAVITY", "F_HEAD", "F_MARGIN", "F_MASS_HI", "F_MASS_LO",
+    "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS", "I_HEAD", "I_NB", "I_NS", "I_NV",
+    "I_PAYLOAD_BODY", "I_REUSE_PAYLOAD", "OUT_A_U", "OUT_BETA", "OUT_INERTIA", "OUT_RHO", "OUT_SIZE", "OUT_XI_C",
+    "OUT_XI_F_T", "OUT_XI_G", "OUT_XI_N", "TERMS", "body_addresses", "body_shares", "body_shares_into",
+    "derived_rho_constants", "friction_offset", "share_addresses",
+]  # fmt: skip
+
+# ------------------------------------------------------------------------------------------------ layouts
+#: The kernel's output ``out``, in the order (and with the names) of :attr:`DerivedRho.last`.
+TERMS = ("A_u", "inertia", "xi_c", "xi_g", "xi_f_t", "rho")
+OUT_A_U, OUT_INERTIA, OUT_XI_C, OUT_XI_G, OUT_XI_F_T, OUT_RHO = range(6)
+#: :func:`general_rho_kernel` also writes ``ξ_n`` and ``β`` (after :data:`TERMS`) ...
+OUT_XI_N, OUT_BETA = 6, 7
+OUT_SIZE = 8
+#: ... and its terms are keyed as :meth:`DerivedRho.general_terms` returns them, in this order.
+GENERAL_TERMS = ("A_u", "inertia", "xi_c", "xi_g", "xi_f_t", "xi_n", "beta", "rho")
+GENERAL_SLOTS = (OUT_A_U, OUT_INERTIA, OUT_XI_C, OUT_XI_G, OUT_XI_F_T, OUT_XI_N, OUT_BETA, OUT_RHO)
+
+#: Float constants ``fc``: head ``[c_M, margin, g_x, g_y, g_z, lo, hi, m_max, o_x, o_y, o_z]`` (g: the model's
+#: gravity, world frame; ``[lo, hi]`` the mass interval, ``m_max`` the payload bound, ``o`` the payload point in
+#: its parent joint's frame) ...
+F_C_M = 0
+F_MARGIN = 1
+F_GRAVITY = 2
+F_MASS_LO = 5
+F_MASS_HI = 6
+F_PAYLOAD = 7
+F_PAYLOAD_POINT = 8
+F_HEAD = 11
+#: ... then one block of :data:`BODY_SIZE` floats per share (joints 1..nb, then the payload's unit point mass if
+#: ``m_max > 0``): mass, lever ``c`` (the COM in the joint frame) and the rotational inertia about the COM
+#: (3 × 3, row-major) ...
+BODY_MASS = 0
+BODY_LEVER = 1
+BODY_INERTIA = 4
+BODY_SIZE = 13
+#: ... then, from :func:`friction_offset`, the per-joint bounds ``b_fd``, ``b_fs``, ``b_td`` (nv each).
+
+#: Integer constants ``ic``: ``[nv, nb, ns, b_p, reuse]`` (``ns``: shares, nb + 1 with a payload; ``b_p``: the
+#: payload's body, its frame's parent joint − 1, or −1; ``reuse``: 1 if the caller's law bounds the same payload,
+#: so that the step hands the kernel its ``λ_min(Φ_up)``, set by the caller), then the support masks (ns × nv,
+#: row-major): ``mask[b, k] = 1`` if velocity ``k`` belongs to a joint supporting share ``b``'s body
+#: (``model.supports``), then each share's extent (ns: 1 + its last supporting velocity).
+I_NV = 0
+I_NB = 1
+I_NS = 2
+I_PAYLOAD_BODY = 3
+I_REUSE_PAYLOAD = 4
+I_HEAD = 5
+
+#: Columns of :func:`body_addresses`' table: the addresses of joint ``b + 1``'s ``data.oMi`` rotation
+#: (3 × 3, column-major), ``data.oMi`` translation, ``data.v`` and ``data.a_gf`` (6-vectors, linear first).
+ADDR_ROTATION = 0
+ADDR_TRANSLATION = 1
+ADDR_VELOCITY = 2
+ADDR_ACCELERATION = 3
+ADDR_WIDTH = 4
+
+
+def friction_offset(ns: int) -> int:
+    """Index in ``fc`` of ``b_fd`` (``b_fs`` and ``b_td`` follow, nv floats each), after ``ns`` share blocks."""
+    return F_HEAD + ns * BODY_SIZE
+
+
+# --------------------------------------------------------------------------------------- constant inputs
+def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The constant inputs ``(fc, ic)`` of :func:`derived_rho_kernel` and :func:`general_rho_kernel` for a
+    :class:`~robust_ts.uncertainty.rho.DerivedRho`.
+
+    Args:
+        rho: The bound; its ``model`` (the known model) gives the inertias and supports,
+            its uncertainty set ``c_M``, the mass interval, the payload and the friction/disturbance bounds.
+
+    Returns:
+        ``fc`` (float64): ``[c_M, margin, gravity (3), lo, hi, m_max, payload point (3)]`` (offsets :data:`F_C_M`,
+        :data:`F_MARGIN`, :data:`F_GRAVITY`, :data:`F_MASS_LO`, :data:`F_MASS_HI`, :data:`F_PAYLOAD`,
+        :data:`F_PAYLOAD_POINT`), then per share ``[mass, lever (3), inertia about the COM (9, row-major)]``
+        (:data:`BODY_MASS`, :data:`BODY_LEVER`, :data:`BODY_INERTIA`, stride :data:`BODY_SIZE`; the payload's unit
+        point mass last), then ``b_fd, b_fs, b_td`` from :func:`friction_offset`. ``ic`` (int64): ``[nv, nb, ns,
+        b_p, reuse]`` (:data:`I_NV`, :data:`I_NB`, :data:`I_NS`, :data:`I_PAYLOAD_BODY`, :data:`I_REUSE_PAYLOAD`,
+        0 here), then the support masks, ns × nv row-major, from :data:`I_HEAD`, then the shares' extents (ns).
+    """
+    import pinocchio as pin
+
+    model = rho.model
+    nv, nb = model.nv, model.njoints - 1
+    inertias = [model.inertias[b + 1] for b in range(nb)]
+    parents = list(range(nb))
+    point = np.zeros(3)
+    if rho.payload_max > 0:  # a unit point mass at the offset, as a share of the frame's parent body
+        frame = model.frames[rho.frame_id]
+        unit = frame.placement.act(
+            pin.Inertia(1.0, np.asarray(rho.uncertainty.payload_offset, float), np.zeros((3, 3)))
+        )
+        inertias.append(unit)
+        parents.append(frame.parentJoint - 1)
+        point = np.asarray(unit.lever, float)
+    ns = len(inertias)
+    fc = np.zeros(friction_offset(ns) + 3 * nv)
+    fc[F_C_M] = rho.uncertainty.mass_deviation
+    fc[F_MARGIN] = rho.margin
+    fc[F_GRAVITY : F_GRAVITY + 3] = model.gravity.linear
+    fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD] = rho.uncertainty.mass_lo, rho.uncertainty.mass_hi, rho.payload_max
+    fc[F_PAYLOAD_POINT : F_PAYLOAD_POINT + 3] = point
+    if np.any(model.gravity.angular != 0.0):
+        raise ValueError("derived_rho_constants: the model's gravity has an angular part")
+    ic = np.zeros(I_HEAD + ns * nv + ns, dtype=np.int64)
+    ic[I_NV], ic[I_NB], ic[I_NS], ic[I_PAYLOAD_BODY] = nv, nb, ns, parents[-1] if ns > nb else -1
+    for b, (inertia, parent) in enumerate(zip(inertias, parents, strict=True)):
+        o = F_HEAD + b * BODY_SIZE
+        fc[o + BODY_MASS] = inertia.mass
+        fc[o + BODY_LEVER : o + BODY_LEVER + 3] = inertia.lever
+        fc[o + BODY_INERTIA : o + BODY_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
+        mask = ic[I_HEAD + b * nv : I_HEAD + (b + 1) * nv]
+        for j in model.supports[parent + 1]:
+            mask[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = 1
+        ic[I_HEAD + ns * nv + b] = int(np.flatnonzero(mask)[-1]) + 1 if np.any(mask) else 0
+    o = friction_offset(ns)
+    fc[o : o + nv], fc[o + nv : o + 2 * nv], fc[o + 2 * nv : o + 3 * nv] = rho._b_fd, rho._b_fs, rho._b_td
+    return fc, ic
+
+
+def body_addresses(model: Any, data: Any) -> np.ndarray:
+    """The ``(nb, ADDR_WIDTH)`` int64 table of where ``data`` keeps each moving joint's ``oMi``, ``v`` and ``a_gf``.
+
+    Pinocchio updates those buffers in place and never reallocates them, so the table holds
+    while ``data`` lives: **keep ``data`` alive** as long as the table is used (the kernel reads
+    through the addresses). Checks the layouts the kernel assumes (column-major rotation,
+    contiguous float64 vectors).
+    """
+    nb = model.njoints - 1
+    table = np.zeros((nb, ADDR_WIDTH), dtype=np.int64)
+    for b in range(nb):
+        placement = data.oMi[b + 1]
+        buffers = (placement.rotation, placement.translation, data.v[b + 1].vector, data.a_gf[b + 1].vector)
+        for col, (buf, order, size) in enumerate(zip(buffers, "FCCC", (9, 3, 6, 6), strict=True)):
+            if buf.dtype != np.float64 or buf.size != size or not buf.flags[order + "_CONTIGUOUS"]:
+                raise ValueError(f"body_addresses: joint {b + 1}'s buffer {col} is not {order}-contiguous float64")
+            table[b, col] = buf.ctypes.data
+    return table
+
+
+def share_addresses(model: Any, data: Any, ic: np.ndarray) -> np.ndarray:
+    """:func:`body_addresses` with a row per share of ``ic`` (:func:`derived_rho_constants`): the payload's share
+    reads its parent body's buffers."""
+    table = body_addresses(model, data)
+    if ic[I_NS] > ic[I_NB]:
+        table = np.vstack((table, table[ic[I_PAYLOAD_BODY]][None, :]))
+    return np.ascontiguousarray(table)
+
+
+def body_shares(work: np.ndarray, nv: int, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """Views ``(H, G)`` of the body shares ``h_i(q, q̇)`` and ``g_i(q)`` (nb × nv each) the kernel left in ``work``
+    (``nb``: the shares the kernel computed, ``ns`` for :func:`general_rho_kernel`)."""
+    return work[: nb * nv].reshape(nb, nv), work[nb * nv : 2 * nb * nv].reshape(nb, nv)
+
+
+# ------------------------------------------------------------------------------------------------ the kernel
+@njit(cache=True)
+def _body_torques(
+    Jw: np.ndarray,
+    mask: np.ndarray,
+    fl0: float,
+    fl1: float,
+    fl2: float,
+    fa0: float,
+    fa1: float,
+    fa2: float,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``out[k] = J_w[:, k] · (f, n)`` on the support (``mask[k] = 1``), 0 elsewhere, for a world wrench ``(f, n)``."""
+    for k in range(Jw.shape[1]):
+        if mask[k]:
+            out[k] = (Jw[0, k] * fl0 + Jw[1, k] * fl1 + Jw[2, k] * fl2
+                      + Jw[3, k] * fa0 + Jw[4, k] * fa1 + Jw[5, k] * fa2)  # fmt: skip
+        else:
+            out[k] = 0.0
+
+
+@njit(cache=True)
+def body_shares_into(
+    Jw: np.ndarray, bodies: np.ndarray, fc: np.ndarray, ic: np.ndarray, H: np.ndarray, G: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""Every body's share ``h_i(q, q̇)`` (row ``i`` of ``H``) and ``g_i(q)`` (of ``G``) of the known inverse dynamics,
+    for the first ``H.shape[0]`` shares of ``fc`` (the bodies, then the payload's unit mass).
+
+    The local wrench ``f_i = I_i a_{gf,i} + v_i ×* (I_i v_i)`` in the world frame, through the world
+    joint Jacobians of the joints supporting body ``i``; gravity alone is ``−m g`` at the world COM
+    (see :func:`derived_rho_kernel`).
+    """
+    n, nb = ic[I_NV], H.shape[0]
+    gx, gy, gz = fc[F_GRAVITY], fc[F_GRAVITY + 1], fc[F_GRAVITY + 2]
+    for b in range(nb):
+        R = farray(_as_pointer(bodies[b, ADDR_ROTATION]), (3, 3))
+        p = carray(_as_pointer(bodies[b, ADDR_TRANSLATION]), (3,))
+        vel = carray(_as_pointer(bodies[b, ADDR_VELOCITY]), (6,))
+        agf = carray(_as_pointer(bodies[b, ADDR_ACCELERATION]), (6,))
+        mask = ic[I_HEAD + b * n : I_HEAD + (b + 1) * n]
+        ob = F_HEAD + b * BODY_SIZE
+        mass = fc[ob + BODY_MASS]
+        cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
+        Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
+        # I v
+        nx, ny, nz, wx, wy, wz = vel[0], vel[1], vel[2], vel[3], vel[4], vel[5]
+        ux = mass * (nx - (cy * wz - cz * wy))
+        uy = mass * (ny - (cz * wx - cx * wz))
+        uz = mass * (nz - (cx * wy - cy * wx))
+        Lx = Ic[0, 0] * wx + Ic[0, 1] * wy + Ic[0, 2] * wz + (cy * uz - cz * uy)
+        Ly = Ic[1, 0] * wx + Ic[1, 1] * wy + Ic[1, 2] * wz + (cz * ux - cx * uz)
+        Lz = Ic[2, 0] * wx + Ic[2, 1] * wy + Ic[2, 2] * wz + (cx * uy - cy * ux)
+        # I a_gf
+        ax, ay, az, bx, by, bz = agf[0], agf[1], agf[2], agf[3], agf[4], agf[5]
+        fx = mass * (ax - (cy * bz - cz * by))
+        fy = mass * (ay - (cz * bx - cx * bz))
+        fz = mass * (az - (cx * by - cy * bx))
+        tx = Ic[0, 0] * bx + Ic[0, 1] * by + Ic[0, 2] * bz + (cy * fz - cz * fy)
+        ty = Ic[1, 0] * bx + Ic[1, 1] * by + Ic[1, 2] * bz + (cz * fx - cx * fz)
+        tz = Ic[2, 0] * bx + Ic[2, 1] * by + Ic[2, 2] * bz + (cx * fy - cy * fx)
+        # + v ×* (I v) = (ω × u, ω × L + ν × u)
+        fx += wy * uz - wz * uy
+        fy += wz * ux - wx * uz
+        fz += wx * uy - wy * ux
+        tx += wy * Lz - wz * Ly + ny * uz - nz * uy
+        ty += wz * Lx - wx * Lz + nz * ux - nx * uz
+        tz += wx * Ly - wy * Lx + nx * uy - ny * ux
+        # to the world frame: (R f, R n + p × R f)
+        Fx = R[0, 0] * fx + R[0, 1] * fy + R[0, 2] * fz
+        Fy = R[1, 0] * fx + R[1, 1] * fy + R[1, 2] * fz
+        Fz = R[2, 0] * fx + R[2, 1] * fy + R[2, 2] * fz
+        Nx = R[0, 0] * tx + R[0, 1] * ty + R[0, 2] * tz + (p[1] * Fz - p[2] * Fy)
+        Ny = R[1, 0] * tx + R[1, 1] * ty + R[1, 2] * tz + (p[2] * Fx - p[0] * Fz)
+        Nz = R[2, 0] * tx + R[2, 1] * ty + R[2, 2] * tz + (p[0] * Fy - p[1] * Fx)
+        _body_torques(Jw, mask, Fx, Fy, Fz, Nx, Ny, Nz, H[b])
+        # gravity: the world force −m g at the world COM p + R c
+        Fx, Fy, Fz = -mass * gx, -mass * gy, -mass * gz
+        px = p[0] + R[0, 0] * cx + R[0, 1] * cy + R[0, 2] * cz
+        py = p[1] + R[1, 0] * cx + R[1, 1] * cy + R[1, 2] * cz
+        pz = p[2] + R[2, 0] * cx + R[2, 1] * cy + R[2, 2] * cz
+        _body_torques(Jw, mask, Fx, Fy, Fz, py * Fz - pz * Fy, pz * Fx - px * Fz, px * Fy - py * Fx, G[b])

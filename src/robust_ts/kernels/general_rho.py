@@ -1,0 +1,691 @@
+r"""The general derived ρ (m ≤ n, the null-space posture's coupling, an unknown payload) as one compiled kernel.
+
+:func:`general_rho_kernel` computes the terms of :meth:`DerivedRho.general_terms
+<robust_ts.uncertainty.rho.DerivedRho.general_terms>` from the buffers ``crba`` (WORLD) and ``nonLinearEffects``
+fill (:mod:`~robust_ts.kernels.body_shares`) and ``data.M``, ``data.nle``; in the control step it reads the law's
+factors (``L``, ``L⁻¹Jᵀ``, the payload bound's ``L⁻¹J_cᵀ`` and Woodbury ``Z``) and spectrum instead of forming them
+again. Its pieces: the factors, the rows of ``J̄_kᵀ`` and of the null-space map (Householder QR, or the floored
+``Λ_k`` at rank loss), the payload's inertia deviation, and the share, friction and null-space bounds.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import carray, farray, njit
+
+from robust_ts.kernels.body_shares import (
+    ADDR_ROTATION,
+    ADDR_TRANSLATION,
+    BODY_SIZE,
+    F_C_M,
+    F_HEAD,
+    F_MARGIN,
+    F_MASS_HI,
+    F_MASS_LO,
+    F_PAYLOAD,
+    F_PAYLOAD_POINT,
+    I_HEAD,
+    I_NB,
+    I_NS,
+    I_NV,
+    I_PAYLOAD_BODY,
+    OUT_A_U,
+    OUT_BETA,
+    OUT_INERTIA,
+    OUT_RHO,
+    OUT_XI_C,
+    OUT_XI_F_T,
+    OUT_XI_G,
+    OUT_XI_N,
+    body_shares_into,
+)
+from robust_ts.kernels.linalg import cholesky, cholesky_solve, extreme_eigvals, forward_substitute, gram
+from robust_ts.kernels.pointers import as_int_pointer, check_scratch, matrix_view
+from robust_ts.kernels.pointers import as_pointer as _as_pointer
+
+__all__ = ["floored_inverse", "general_rho_kernel", "general_rho_work_size"]
+
+
+@njit(cache=True)
+def _jacobi_eigh(A: np.ndarray, V: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``A = V diag(w) Vᵀ`` for a small symmetric ``A`` (overwritten) by cyclic Jacobi rotations.
+
+    Each rotation ``A ← PᵀAP`` zeroes ``A[p, q]`` (``θ = (a_qq − a_pp)/2a_pq``, ``t = sgn θ/(|θ| + √(θ² + 1))``,
+    ``c = 1/√(t² + 1)``, ``s = tc``); sweeps stop when the off-diagonal part is below round-off of the diagonal.
+    """
+    m = A.shape[0]
+    for i in range(m):
+        for j in range(m):
+            V[i, j] = 1.0 if i == j else 0.0
+    for _ in range(100):
+        off, diag = 0.0, 0.0
+        for i in range(m):
+            diag += A[i, i] * A[i, i]
+            for j in range(i + 1, m):
+                off += A[i, j] * A[i, j]
+        if off <= 1e-32 * diag:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    akp, akq = A[k, p], A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(m):
+                    apk, aqk = A[p, k], A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                A[p, q], A[q, p] = 0.0, 0.0
+                for k in range(m):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    for i in range(m):
+        w[i] = A[i, i]
+
+
+@njit(cache=True)
+def floored_inverse(
+    P: np.ndarray, lam_min: float, lam_max: float, inv: np.ndarray, T: np.ndarray, V: np.ndarray, w: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    r"""``inv = V diag(1/max(λ, 10⁻¹² λ_max)) Vᵀ`` for the positive semi-definite ``P = V diag(λ) Vᵀ``; returns the
+    floored λ_min (the given one on the Cholesky path, the decomposition's below).
+
+    With ``λ_min ≥ 10⁻¹² λ_max`` (everywhere but at rank loss) that is ``P⁻¹``, by Cholesky (``T``: its
+    factor); below, by the eigen-decomposition (:func:`_jacobi_eigh`, ``T`` its scratch).
+    """
+    m = P.shape[0]
+    floor = 1e-12 * lam_max
+    if lam_min >= floor and cholesky(P, T):
+        for j in range(m):
+            row = inv[j]
+            for k in range(m):
+                row[k] = 1.0 if k == j else 0.0
+            cholesky_solve(T, row, row)
+        for i in range(m):  # exactly symmetric
+            for j in range(i):
+                x = 0.5 * (inv[i, j] + inv[j, i])
+                inv[i, j] = x
+                inv[j, i] = x
+        return lam_min
+    for i in range(m):
+        for j in range(m):
+            T[i, j] = P[i, j]
+    _jacobi_eigh(T, V, w)
+    smallest = np.inf
+    for k in range(m):
+        smallest = min(smallest, w[k])
+        w[k] = 1.0 / max(w[k], floor)
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(m):
+                acc += V[i, k] * w[k] * V[j, k]
+            inv[i, j] = acc
+            inv[j, i] = acc
+    return max(smallest, floor)
+
+
+@njit(cache=True)
+def general_rho_work_size(nv: int, m: int, ns: int) -> int:  # pragma: no cover - compiled
+    """Floats of scratch :func:`general_rho_kernel` needs for a task of dimension ``m`` and ``ns`` shares."""
+    return 2 * ns * nv + 4 * nv * nv + 2 * nv * m + (m + nv) * nv + 6 * m * m + 10 * m + 7 * nv + 33
+
+
+@njit(cache=True, inline="always")
+def _vector(buf: np.ndarray, offset: int, size: int) -> np.ndarray:  # pragma: no cover - compiled
+    """``buf[offset : offset + size]`` rebuilt from its address (no reference count, as :func:`matrix_view`)."""
+    return carray(_as_pointer(buf.ctypes.data + 8 * offset), (size,))
+
+
+@njit(cache=True, inline="always")
+def _int_vector(buf: np.ndarray, offset: int, size: int) -> np.ndarray:  # pragma: no cover - compiled
+    """:func:`_vector` of an int64 array."""
+    return carray(as_int_pointer(buf.ctypes.data + 8 * offset), (size,))
+
+
+@njit(cache=True)
+def _householder_rows(X: np.ndarray, B: np.ndarray, rdiag: np.ndarray, t: np.ndarray) -> None:  # pragma: no cover
+    r"""Householder QR ``X = Q R`` of a tall ``X`` (n × m, full column rank), in place, applying ``Qᵀ`` to ``B``.
+
+    Reflector ``j`` is ``I − v vᵀ/(s − α x₀)`` with ``s = Σ_{i≥j} X_ij²``, ``α = −sgn(x₀)√s``, ``v = x − αe_j``;
+    on return ``R`` is ``rdiag`` (its diagonal) and the strict upper triangle of ``X``, and ``B ← QᵀB``. Each
+    reflector's products ``vᵀX``, ``vᵀB`` are accumulated row by row into ``t`` (≥ max(m, B's columns) floats):
+    one independent sum per column, along the rows' contiguous memory.
+    """
+    n, m, nc = X.shape[0], X.shape[1], B.shape[1]
+    for j in range(m):
+        s = 0.0
+        for i in range(j, n):
+            s += X[i, j] * X[i, j]
+        x0 = X[j, j]
+        alpha = -np.sqrt(s) if x0 >= 0.0 else np.sqrt(s)
+        X[j, j] = x0 - alpha
+        beta = 1.0 / (s - alpha * x0)
+        for c in range(j + 1, m):
+            t[c] = 0.0
+        for i in range(j, n):
+            vi = X[i, j]
+            for c in range(j + 1, m):
+                t[c] += vi * X[i, c]
+        for i in range(j, n):
+            vi = beta * X[i, j]
+            for c in range(j + 1, m):
+                X[i, c] -= t[c] * vi
+        for c in range(nc):
+            t[c] = 0.0
+        for i in range(j, n):
+            vi = X[i, j]
+            for c in range(nc):
+                t[c] += vi * B[i, c]
+        for i in range(j, n):
+            vi = beta * X[i, j]
+            for c in range(nc):
+                B[i, c] -= t[c] * vi
+        rdiag[j] = alpha
+
+
+@njit(cache=True)
+def _column_bounds(Rows: np.ndarray, m: int, y: np.ndarray, extent: int) -> tuple[float, float]:  # pragma: no cover
+    """``(‖Rows[:m] y‖, ‖Rows[m:] y‖)`` for a ``y`` that is 0 from ``extent`` on."""
+    s1, s2 = 0.0, 0.0
+    for a in range(Rows.shape[0]):
+        acc = 0.0
+        for k in range(extent):
+            acc += Rows[a, k] * y[k]
+        if a < m:
+            s1 += acc * acc
+        else:
+            s2 += acc * acc
+    return np.sqrt(s1), np.sqrt(s2)
+
+
+@njit(cache=True, inline="always")
+def _general_scratch(work: np.ndarray, n: int, m: int, ns: int) -> Any:  # pragma: no cover - compiled
+    """How :func:`general_rho_kernel` carves its scratch (:func:`general_rho_work_size` floats; it checks), in four
+    groups: the shares ``(H, G)`` (first, where :func:`~robust_ts.kernels.body_shares.body_shares` reads them), the
+    factors ``(L, L⁻¹, X, X_q, rows, r_diag, y, M_u)``, the m × m blocks and spectra ``(Φ, Λ_k, T, V, P, Λ_up, d,
+    sub, w)`` and the payload's ``(J_c, X_c, W, W_T, T₃, d₃, e₃, Zᵀ, ZΛ_k)``. The one place it is written."""
+    o = 0
+    shares = matrix_view(work, o, ns, n), matrix_view(work, o + ns * n, ns, n)
+    o += 2 * ns * n
+    L, Li = matrix_view(work, o, n, n), matrix_view(work, o + n * n, n, n)  # L⁻¹, then QᵀL⁻¹
+    o += 2 * n * n
+    X, Xq = matrix_view(work, o, n, m), matrix_view(work, o + n * m, n, m)  # X, then its Householder vectors and R
+    o += 2 * n * m
+    rows = matrix_view(work, o, m + n, n)  # J̄_kᵀ, then the null-space rows
+    o += (m + n) * n
+    rdiag, y, Mu = _vector(work, o, m), _vector(work, o + m, n), matrix_view(work, o + m + n, n, n)
+    o += m + n + n * n
+    factors = L, Li, X, Xq, rows, rdiag, y, Mu
+    Phi, Lam, T = matrix_view(work, o, m, m), matrix_view(work, o + m * m, m, m), matrix_view(work, o + 2 * m * m, m, m)
+    V, P = matrix_view(work, o + 3 * m * m, m, m), matrix_view(work, o + 4 * m * m, m, m)  # P: Φ_up, then Λ_up − Λ_k
+    Lu = matrix_view(work, o + 5 * m * m, m, m)  # Λ_up
+    o += 6 * m * m
+    small = Phi, Lam, T, V, P, Lu, _vector(work, o, m), _vector(work, o + m, m), _vector(work, o + 2 * m, m)
+    o += 3 * m
+    Jc, Xc = matrix_view(work, o, 3, n), matrix_view(work, o + 3 * n, n, 3)
+    o += 6 * n
+    W3, W3T = matrix_view(work, o, 3, 3), matrix_view(work, o + 9, 3, 3)
+    T3, d3, e3 = _vector(work, o + 18, 9), _vector(work, o + 27, 3), _vector(work, o + 30, 3)
+    o += 33
+    Zt, ZL = matrix_view(work, o, 3, m), matrix_view(work, o + 3 * m, 3, m)
+    o += 6 * m
+    check_scratch(o, work)
+    return shares, factors, small, (Jc, Xc, W3, W3T, T3, d3, e3, Zt, ZL)
+
+
+@njit(cache=True, inline="always")
+def _factors(M: np.ndarray, J: np.ndarray, law: Any, factors: Any) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """``L`` (``L Lᵀ = M_k``) and ``X = L⁻¹Jᵀ``, the law's if it hands them over (``law``), and ``L⁻¹`` (in place)."""
+    L, Li, X = factors[0], factors[1], factors[2]
+    n, m = M.shape[0], J.shape[0]
+    if law is None:
+        if not cholesky(M, L):
+            raise ValueError("general_rho_kernel: the known model's M is not positive definite")
+        for i in range(n):
+            for a in range(m):
+                X[i, a] = J[a, i]
+        forward_substitute(L, X)
+    else:
+        L, X = law[0], law[1]
+    for i in range(n):
+        for k in range(n):
+            Li[i, k] = 1.0 if i == k else 0.0
+    forward_substitute(L, Li)
+    return L, X
+
+
+@njit(cache=True, inline="always")
+def _qr_rows(X: np.ndarray, factors: Any, small: Any, payload: bool) -> None:  # pragma: no cover - compiled
+    r"""Away from rank loss: the rows of ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` (m) and of ``Q₂ᵀL⁻¹`` (n − m) from the Householder QR
+    ``X = Q R`` (:func:`_householder_rows`); with a ``payload`` also ``Λ_k = R⁻¹R⁻ᵀ`` (``R⁻¹``, upper triangular,
+    in ``T``)."""
+    _, Li, _, Xq, Rows, rdiag, y, _ = factors
+    Lam, T = small[1], small[2]
+    n, m = Xq.shape[0], Xq.shape[1]
+    for i in range(n):
+        for a in range(m):
+            Xq[i, a] = X[i, a]
+    _householder_rows(Xq, Li, rdiag, y)
+    for i in range(m - 1, -1, -1):  # J̄_kᵀ = R⁻¹ Q₁ᵀL⁻¹
+        inv = 1.0 / rdiag[i]
+        for k in range(n):
+            acc = Li[i, k]
+            for c in range(i + 1, m):
+                acc -= Xq[i, c] * Rows[c, k]
+            Rows[i, k] = acc * inv
+    for i in range(m, n):
+        for k in range(n):
+            Rows[i, k] = Li[i, k]
+    if not payload:
+        return
+    for j in range(m - 1, -1, -1):
+        for i in range(m):
+            T[i, j] = 0.0
+        T[j, j] = 1.0 / rdiag[j]
+        for i in range(j - 1, -1, -1):
+            acc = 0.0
+            for c in range(i + 1, j + 1):
+                acc += Xq[i, c] * T[c, j]
+            T[i, j] = -acc / rdiag[i]
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for c in range(max(i, j), m):
+                acc += T[i, c] * T[j, c]
+            Lam[i, j] = acc
+            Lam[j, i] = acc
+
+
+@njit(cache=True, inline="always")
+def _floored_rows(
+    X: np.ndarray, lam_min: float, lam_max: float, factors: Any, small: Any
+) -> float:  # pragma: no cover - compiled
+    r"""At rank loss: the floored ``Λ_k`` (:func:`floored_inverse`), the rows of ``J̄_kᵀ = Λ_k XᵀL⁻¹`` (m) and of
+    ``L⁻¹N_kᵀ = L⁻¹ − X J̄_kᵀ`` (n); returns the floored ``λ_min``."""
+    _, Li, _, _, Rows, _, _, Mu = factors
+    Phi, Lam, T, V, w = small[0], small[1], small[2], small[3], small[8]
+    n, m = Li.shape[0], Phi.shape[0]
+    lam_lo = floored_inverse(Phi, lam_min, lam_max, Lam, T, V, w)
+    for a in range(m):
+        for k in range(n):
+            acc = 0.0
+            for i in range(k, n):  # L⁻¹ is lower triangular
+                acc += X[i, a] * Li[i, k]
+            Mu[a, k] = acc
+    for a in range(m):
+        for k in range(n):
+            acc = 0.0
+            for b in range(m):
+                acc += Lam[a, b] * Mu[b, k]
+            Rows[a, k] = acc
+    for i in range(n):
+        for k in range(n):
+            acc = Li[i, k]
+            for a in range(m):
+                acc -= X[i, a] * Rows[a, k]
+            Rows[m + i, k] = acc
+    return lam_lo
+
+
+@njit(cache=True, inline="always")
+def _payload_columns(
+    Jw: np.ndarray,
+    bodies: np.ndarray,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    L: np.ndarray,
+    X: np.ndarray,
+    m: int,
+    given: bool,
+    pay: Any,
+) -> None:  # pragma: no cover - compiled
+    """``X_c = L⁻¹J_cᵀ`` of the payload's point Jacobian: the law's (columns m + 2 … m + 4 of its ``X``) if
+    ``given``, else from the payload's world position ``c = p_b + R_b o`` and ``v_c = v_O + ω × c`` on the joints
+    supporting it."""
+    Jc, Xc = pay[0], pay[1]
+    n = Jw.shape[1]
+    if given:
+        for k in range(n):
+            Xc[k, 0], Xc[k, 1], Xc[k, 2] = X[k, m + 2], X[k, m + 3], X[k, m + 4]
+        return
+    bp = ic[I_PAYLOAD_BODY]
+    px, py, pz = fc[F_PAYLOAD_POINT], fc[F_PAYLOAD_POINT + 1], fc[F_PAYLOAD_POINT + 2]
+    Rb = farray(_as_pointer(bodies[bp, ADDR_ROTATION]), (3, 3))
+    pb = carray(_as_pointer(bodies[bp, ADDR_TRANSLATION]), (3,))
+    cx = pb[0] + Rb[0, 0] * px + Rb[0, 1] * py + Rb[0, 2] * pz
+    cy = pb[1] + Rb[1, 0] * px + Rb[1, 1] * py + Rb[1, 2] * pz
+    cz = pb[2] + Rb[2, 0] * px + Rb[2, 1] * py + Rb[2, 2] * pz
+    mask = _int_vector(ic, I_HEAD + bp * n, n)
+    for k in range(n):
+        if mask[k]:
+            wx, wy, wz = Jw[3, k], Jw[4, k], Jw[5, k]
+            Jc[0, k] = Jw[0, k] + wy * cz - wz * cy
+            Jc[1, k] = Jw[1, k] + wz * cx - wx * cz
+            Jc[2, k] = Jw[2, k] + wx * cy - wy * cx
+        else:
+            Jc[0, k], Jc[1, k], Jc[2, k] = 0.0, 0.0, 0.0
+    for k in range(n):
+        Xc[k, 0], Xc[k, 1], Xc[k, 2] = Jc[0, k], Jc[1, k], Jc[2, k]
+    forward_substitute(L, Xc)
+
+
+@njit(cache=True, inline="always")
+def _woodbury_z(X: np.ndarray, mu: float, m: int, pay: Any) -> None:  # pragma: no cover - compiled
+    """``Z = L_W⁻¹ X_cᵀX`` (into ``Zᵀ``'s slot) with ``W = I/μ + X_cᵀX_c = L_W L_Wᵀ`` (``W`` holds ``X_cᵀX_c``)."""
+    Xc, W3, Zt = pay[1], pay[2], pay[7]
+    n = Xc.shape[0]
+    for a in range(3):
+        W3[a, a] += 1.0 / mu
+        for c in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += Xc[k, a] * X[k, c]
+            Zt[a, c] = acc
+    cholesky(W3, W3)  # in place: reads only entries it has not overwritten yet
+    forward_substitute(W3, Zt)
+
+
+@njit(cache=True, inline="always")
+def _gap_by_woodbury(hi: float, small: Any, pay: Any) -> None:  # pragma: no cover - compiled
+    r"""``P = −(Λ_up − Λ_k) = (1 − hi)Λ_k − hi Y Yᵀ`` with ``Yᵀ = L_S⁻¹ ZΛ_k``, ``L_S L_Sᵀ = S = I − ZΛ_kZᵀ``:
+    Woodbury, without ``Φ_up``'s inverse (nothing floored)."""
+    Lam, P = small[1], small[4]
+    W3T, Zt, ZL = pay[3], pay[7], pay[8]
+    m = Lam.shape[0]
+    for a in range(3):
+        for c in range(m):
+            acc = 0.0
+            for b in range(m):
+                acc += Zt[a, b] * Lam[b, c]
+            ZL[a, c] = acc  # ZΛ_k
+    for a in range(3):
+        for b in range(a + 1):
+            acc = 0.0
+            for c in range(m):
+                acc += ZL[a, c] * Zt[b, c]
+            x = (1.0 if a == b else 0.0) - acc
+            W3T[a, b] = x
+            W3T[b, a] = x
+    if not cholesky(W3T, W3T):
+        raise ValueError("general_rho_kernel: I − ZΛ_kZᵀ is not positive definite")
+    Yt = ZL
+    forward_substitute(W3T, Yt)
+    for i in range(m):
+        for j in range(i + 1):
+            x = (1.0 - hi) * Lam[i, j] - hi * (Yt[0, i] * Yt[0, j] + Yt[1, i] * Yt[1, j] + Yt[2, i] * Yt[2, j])
+            P[i, j] = x
+            P[j, i] = x
+
+
+@njit(cache=True, inline="always")
+def _gap_by_inverses(hi: float, up_min: float, floor: float, small: Any, pay: Any) -> float:  # pragma: no cover
+    """``P = −(Λ_up − Λ_k) = Λ_k − Λ_up`` with ``Λ_up`` the floored inverse of ``Φ_up = (Φ − ZᵀZ)/hi``; returns
+    ``λ_up = λ_min(Φ_up)`` floored (``up_min``: the caller's, or < 0 to compute it)."""
+    Phi, Lam, T, V, P, Lu, d, sub, w = small
+    Zt = pay[7]
+    m = Phi.shape[0]
+    for a in range(m):
+        for b in range(a + 1):
+            x = (Phi[a, b] - (Zt[0, a] * Zt[0, b] + Zt[1, a] * Zt[1, b] + Zt[2, a] * Zt[2, b])) / hi
+            P[a, b] = x
+            P[b, a] = x
+    if up_min < 0.0 or up_min < floor / hi:  # not given, or maybe floored
+        up_min, up_max = extreme_eigvals(P, T, d, sub, True, True)
+    else:
+        up_max = up_min  # no floor: up_min ≥ 10⁻¹² λ_max(Φ)/hi ≥ 10⁻¹² λ_max(Φ_up)
+    lam_up = floored_inverse(P, up_min, up_max, Lu, T, V, w)
+    for i in range(m):
+        for j in range(m):
+            P[i, j] = Lam[i, j] - Lu[i, j]
+    return lam_up
+
+
+@njit(cache=True, inline="always")
+def _payload_deviation(
+    Jw: np.ndarray,
+    bodies: np.ndarray,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    L: np.ndarray,
+    X: np.ndarray,
+    law: Any,
+    up_min: float,
+    lam_min: float,
+    lam_lo: float,
+    floor: float,
+    small: Any,
+    pay: Any,
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    r"""``(A_u, hi_eff, λ_up)`` with an unknown payload of up to ``m_max``: ``hi_eff = hi + m_max λ_max(X_cᵀX_c)``,
+    ``Φ_up = (Φ − ZᵀZ)/hi`` by Woodbury, ``λ_up = λ_min(Φ_up)`` (the law's ``up_min`` if it bounds the same
+    payload) and ``A_u = max((1 − lo)/λ_min(Φ), λ_max(Λ_up − Λ_k))``."""
+    lo, hi, m_max = fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD]
+    m = small[0].shape[0]
+    Xc, W3, W3T, T3, d3, e3, Zt = pay[1], pay[2], pay[3], pay[4], pay[5], pay[6], pay[7]
+    T, P, d, sub = small[2], small[4], small[6], small[7]
+    given = law is not None and up_min >= 0.0  # the law's X_c (columns m + 2 … m + 4 of X) and Z
+    _payload_columns(Jw, bodies, fc, ic, L, X, m, given, pay)
+    gram(Xc, 0, 3, W3)
+    for a in range(9):  # −W: its λ_min alone (one Laguerre iteration, not two) is −λ_max(W)
+        T3[a] = -W3[a // 3, a % 3]
+    hi_eff = hi - m_max * extreme_eigvals(matrix_view(T3, 0, 3, 3), W3T, d3, e3, False, False)[0]
+    if given:
+        Zl = law[2]
+        for a in range(3):
+            for c in range(m):
+                Zt[a, c] = Zl[a, c]
+    else:
+        _woodbury_z(X, m_max / hi, m, pay)
+    if lam_min >= floor and up_min >= floor / hi:  # λ_up given, nothing floored (λ_max(Φ_up) ≤ λ_max(Φ)/hi)
+        lam_up = up_min
+        _gap_by_woodbury(hi, small, pay)
+    else:
+        lam_up = _gap_by_inverses(hi, up_min, floor, small, pay)
+    A_dev = max((1.0 - lo) / lam_lo, -extreme_eigvals(P, T, d, sub, False, False)[0])  # P = −(Λ_up − Λ_k)
+    return A_dev, hi_eff, lam_up
+
+
+@njit(cache=True, inline="always")
+def _share_bounds(
+    R: np.ndarray, H: np.ndarray, G: np.ndarray, extents: np.ndarray, m: int, nb: int, beta: float
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    """``b(h_s − g_s)`` and ``b(g_s)`` summed over the bodies, and the payload's (``ξ_c``, ``ξ_g`` before their
+    factors): each share's two vectors together, up to the share's extent."""
+    xi_c, xi_g, xp_c, xp_g = 0.0, 0.0, 0.0, 0.0
+    for s in range(H.shape[0]):
+        ext = extents[s]
+        d_c, n_c, d_g, n_g = 0.0, 0.0, 0.0, 0.0
+        for a in range(R.shape[0]):
+            acc_c, acc_g = 0.0, 0.0
+            for k in range(ext):
+                x, g = R[a, k], G[s, k]
+                acc_c += x * (H[s, k] - g)
+                acc_g += x * g
+            if a < m:
+                d_c += acc_c * acc_c
+                d_g += acc_g * acc_g
+            else:
+                n_c += acc_c * acc_c
+                n_g += acc_g * acc_g
+        b_c = np.sqrt(d_c) + beta * np.sqrt(n_c)
+        b_g = np.sqrt(d_g) + beta * np.sqrt(n_g)
+        if s < nb:
+            xi_c += b_c
+            xi_g += b_g
+        else:
+            xp_c += b_c
+            xp_g += b_g
+    return xi_c, xi_g, xp_c, xp_g
+
+
+@njit(cache=True, inline="always")
+def _friction_bound(
+    R: np.ndarray, m: int, v: np.ndarray, fc: np.ndarray, of: int, beta: float
+) -> float:  # pragma: no cover - compiled
+    """``ξ_f + ξ_t = Σ_k b_k b(e_k)``, ``b_k = b_fd,k |q̇_k| + b_fs,k + b_td,k`` (``fc[of:]``), from column norms."""
+    n = v.shape[0]
+    xi_ft = 0.0
+    for k in range(n):
+        bk = fc[of + k] * abs(v[k]) + fc[of + n + k] + fc[of + 2 * n + k]
+        s1, s2 = 0.0, 0.0
+        for a in range(R.shape[0]):
+            x = R[a, k] * R[a, k]
+            if a < m:
+                s1 += x
+            else:
+                s2 += x
+        xi_ft += bk * (np.sqrt(s1) + beta * np.sqrt(s2))
+    return xi_ft
+
+
+@njit(cache=True)
+def general_rho_kernel(
+    Jw: np.ndarray,
+    bodies: np.ndarray,
+    J: np.ndarray,
+    M: np.ndarray,
+    h: np.ndarray,
+    tau0: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
+    r: np.ndarray,
+    v: np.ndarray,
+    K: float,
+    alpha: float,
+    lam_min: float,
+    lam_max: float,
+    up_min: float,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+    law: Any = None,
+) -> float:  # pragma: no cover - compiled
+    r"""ρ of :meth:`DerivedRho.general_terms <robust_ts.uncertainty.rho.DerivedRho.general_terms>` (m ≤ n, an
+    unknown payload) after ``crba`` (WORLD) and ``nonLinearEffects``.
+
+    With ``L Lᵀ = M_k``, ``X = L⁻¹Jᵀ``, ``Φ = XᵀX`` and ``Λ_k = Φ⁻¹`` (its eigenvalues floored at
+    ``10⁻¹² λ_max``), the bound needs, for every vector ``y`` of: the body shares ``h_i − g_i`` and ``g_i``
+    (:func:`~robust_ts.kernels.body_shares.body_shares_into`), the payload's unit-mass share, ``h_k − τ₀`` and the
+    unit vectors ``e_k``,
+
+    .. math::
+        \|\bar J^\top y\| \le \|\bar J_k^\top y\| + \beta\|L^{-1}N_k^\top y\|,\qquad
+        \bar J_k^\top = \Lambda_k X^\top L^{-1},\quad L^{-1}N_k^\top = L^{-1} - X\bar J_k^\top,\\
+        \beta = \frac{c_{inv}\sqrt{\lambda_{max}(\Phi)}}{\lambda_{up}},\quad
+        c_{inv} = \max(1/lo - 1,\ 1 - 1/hi_{eff}).
+
+    Both maps are formed once as the rows of one matrix: away from rank loss from the Householder QR
+    ``X = Q R`` (:func:`_householder_rows`), ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` and ``‖L⁻¹N_kᵀy‖ = ‖Q₂ᵀL⁻¹y‖``
+    (``L⁻¹N_kᵀ = (I − Q₁Q₁ᵀ)L⁻¹``: n − m rows, no cancellation); at rank loss from the floored
+    ``Λ_k`` itself (:func:`floored_inverse`, n rows). A unit vector's bounds are the column norms.
+
+    ``λ_up = λ_min(Φ)/hi`` without a payload. With a payload of up to ``m_max`` (point Jacobian ``J_c``,
+    ``X_c = L⁻¹J_cᵀ``): ``hi_eff = hi + m_max λ_max(X_cᵀX_c)``, ``Φ_up = J (hi M_k + m_max J_cᵀJ_c)⁻¹ Jᵀ
+    = (Φ − ZᵀZ)/hi`` by Woodbury (``W = I/μ + X_cᵀX_c = L_W L_Wᵀ``, ``Z = L_W⁻¹X_cᵀX``, ``μ = m_max/hi``),
+    ``λ_up = λ_min(Φ_up)`` and ``A_u = max((1 − lo)/λ_min(Φ), λ_max(Λ_up − Λ_k))`` (``Λ_up`` floored
+    likewise), else ``A_u = c_M/λ_min(Φ)``. The terms:
+
+    .. math::
+        \xi_c = c_M\sum_i b(h_i - g_i) + m_{max}\,b(h_p - g_p),\quad
+        \xi_g = c_M\sum_i b(g_i) + m_{max}\,b(g_p),\quad
+        \xi_f + \xi_t = \sum_k b_k\,b(e_k),\quad \xi_n = \beta\|L^{-1}N_k^\top(h_k - \tau_0)\|,\\
+        \rho = \text{margin}\,(A_u\|\ddot x_d - \dot J\dot q + \alpha\dot e + Ke + \alpha r\|
+               + \xi_c + \xi_g + \xi_f + \xi_t + \xi_n)
+
+    with ``b(y)`` the right-hand side above and ``b_k = b_{fd,k}|q̇_k| + b_{fs,k} + b_{td,k}``.
+
+    Args:
+        Jw, bodies: As :func:`~robust_ts.kernels.derived_rho.derived_rho_kernel` (``bodies`` with the payload's
+            row, :func:`~robust_ts.kernels.body_shares.share_addresses`).
+        J: The task Jacobian as the controller uses it (after any task metric). ``(m, nv)``, m ≤ nv
+        M, h: ``data.M`` (both triangles) and ``data.nle``.
+        tau0: The posture torque ``τ₀`` of the step (zeros without a null-space posture). ``(nv,)``
+        e, de, drift, r, v, K, alpha: As :func:`~robust_ts.kernels.derived_rho.derived_rho_kernel`.
+        lam_min, lam_max: ``λ_min, λ_max`` of ``Φ`` if the caller has them (the law's spectrum), else
+            ``lam_max ≤ 0`` (computed here).
+        up_min: ``λ_min(Φ_up)`` if the caller has it (the law's payload bound, for the same payload), else < 0.
+        law: ``None``, or the law's factors of this step ``(L, X, Z)``
+            (:func:`~robust_ts.kernels.law.operational_space`'s ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]`` and, with
+            ``up_min`` given, its Woodbury ``Z`` for the same payload): then they are not formed again.
+        fc, ic: :func:`~robust_ts.kernels.body_shares.derived_rho_constants`.
+        work: Scratch of :func:`general_rho_work_size` floats (the shares first, as
+            :func:`~robust_ts.kernels.body_shares.body_shares` reads them).
+        out: ``OUT_SIZE`` floats: ``TERMS`` then ``ξ_n``, ``β`` (``OUT_XI_N``, ``OUT_BETA``; the names of
+            :mod:`~robust_ts.kernels.body_shares`).
+
+    Returns:
+        ρ (also ``out[OUT_RHO]``).
+    """
+    n, nb, ns = ic[I_NV], ic[I_NB], ic[I_NS]
+    m = J.shape[0]
+    if J.shape[1] != n or m > n:
+        raise ValueError("general_rho_kernel needs a task Jacobian of m ≤ nv rows and nv columns")
+    c_M, margin = fc[F_C_M], fc[F_MARGIN]
+    lo, hi, m_max = fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD]
+    payload = ns > nb
+    extents = _int_vector(ic, I_HEAD + ns * n, ns)
+    shares, factors, small, pay = _general_scratch(work, n, m, ns)
+    H, G = shares
+    body_shares_into(Jw, bodies, fc, ic, H, G)
+
+    # ---- L, X = L⁻¹Jᵀ (the law's, if given), L⁻¹, Φ and its spectrum
+    L, X = _factors(M, J, law, factors)
+    Phi, T, d, sub = small[0], small[2], small[6], small[7]
+    gram(X, 0, m, Phi)
+    if lam_max <= 0.0:
+        lam_min, lam_max = extreme_eigvals(Phi, T, d, sub, True, True)
+    floor = 1e-12 * lam_max
+
+    # ---- the rows of J̄_kᵀ and of the null-space map (and Λ_k), A_u and β
+    if lam_min >= floor:
+        nrow, lam_lo = n, lam_min
+        _qr_rows(X, factors, small, payload)
+    else:
+        nrow, lam_lo = m + n, _floored_rows(X, lam_min, lam_max, factors, small)
+    R = matrix_view(factors[4], 0, nrow, n)
+    A_dev, hi_eff, lam_up = c_M / lam_lo, hi, lam_lo / hi
+    if payload:
+        A_dev, hi_eff, lam_up = _payload_deviation(Jw, bodies, fc, ic, L, X, law, up_min, lam_min, lam_lo, floor,
+                                                   small, pay)  # fmt: skip
+    c_inv = max(1.0 / lo - 1.0, 1.0 - 1.0 / hi_eff)
+    beta = c_inv * np.sqrt(lam_max) / lam_up
+
+    # ---- the terms
+    xi_c, xi_g, xp_c, xp_g = _share_bounds(R, H, G, extents, m, nb, beta)
+    xi_c = c_M * xi_c + m_max * xp_c
+    xi_g = c_M * xi_g + m_max * xp_g
+    y = factors[6]
+    for k in range(n):
+        y[k] = h[k] - tau0[k]
+    xi_n = beta * _column_bounds(R, m, y, n)[1]
+    xi_ft = _friction_bound(R, m, v, fc, F_HEAD + ns * BODY_SIZE, beta)
+    s_kin = 0.0
+    for a in range(m):
+        x = drift[a] + alpha * de[a] + K * e[a] + alpha * r[a]
+        s_kin += x * x
+    kin = np.sqrt(s_kin)
+    rho = margin * (A_dev * kin + xi_c + xi_g + xi_ft + xi_n)
+    out[OUT_A_U] = A_dev
+    out[OUT_INERTIA] = A_dev * kin
+    out[OUT_XI_C] = xi_c
+    out[OUT_XI_G] = xi_g
+    out[OUT_XI_F_T] = xi_ft
+    out[OUT_RHO] = rho
+    out[OUT_XI_N] = xi_n
+    out[OUT_BETA] = beta
+    return rho
