@@ -201,6 +201,31 @@ def _body_torques(
             out[k] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _inertia_times(
+    mass: float,
+    cx: float,
+    cy: float,
+    cz: float,
+    Ic: np.ndarray,
+    nx: float,
+    ny: float,
+    nz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+    """A spatial inertia (``mass``, lever ``c``, ``I_c`` about the COM) times a motion ``(ν, ω)``:
+    ``(u, I_c ω + c × u)`` with ``u = m(ν − c × ω)``."""
+    ux = mass * (nx - (cy * wz - cz * wy))
+    uy = mass * (ny - (cz * wx - cx * wz))
+    uz = mass * (nz - (cx * wy - cy * wx))
+    Lx = Ic[0, 0] * wx + Ic[0, 1] * wy + Ic[0, 2] * wz + (cy * uz - cz * uy)
+    Ly = Ic[1, 0] * wx + Ic[1, 1] * wy + Ic[1, 2] * wz + (cz * ux - cx * uz)
+    Lz = Ic[2, 0] * wx + Ic[2, 1] * wy + Ic[2, 2] * wz + (cx * uy - cy * ux)
+    return ux, uy, uz, Lx, Ly, Lz
+
+
 @njit(cache=True)
 def body_shares_into(
     Jw: np.ndarray, bodies: np.ndarray, fc: np.ndarray, ic: np.ndarray, H: np.ndarray, G: np.ndarray
@@ -224,22 +249,9 @@ def body_shares_into(
         mass = fc[ob + BODY_MASS]
         cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
         Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
-        # I v
         nx, ny, nz, wx, wy, wz = vel[0], vel[1], vel[2], vel[3], vel[4], vel[5]
-        ux = mass * (nx - (cy * wz - cz * wy))
-        uy = mass * (ny - (cz * wx - cx * wz))
-        uz = mass * (nz - (cx * wy - cy * wx))
-        Lx = Ic[0, 0] * wx + Ic[0, 1] * wy + Ic[0, 2] * wz + (cy * uz - cz * uy)
-        Ly = Ic[1, 0] * wx + Ic[1, 1] * wy + Ic[1, 2] * wz + (cz * ux - cx * uz)
-        Lz = Ic[2, 0] * wx + Ic[2, 1] * wy + Ic[2, 2] * wz + (cx * uy - cy * ux)
-        # I a_gf
-        ax, ay, az, bx, by, bz = agf[0], agf[1], agf[2], agf[3], agf[4], agf[5]
-        fx = mass * (ax - (cy * bz - cz * by))
-        fy = mass * (ay - (cz * bx - cx * bz))
-        fz = mass * (az - (cx * by - cy * bx))
-        tx = Ic[0, 0] * bx + Ic[0, 1] * by + Ic[0, 2] * bz + (cy * fz - cz * fy)
-        ty = Ic[1, 0] * bx + Ic[1, 1] * by + Ic[1, 2] * bz + (cz * fx - cx * fz)
-        tz = Ic[2, 0] * bx + Ic[2, 1] * by + Ic[2, 2] * bz + (cx * fy - cy * fx)
+        ux, uy, uz, Lx, Ly, Lz = _inertia_times(mass, cx, cy, cz, Ic, nx, ny, nz, wx, wy, wz)  # I v
+        fx, fy, fz, tx, ty, tz = _inertia_times(mass, cx, cy, cz, Ic, agf[0], agf[1], agf[2], agf[3], agf[4], agf[5])
         # + v ×* (I v) = (ω × u, ω × L + ν × u)
         fx += wy * uz - wz * uy
         fy += wz * ux - wx * uz
