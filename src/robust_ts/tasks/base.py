@@ -92,6 +92,29 @@ class Task(ABC):
         """Error, its derivative, Jacobian and drift for ``reference = (x_d, ẋ_d, ẍ_d)``."""
 
 
+
+class AxesTask(Task):
+    """A task on named coordinates of one frame: ``axes`` names its rows (the :attr:`labels`), ``rows`` says
+    which of the frame's coordinates each takes (0–2 position, 3–5 rotation)."""
+
+    def __init__(self, axes: str | tuple[str, ...], rows: list[int], frame: str | None) -> None:
+        self.axes = axes
+        self.frame = frame
+        self._rows = np.array(rows, dtype=np.int64)
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The frame coordinates the task's rows take (0–2 position, 3–5 rotation)."""
+        return self._rows
+
+    @property
+    def m(self) -> int:
+        return len(self._rows)
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(self.axes)
+
 def check_vectors(task: Task, sample: tuple, sizes: tuple[int, int, int], expected: str) -> None:
     """Check that the entries of ``sample`` that are vectors have ``sizes`` and are finite; ``expected`` says what
     the task wants (for the message)."""

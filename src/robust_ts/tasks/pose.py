@@ -11,7 +11,7 @@ from robust_ts._validate import positive
 from robust_ts.errors import InvalidArgument
 from robust_ts.kernels.tasks import pose_state
 from robust_ts.model.robot import Terms
-from robust_ts.tasks.base import Task, TaskState, check_vectors
+from robust_ts.tasks.base import AxesTask, TaskState, check_vectors
 
 _POSE_ROWS = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
 
@@ -24,7 +24,7 @@ POSE_AXES_PRESETS: dict[str, tuple[str, ...]] = {
 }
 
 
-class PoseTask(Task):
+class PoseTask(AxesTask):
     r"""Position and orientation (SE(3)) of a frame, on chosen rows.
 
     The reference is ``(X_d, ν_d, a_d)``: an ``SE3`` pose, its twist
@@ -96,23 +96,8 @@ class PoseTask(Task):
             names = tuple(axes)
         if not names or any(a not in _POSE_ROWS for a in names) or len(set(names)) != len(names):
             raise InvalidArgument(f"`axes` must be distinct names of {list(_POSE_ROWS)}, got {axes!r}")
-        self.axes = tuple(names)
-        self.frame = frame
+        super().__init__(tuple(names), [_POSE_ROWS[a] for a in names], frame)
         self.rotation_scale = positive(rotation_scale, "rotation_scale")
-        self._rows = np.array([_POSE_ROWS[a] for a in self.axes], dtype=np.int64)
-
-    @property
-    def rows(self) -> np.ndarray:
-        """The frame coordinates the task's rows take (0–2 position, 3–5 rotation)."""
-        return self._rows
-
-    @property
-    def m(self) -> int:
-        return len(self.rows)
-
-    @property
-    def labels(self) -> tuple[str, ...]:
-        return self.axes
 
     @property
     def position_rows(self) -> np.ndarray:

@@ -6,12 +6,12 @@ import numpy as np
 
 from robust_ts.errors import InvalidArgument
 from robust_ts.model.robot import Terms
-from robust_ts.tasks.base import Task, TaskState, check_vectors
+from robust_ts.tasks.base import AxesTask, TaskState, check_vectors
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
-class PositionTask(Task):
+class PositionTask(AxesTask):
     """Position of a frame on chosen world axes.
 
     Args:
@@ -23,22 +23,7 @@ class PositionTask(Task):
     def __init__(self, axes: str = "xyz", frame: str | None = None) -> None:
         if not axes or any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
             raise InvalidArgument(f"`axes` must be distinct letters of 'xyz', got {axes!r}")
-        self.axes = axes
-        self.frame = frame
-        self._rows = np.array([_AXES[a] for a in axes])
-
-    @property
-    def rows(self) -> np.ndarray:
-        """The frame coordinates the task's rows take (0–2 position, 3–5 rotation)."""
-        return self._rows
-
-    @property
-    def m(self) -> int:
-        return len(self.rows)
-
-    @property
-    def labels(self) -> tuple[str, ...]:
-        return tuple(self.axes)
+        super().__init__(axes, [_AXES[a] for a in axes], frame)
 
     def check_reference(self, sample: tuple) -> None:
         """``x_d``, ``ẋ_d``, ``ẍ_d`` must be finite vectors of length ``m`` (one entry per axis)."""
