@@ -92,7 +92,6 @@ class Task(ABC):
         """Error, its derivative, Jacobian and drift for ``reference = (x_d, ẋ_d, ẍ_d)``."""
 
 
-
 class AxesTask(Task):
     """A task on named coordinates of one frame: ``axes`` names its rows (the :attr:`labels`), ``rows`` says
     which of the frame's coordinates each takes (0–2 position, 3–5 rotation)."""
@@ -114,6 +113,7 @@ class AxesTask(Task):
     @property
     def labels(self) -> tuple[str, ...]:
         return tuple(self.axes)
+
 
 def check_vectors(task: Task, sample: tuple, sizes: tuple[int, int, int], expected: str) -> None:
     """Check that the entries of ``sample`` that are vectors have ``sizes`` and are finite; ``expected`` says what
