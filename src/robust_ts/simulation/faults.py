@@ -34,17 +34,19 @@ the controller in.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
+from numba import carray, njit, types
 
 from robust_ts._validate import positive, raise_not_finite, vector
 from robust_ts.contracts import SteppedController, TaskSpaceController
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.pointers import as_int_pointer, as_pointer
 from robust_ts.plants.pinocchio import Plant
 from robust_ts.plants.switched import SwitchedPlant
 from robust_ts.uncertainty.perturbation import Payload, Perturbation
@@ -445,22 +447,20 @@ class FaultyController:
         self, block: np.ndarray, mode: int, held: list[Any]
     ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
         """The step as a closure (no attribute lookups on the hot path); ``_MODE_CHECKED`` checks its input."""
-        measure, clip = _fault_measure, _fault_clip
-        ints, inner = block.view(np.int64), self._compute
+        measure, clip = _measure_entry(), _fault_clip
+        ints, inner, address = block.view(np.int64), self._compute, block.ctypes.data  # self keeps block alive
         qm, vm, out, last = self._qm, self._vm, self._out, self._last_tau
         limited, keep_last, task_noise = self._limited, self._keep_last, self._x_noise is not None
-        checked, q_shape, v_shape = mode == _MODE_CHECKED, self._q_shape, self._v_shape
+        q_shape, v_shape = self._q_shape, self._v_shape
         ndarray, f64, asarray = np.ndarray, np.dtype(np.float64), np.asarray
         me = self
 
         def step(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-            if checked:  # as the controllers: cheap type and shape checks; finiteness in `measure`
-                if type(q) is not ndarray or q.dtype is not f64 or q.shape != q_shape:
-                    q = me._state(q, q_shape, "q")
-                if type(v) is not ndarray or v.dtype is not f64 or v.shape != v_shape:
-                    v = me._state(v, v_shape, "v")
-                t = float(t)
-            code = measure(t, q, v, block, mode)
+            try:  # `measure`'s one signature refuses what is not a number and two float64 vectors
+                code = measure(t, q, v, address, mode)
+            except TypeError:  # convert (a list, ints) or say what is wrong, in one line
+                t, q, v = me._time(t), me._state(q, q_shape, "q"), me._state(v, v_shape, "v")
+                code = measure(t, q, v, address, mode)
             if code:
                 if code == _R_HELD:
                     return held[1]  # type: ignore[no-any-return]
@@ -469,7 +469,7 @@ class FaultyController:
                         held[1] = last.copy()
                         return held[1]  # type: ignore[no-any-return]
                     ints[_I_HELD] = 0  # nothing to hold yet: this period computes
-                    code = measure(t, q, v, block, mode)
+                    code = measure(t, q, v, address, mode)
                 if code:
                     me._fail(code, t, q, v)
             if task_noise:
@@ -478,7 +478,7 @@ class FaultyController:
             if type(tau) is not ndarray or tau.dtype is not f64:
                 tau = asarray(tau, dtype=float)
             if limited:
-                if clip(tau, block):
+                if clip(tau, address):
                     raise InvalidArgument(
                         f"the wrapped controller returned τ of shape {tau.shape}, expected ({len(out)},)"
                     )
@@ -497,11 +497,21 @@ class FaultyController:
             raise_not_finite(t, q, v)
             raise InvalidArgument(f"`t`, `q` and `v` must be finite, got t={t!r}")
         if code == _R_SHAPE:
+            self._state(q, self._q_shape, "q")  # the one that is wrong, named as the controllers name it
+            self._state(v, self._v_shape, "v")
             raise InvalidArgument(f"`q` and `v` must have shapes {self._q_shape} and {self._v_shape}, "
                                   f"got {np.shape(q)} and {np.shape(v)}")  # fmt: skip
         if code == _R_TIME:
             raise InvalidArgument(f"`t` = {t!r} is too large for the fault clock (period {self.period})")
         raise IndexError(f"`t` = {t!r} lies before the fault arrays (period {self.period})")
+
+    @staticmethod
+    def _time(t: Any) -> float:
+        """``t`` as a float, or one line saying it is not a number."""
+        try:
+            return float(t)
+        except (TypeError, ValueError):
+            raise InvalidArgument(f"`t` must be a finite number, got {t!r}") from None
 
     def _state(self, value: npt.ArrayLike, shape: tuple[int] | None, name: str) -> np.ndarray:
         """``value`` as a float vector of ``shape`` (any length if not known yet)."""
@@ -530,7 +540,7 @@ class FaultyController:
         if self._block is None:
             self._setup(q, v)
         block: np.ndarray = self._block  # type: ignore[assignment]  # set up above
-        code = _fault_measure(float(t), q, v, block, _MODE_MEASURE)
+        code = _measure_entry()(self._time(t), q, v, block.ctypes.data, _MODE_MEASURE)
         if code:
             self._fail(code, t, q, v)
         qm, vm = self._scratch_q, self._scratch_v
@@ -581,8 +591,16 @@ _MODE_COMPUTE, _MODE_CHECKED, _MODE_MEASURE = 0, 1, 2
 _R_OK, _R_HELD, _R_HELD_NEW, _R_NONFINITE, _R_SHAPE, _R_TIME, _R_INDEX = range(7)
 
 
-@njit(cache=True)
-def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, mode: int) -> int:
+@njit(cache=True, inline="always")
+def _block_at(address: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """The wrapper's block at ``address``, as floats and as int64 (its header says how long it is). An address,
+    not the array: one array fewer for numba to unbox at each of the two calls a step makes."""
+    head = carray(as_int_pointer(address), (_I_MISSED,))
+    size = head[_I_O_LIM] + head[_I_NV]
+    return carray(as_pointer(address), (size,)), carray(as_int_pointer(address), (size,))
+
+
+def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, address: int, mode: int) -> int:  # pragma: no cover
     """Feed ``(q, v)`` to the latency ring and write the measured state; returns an ``_R_*`` code.
 
     Period ``k = ⌊t/dt + 10⁻⁶⌋``. The ring takes ``(q, v)`` when ``k`` differs from the last
@@ -590,9 +608,10 @@ def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, mo
     the measured state is its oldest entry plus the noise of period ``k``. In the
     compute modes a new period is also checked against ``missed[k]`` (``_R_HELD_NEW``; later
     calls in a held period return ``_R_HELD``) and the measured state goes to the measured slot,
-    in ``_MODE_MEASURE`` to the scratch slot. ``_MODE_CHECKED`` first refuses non-finite input.
+    in ``_MODE_MEASURE`` to the scratch slot. ``_MODE_CHECKED`` first refuses non-finite input. ``address``:
+    the block's (:func:`_block_at`).
     """
-    ints = block.view(np.int64)
+    block, ints = _block_at(address)
     nq, nv = ints[_I_NQ], ints[_I_NV]
     if q.shape[0] != nq or v.shape[0] != nv:
         return _R_SHAPE
@@ -658,11 +677,23 @@ def _fault_measure(t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, mo
     return _R_OK
 
 
+#: :func:`_fault_measure`'s one signature: ``q`` and ``v`` any 1-D float64 arrays (strided or read-only too).
+_VECTOR = types.Array(types.float64, 1, "A", readonly=True)
+_MEASURE_SIGNATURE = types.int64(types.float64, _VECTOR, _VECTOR, types.int64, types.int64)
+
+
+@functools.cache
+def _measure_entry() -> Any:
+    """:func:`_fault_measure` compiled for :data:`_MEASURE_SIGNATURE` only, on first use (not at import): anything
+    else raises ``TypeError`` instead of compiling a specialisation, so that the step leaves its type checks to it."""
+    return njit(_MEASURE_SIGNATURE, cache=True)(_fault_measure)
+
+
 @njit(cache=True)
-def _fault_clip(tau: np.ndarray, block: np.ndarray) -> int:
-    """``clip(τ, −τ_max, τ_max)`` (as ``np.clip``: max, then min; NaN stays) into the block's torque slot,
-    and into the last-torque slot when cycles can be missed; 1 if ``τ`` has the wrong length."""
-    ints = block.view(np.int64)
+def _fault_clip(tau: np.ndarray, address: int) -> int:
+    """``clip(τ, −τ_max, τ_max)`` (as ``np.clip``: max, then min; NaN stays) into the torque slot of the block at
+    ``address``, and into the last-torque slot when cycles can be missed; 1 if ``τ`` has the wrong length."""
+    block, ints = _block_at(address)
     nv = ints[_I_NV]
     if tau.shape[0] != nv:
         return 1
