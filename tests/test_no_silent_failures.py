@@ -102,6 +102,24 @@ def test_non_finite_time_is_refused_by_every_controller():
         paper.controller(float("inf"), paper.q0, paper.v0)
 
 
+@pytest.mark.parametrize("t", ["0.1 s", None, [0.1]])
+def test_a_time_that_is_not_a_number_is_named_by_every_controller(t):
+    """Not a bare ``ValueError``/``TypeError`` from ``float()``: the robust law, the OSC baseline (both on the engine's
+    checked step), the joint PD and a fault wrapper each say ``t`` is not a number, in one line."""
+    paper = scenarios.paper_two_link()
+    faulty = rts.apply_faults(paper, [rts.simulation.Latency(1)], np.random.default_rng(0), period=1e-3)
+    controllers = {
+        "robust": paper,
+        "osc": scenarios.any_arm("ur5", controller="osc", duration=0.5),
+        "joint_pd": scenarios.any_arm("ur5", controller="joint_pd", duration=0.5),
+        "faulty": faulty,
+    }
+    for name, sc in controllers.items():
+        with pytest.raises(rts.InvalidArgument, match=r"^`t` must be a finite number of seconds, got ") as info:
+            sc.controller(t, sc.q0, sc.v0)
+        assert "\n" not in str(info.value), name
+
+
 # ------------------------------------------------------------------ loud on failure
 def test_unreachable_reference_fails_loudly(two_link):
     sc = scenarios.paper_two_link(duration=1.0)

@@ -24,14 +24,14 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from robust_ts._validate import positive, raise_not_finite, time, vector
+from robust_ts._validate import positive, time, vector
 from robust_ts.contracts import Reference
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture, task_posture
 from robust_ts.control.robust import RobustTaskSpaceController, check_task_controller
 from robust_ts.errors import InvalidArgument
-from robust_ts.kernels.abi import Gains, Status
+from robust_ts.kernels.abi import Gains
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task
 from robust_ts.tasks.pose import PoseTask
@@ -132,15 +132,12 @@ class OperationalSpaceController:
         self.compute = self._engine.compute
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
-        """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)`` (a buffer the next call reuses)."""
-        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != (self.model.nq,):
-            q = vector(q, self.model.nq, "q")
-        if type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != (self.model.nv,):
-            v = vector(v, self.model.nv, "v")
-        tau = self.compute(float(t), q, v)
-        if self._engine.status & Status.NONFINITE_INPUT:
-            raise_not_finite(t, q, v)
-        return tau
+        """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)`` (a buffer the next call reuses).
+
+        Raises:
+            InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
+        """
+        return self._engine.call(t, q, v)  # the engine's checked step (LawEngine.call), as the robust law's
 
     @property
     def last(self) -> BaselineDiagnostics | None:

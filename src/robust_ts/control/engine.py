@@ -182,7 +182,7 @@ class LawEngine:
         self.compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray] = (
             self._fused_compute() if fused else self._python_compute
         )
-        from robust_ts._validate import raise_not_finite, vector
+        from robust_ts._validate import raise_not_finite, time, vector
 
         compute, nq, f64, nonfinite = self.compute, robot.nq, np.dtype(np.float64), int(Status.NONFINITE_INPUT)
 
@@ -192,7 +192,7 @@ class LawEngine:
                 q = vector(q, nq, "q")
             if type(v) is not np.ndarray or v.dtype is not f64 or v.shape != (n,):
                 v = vector(v, n, "v")
-            tau = compute(float(t), q, v)
+            tau = compute(time(t), q, v)
             if self.status & nonfinite:
                 raise_not_finite(t, q, v)
             return tau

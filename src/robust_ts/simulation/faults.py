@@ -43,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import carray, njit, types
 
-from robust_ts._validate import positive, raise_not_finite, vector
+from robust_ts._validate import positive, raise_not_finite, time, vector
 from robust_ts.contracts import SteppedController, TaskSpaceController
 from robust_ts.errors import InvalidArgument
 from robust_ts.kernels.pointers import as_int_pointer, as_pointer
@@ -459,7 +459,7 @@ class FaultyController:
             try:  # `measure`'s one signature refuses what is not a number and two float64 vectors
                 code = measure(t, q, v, address, mode)
             except TypeError:  # convert (a list, ints) or say what is wrong, in one line
-                t, q, v = me._time(t), me._state(q, q_shape, "q"), me._state(v, v_shape, "v")
+                t, q, v = time(t), me._state(q, q_shape, "q"), me._state(v, v_shape, "v")
                 code = measure(t, q, v, address, mode)
             if code:
                 if code == _R_HELD:
@@ -505,14 +505,6 @@ class FaultyController:
             raise InvalidArgument(f"`t` = {t!r} is too large for the fault clock (period {self.period})")
         raise IndexError(f"`t` = {t!r} lies before the fault arrays (period {self.period})")
 
-    @staticmethod
-    def _time(t: Any) -> float:
-        """``t`` as a float, or one line saying it is not a number."""
-        try:
-            return float(t)
-        except (TypeError, ValueError):
-            raise InvalidArgument(f"`t` must be a finite number, got {t!r}") from None
-
     def _state(self, value: npt.ArrayLike, shape: tuple[int] | None, name: str) -> np.ndarray:
         """``value`` as a float vector of ``shape`` (any length if not known yet)."""
         if shape is not None:
@@ -540,7 +532,7 @@ class FaultyController:
         if self._block is None:
             self._setup(q, v)
         block: np.ndarray = self._block  # type: ignore[assignment]  # set up above
-        code = _measure_entry()(self._time(t), q, v, block.ctypes.data, _MODE_MEASURE)
+        code = _measure_entry()(time(t), q, v, block.ctypes.data, _MODE_MEASURE)
         if code:
             self._fail(code, t, q, v)
         qm, vm = self._scratch_q, self._scratch_v
