@@ -10,7 +10,7 @@ again. Its pieces: the factors, the rows of ``J̄_kᵀ`` and of the null-space m
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import carray, farray, njit
@@ -211,12 +211,58 @@ def _column_bounds(Rows: np.ndarray, m: int, y: np.ndarray, extent: int) -> tupl
     return np.sqrt(s1), np.sqrt(s2)
 
 
+class _Factors(NamedTuple):
+    """:func:`general_rho_kernel`'s factors: ``L`` (``L Lᵀ = M_k``), ``L⁻¹`` (then ``QᵀL⁻¹``), ``X = L⁻¹Jᵀ``, ``X_q``
+    (its Householder vectors and ``R``), the rows of ``J̄_kᵀ`` and of the null-space map, ``R``'s diagonal, an
+    n-vector and the floored path's n × n scratch."""
+
+    L: np.ndarray
+    Li: np.ndarray
+    X: np.ndarray
+    Xq: np.ndarray
+    rows: np.ndarray
+    rdiag: np.ndarray
+    y: np.ndarray
+    Mu: np.ndarray
+
+
+class _Blocks(NamedTuple):
+    """Its m × m blocks and spectra: ``Φ``, ``Λ_k``, scratch ``T`` and ``V``, ``P`` (``Φ_up``, then
+    ``−(Λ_up − Λ_k)``), ``Λ_up``, and three m-vectors (``d``, ``sub`` of a tridiagonal, ``w``)."""
+
+    Phi: np.ndarray
+    Lam: np.ndarray
+    T: np.ndarray
+    V: np.ndarray
+    P: np.ndarray
+    Lu: np.ndarray
+    d: np.ndarray
+    sub: np.ndarray
+    w: np.ndarray
+
+
+class _PayloadScratch(NamedTuple):
+    """The payload's: ``J_c``, ``X_c = L⁻¹J_cᵀ``, ``W`` and ``W_T`` (3 × 3), a 3 × 3 eigenvalue scratch ``T₃, d₃,
+    e₃``, ``Zᵀ`` and ``ZΛ_k`` (3 × m)."""
+
+    Jc: np.ndarray
+    Xc: np.ndarray
+    W3: np.ndarray
+    W3T: np.ndarray
+    T3: np.ndarray
+    d3: np.ndarray
+    e3: np.ndarray
+    Zt: np.ndarray
+    ZL: np.ndarray
+
+
 @njit(cache=True, inline="always")
-def _general_scratch(work: np.ndarray, n: int, m: int, ns: int) -> Any:  # pragma: no cover - compiled
-    """How :func:`general_rho_kernel` carves its scratch (:func:`general_rho_work_size` floats; it checks), in four
-    groups: the shares ``(H, G)`` (first, where :func:`~robust_ts.kernels.body_shares.body_shares` reads them), the
-    factors ``(L, L⁻¹, X, X_q, rows, r_diag, y, M_u)``, the m × m blocks and spectra ``(Φ, Λ_k, T, V, P, Λ_up, d,
-    sub, w)`` and the payload's ``(J_c, X_c, W, W_T, T₃, d₃, e₃, Zᵀ, ZΛ_k)``. The one place it is written."""
+def _general_scratch(
+    work: np.ndarray, n: int, m: int, ns: int
+) -> tuple[tuple[np.ndarray, np.ndarray], _Factors, _Blocks, _PayloadScratch]:  # pragma: no cover - compiled
+    """How :func:`general_rho_kernel` carves its scratch (:func:`general_rho_work_size` floats; it checks): the
+    shares ``(H, G)`` first (where :func:`~robust_ts.kernels.body_shares.body_shares` reads them), then
+    :class:`_Factors`, :class:`_Blocks` and :class:`_PayloadScratch`. The one place it is written."""
     o = 0
     shares = matrix_view(work, o, ns, n), matrix_view(work, o + ns * n, ns, n)
     o += 2 * ns * n
@@ -228,12 +274,12 @@ def _general_scratch(work: np.ndarray, n: int, m: int, ns: int) -> Any:  # pragm
     o += (m + n) * n
     rdiag, y, Mu = _vector(work, o, m), _vector(work, o + m, n), matrix_view(work, o + m + n, n, n)
     o += m + n + n * n
-    factors = L, Li, X, Xq, rows, rdiag, y, Mu
+    factors = _Factors(L, Li, X, Xq, rows, rdiag, y, Mu)
     Phi, Lam, T = matrix_view(work, o, m, m), matrix_view(work, o + m * m, m, m), matrix_view(work, o + 2 * m * m, m, m)
     V, P = matrix_view(work, o + 3 * m * m, m, m), matrix_view(work, o + 4 * m * m, m, m)  # P: Φ_up, then Λ_up − Λ_k
     Lu = matrix_view(work, o + 5 * m * m, m, m)  # Λ_up
     o += 6 * m * m
-    small = Phi, Lam, T, V, P, Lu, _vector(work, o, m), _vector(work, o + m, m), _vector(work, o + 2 * m, m)
+    small = _Blocks(Phi, Lam, T, V, P, Lu, _vector(work, o, m), _vector(work, o + m, m), _vector(work, o + 2 * m, m))
     o += 3 * m
     Jc, Xc = matrix_view(work, o, 3, n), matrix_view(work, o + 3 * n, n, 3)
     o += 6 * n
@@ -243,13 +289,15 @@ def _general_scratch(work: np.ndarray, n: int, m: int, ns: int) -> Any:  # pragm
     Zt, ZL = matrix_view(work, o, 3, m), matrix_view(work, o + 3 * m, 3, m)
     o += 6 * m
     check_scratch(o, work)
-    return shares, factors, small, (Jc, Xc, W3, W3T, T3, d3, e3, Zt, ZL)
+    return shares, factors, small, _PayloadScratch(Jc, Xc, W3, W3T, T3, d3, e3, Zt, ZL)
 
 
 @njit(cache=True, inline="always")
-def _factors(M: np.ndarray, J: np.ndarray, law: Any, factors: Any) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+def _factors(
+    M: np.ndarray, J: np.ndarray, law: Any, factors: _Factors
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """``L`` (``L Lᵀ = M_k``) and ``X = L⁻¹Jᵀ``, the law's if it hands them over (``law``), and ``L⁻¹`` (in place)."""
-    L, Li, X = factors[0], factors[1], factors[2]
+    L, Li, X = factors.L, factors.Li, factors.X
     n, m = M.shape[0], J.shape[0]
     if law is None:
         if not cholesky(M, L):
@@ -268,12 +316,12 @@ def _factors(M: np.ndarray, J: np.ndarray, law: Any, factors: Any) -> tuple[np.n
 
 
 @njit(cache=True, inline="always")
-def _qr_rows(X: np.ndarray, factors: Any, small: Any, payload: bool) -> None:  # pragma: no cover - compiled
+def _qr_rows(X: np.ndarray, factors: _Factors, small: _Blocks, payload: bool) -> None:  # pragma: no cover - compiled
     r"""Away from rank loss: the rows of ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` (m) and of ``Q₂ᵀL⁻¹`` (n − m) from the Householder QR
     ``X = Q R`` (:func:`_householder_rows`); with a ``payload`` also ``Λ_k = R⁻¹R⁻ᵀ`` (``R⁻¹``, upper triangular,
     in ``T``)."""
-    _, Li, _, Xq, Rows, rdiag, y, _ = factors
-    Lam, T = small[1], small[2]
+    Li, Xq, Rows, rdiag, y = factors.Li, factors.Xq, factors.rows, factors.rdiag, factors.y
+    Lam, T = small.Lam, small.T
     n, m = Xq.shape[0], Xq.shape[1]
     for i in range(n):
         for a in range(m):
@@ -311,12 +359,12 @@ def _qr_rows(X: np.ndarray, factors: Any, small: Any, payload: bool) -> None:  #
 
 @njit(cache=True, inline="always")
 def _floored_rows(
-    X: np.ndarray, lam_min: float, lam_max: float, factors: Any, small: Any
+    X: np.ndarray, lam_min: float, lam_max: float, factors: _Factors, small: _Blocks
 ) -> float:  # pragma: no cover - compiled
     r"""At rank loss: the floored ``Λ_k`` (:func:`floored_inverse`), the rows of ``J̄_kᵀ = Λ_k XᵀL⁻¹`` (m) and of
     ``L⁻¹N_kᵀ = L⁻¹ − X J̄_kᵀ`` (n); returns the floored ``λ_min``."""
-    _, Li, _, _, Rows, _, _, Mu = factors
-    Phi, Lam, T, V, w = small[0], small[1], small[2], small[3], small[8]
+    Li, Rows, Mu = factors.Li, factors.rows, factors.Mu
+    Phi, Lam, T, V, w = small.Phi, small.Lam, small.T, small.V, small.w
     n, m = Li.shape[0], Phi.shape[0]
     lam_lo = floored_inverse(Phi, lam_min, lam_max, Lam, T, V, w)
     for a in range(m):
@@ -350,12 +398,12 @@ def _payload_columns(
     X: np.ndarray,
     m: int,
     given: bool,
-    pay: Any,
+    pay: _PayloadScratch,
 ) -> None:  # pragma: no cover - compiled
     """``X_c = L⁻¹J_cᵀ`` of the payload's point Jacobian: the law's (columns m + 2 … m + 4 of its ``X``) if
     ``given``, else from the payload's world position ``c = p_b + R_b o`` and ``v_c = v_O + ω × c`` on the joints
     supporting it."""
-    Jc, Xc = pay[0], pay[1]
+    Jc, Xc = pay.Jc, pay.Xc
     n = Jw.shape[1]
     if given:
         for k in range(n):
@@ -383,9 +431,9 @@ def _payload_columns(
 
 
 @njit(cache=True, inline="always")
-def _woodbury_z(X: np.ndarray, mu: float, m: int, pay: Any) -> None:  # pragma: no cover - compiled
+def _woodbury_z(X: np.ndarray, mu: float, m: int, pay: _PayloadScratch) -> None:  # pragma: no cover - compiled
     """``Z = L_W⁻¹ X_cᵀX`` (into ``Zᵀ``'s slot) with ``W = I/μ + X_cᵀX_c = L_W L_Wᵀ`` (``W`` holds ``X_cᵀX_c``)."""
-    Xc, W3, Zt = pay[1], pay[2], pay[7]
+    Xc, W3, Zt = pay.Xc, pay.W3, pay.Zt
     n = Xc.shape[0]
     for a in range(3):
         W3[a, a] += 1.0 / mu
@@ -399,11 +447,11 @@ def _woodbury_z(X: np.ndarray, mu: float, m: int, pay: Any) -> None:  # pragma: 
 
 
 @njit(cache=True, inline="always")
-def _gap_by_woodbury(hi: float, small: Any, pay: Any) -> None:  # pragma: no cover - compiled
+def _gap_by_woodbury(hi: float, small: _Blocks, pay: _PayloadScratch) -> None:  # pragma: no cover - compiled
     r"""``P = −(Λ_up − Λ_k) = (1 − hi)Λ_k − hi Y Yᵀ`` with ``Yᵀ = L_S⁻¹ ZΛ_k``, ``L_S L_Sᵀ = S = I − ZΛ_kZᵀ``:
     Woodbury, without ``Φ_up``'s inverse (nothing floored)."""
-    Lam, P = small[1], small[4]
-    W3T, Zt, ZL = pay[3], pay[7], pay[8]
+    Lam, P = small.Lam, small.P
+    W3T, Zt, ZL = pay.W3T, pay.Zt, pay.ZL
     m = Lam.shape[0]
     for a in range(3):
         for c in range(m):
@@ -431,11 +479,13 @@ def _gap_by_woodbury(hi: float, small: Any, pay: Any) -> None:  # pragma: no cov
 
 
 @njit(cache=True, inline="always")
-def _gap_by_inverses(hi: float, up_min: float, floor: float, small: Any, pay: Any) -> float:  # pragma: no cover
+def _gap_by_inverses(
+    hi: float, up_min: float, floor: float, small: _Blocks, pay: _PayloadScratch
+) -> float:  # pragma: no cover
     """``P = −(Λ_up − Λ_k) = Λ_k − Λ_up`` with ``Λ_up`` the floored inverse of ``Φ_up = (Φ − ZᵀZ)/hi``; returns
     ``λ_up = λ_min(Φ_up)`` floored (``up_min``: the caller's, or < 0 to compute it)."""
     Phi, Lam, T, V, P, Lu, d, sub, w = small
-    Zt = pay[7]
+    Zt = pay.Zt
     m = Phi.shape[0]
     for a in range(m):
         for b in range(a + 1):
@@ -466,16 +516,16 @@ def _payload_deviation(
     lam_min: float,
     lam_lo: float,
     floor: float,
-    small: Any,
-    pay: Any,
+    small: _Blocks,
+    pay: _PayloadScratch,
 ) -> tuple[float, float, float]:  # pragma: no cover - compiled
     r"""``(A_u, hi_eff, λ_up)`` with an unknown payload of up to ``m_max``: ``hi_eff = hi + m_max λ_max(X_cᵀX_c)``,
     ``Φ_up = (Φ − ZᵀZ)/hi`` by Woodbury, ``λ_up = λ_min(Φ_up)`` (the law's ``up_min`` if it bounds the same
     payload) and ``A_u = max((1 − lo)/λ_min(Φ), λ_max(Λ_up − Λ_k))``."""
     lo, hi, m_max = fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD]
-    m = small[0].shape[0]
-    Xc, W3, W3T, T3, d3, e3, Zt = pay[1], pay[2], pay[3], pay[4], pay[5], pay[6], pay[7]
-    T, P, d, sub = small[2], small[4], small[6], small[7]
+    m = small.Phi.shape[0]
+    Xc, W3, W3T, T3, d3, e3, Zt = pay.Xc, pay.W3, pay.W3T, pay.T3, pay.d3, pay.e3, pay.Zt
+    T, P, d, sub = small.T, small.P, small.d, small.sub
     given = law is not None and up_min >= 0.0  # the law's X_c (columns m + 2 … m + 4 of X) and Z
     _payload_columns(Jw, bodies, fc, ic, L, X, m, given, pay)
     gram(Xc, 0, 3, W3)
@@ -645,7 +695,7 @@ def general_rho_kernel(
 
     # ---- L, X = L⁻¹Jᵀ (the law's, if given), L⁻¹, Φ and its spectrum
     L, X = _factors(M, J, law, factors)
-    Phi, T, d, sub = small[0], small[2], small[6], small[7]
+    Phi, T, d, sub = small.Phi, small.T, small.d, small.sub
     gram(X, 0, m, Phi)
     if lam_max <= 0.0:
         lam_min, lam_max = extreme_eigvals(Phi, T, d, sub, True, True)
@@ -657,7 +707,7 @@ def general_rho_kernel(
         _qr_rows(X, factors, small, payload)
     else:
         nrow, lam_lo = m + n, _floored_rows(X, lam_min, lam_max, factors, small)
-    R = matrix_view(factors[4], 0, nrow, n)
+    R = matrix_view(factors.rows, 0, nrow, n)
     A_dev, hi_eff, lam_up = c_M / lam_lo, hi, lam_lo / hi
     if payload:
         A_dev, hi_eff, lam_up = _payload_deviation(Jw, bodies, fc, ic, L, X, law, up_min, lam_min, lam_lo, floor,
@@ -669,7 +719,7 @@ def general_rho_kernel(
     xi_c, xi_g, xp_c, xp_g = _share_bounds(R, H, G, extents, m, nb, beta)
     xi_c = c_M * xi_c + m_max * xp_c
     xi_g = c_M * xi_g + m_max * xp_g
-    y = factors[6]
+    y = factors.y
     for k in range(n):
         y[k] = h[k] - tau0[k]
     xi_n = beta * _column_bounds(R, m, y, n)[1]
