@@ -7,11 +7,11 @@ import pinocchio as pin
 import pytest
 
 import robust_ts as rts
+from dynamics_models import MODELS, configuration, states
 from robust_ts.kernels.aba import articulated_body_acceleration
 from robust_ts.kernels.abi import N_BODY_WORK, RK4Row
 from robust_ts.plants import Friction, SinusoidalDisturbance
 from robust_ts.plants.pinocchio import PinocchioSubstepper, articulated_model
-from robust_ts.scenarios import ARMS, LOCKED_JOINTS
 
 
 def _compiled_aba(model: pin.Model):
@@ -27,70 +27,6 @@ def _compiled_aba(model: pin.Model):
     return aba
 
 
-def _states(model: pin.Model, rng: np.random.Generator, count: int):
-    """Joint angles and offsets (nv: a continuous joint's θ), velocities and torques."""
-    lo, hi = np.full(model.nv, -np.pi), np.full(model.nv, np.pi)  # no limit (±inf or ±max float): a turn
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        if joint.nq == joint.nv:
-            k, r = joint.idx_v, joint.idx_q
-            lo[k : k + joint.nv] = np.maximum(model.lowerPositionLimit[r : r + joint.nq], -np.pi)
-            hi[k : k + joint.nv] = np.minimum(model.upperPositionLimit[r : r + joint.nq], np.pi)
-    for _ in range(count):
-        yield rng.uniform(lo, hi), 3.0 * rng.standard_normal(model.nv), 20.0 * rng.standard_normal(model.nv)
-
-
-def _unaligned_chain() -> pin.Model:
-    """Revolute and prismatic joints about skew axes, random placements and inertias, a branch, armature."""
-    rng = np.random.default_rng(3)
-    model = pin.Model()
-    parent = 0
-    joints = [pin.JointModelRevoluteUnaligned(*(a := rng.standard_normal(3)) / np.linalg.norm(a)),
-              pin.JointModelPrismaticUnaligned(*(b := rng.standard_normal(3)) / np.linalg.norm(b)),
-              pin.JointModelRY(), pin.JointModelPX(), pin.JointModelRevoluteUnaligned(0.0, 0.6, 0.8)]  # fmt: skip
-    for k, joint in enumerate(joints):
-        placement = pin.SE3(pin.exp3(rng.standard_normal(3)), rng.standard_normal(3) * 0.3)
-        jid = model.addJoint(1 if k == 4 else parent, joint, placement, f"j{k}")  # j4 branches off j0's body
-        A = rng.standard_normal((3, 3))
-        model.appendBodyToJoint(jid, pin.Inertia(rng.uniform(0.5, 3.0), rng.standard_normal(3) * 0.2,
-                                                 A @ A.T + 0.1 * np.eye(3)), pin.SE3.Identity())  # fmt: skip
-        parent = jid
-    model.armature[:] = rng.uniform(0.0, 0.2, model.nv)
-    model.gravity.linear = np.array([0.3, -1.0, -9.81])
-    return model
-
-
-def _loaded(name: str) -> pin.Model:
-    import example_robot_data
-
-    return example_robot_data.load(name).model
-
-
-#: Every shipped arm as ``any_arm`` loads it (fingers locked), the full Panda (its fingers are prismatic, one
-#: about a skew axis), Talos' arm (rotor armature) and a hand-built model with skew axes and a branch.
-MODELS = {
-    **{
-        name: lambda name=name: (
-            rts.RobotModel.from_example_robot_data(name, locked_joints=LOCKED_JOINTS.get(name, ())).model
-        )
-        for name in ARMS
-    },
-    "panda with fingers (prismatic)": lambda: _loaded("panda"),
-    "talos_arm (armature)": lambda: _loaded("talos_arm"),
-    "unaligned axes, a branch": _unaligned_chain,
-}
-
-
-def _configuration(model: pin.Model, theta: np.ndarray) -> np.ndarray:
-    """Pinocchio's configuration of the joint angles and offsets ``theta`` (``(cos θ, sin θ)``: continuous joints)."""
-    q = np.empty(model.nq)
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        th = theta[joint.idx_v]
-        q[joint.idx_q : joint.idx_q + joint.nq] = (np.cos(th), np.sin(th)) if joint.nq == 2 else th
-    return q
-
-
 @pytest.mark.parametrize("name", list(MODELS))
 def test_the_compiled_pass_is_pinocchios_aba(name):
     """q̈ from kernels/aba.py equals ``pin.aba`` (both conventions) to round-off over random states; a continuous
@@ -99,9 +35,9 @@ def test_the_compiled_pass_is_pinocchios_aba(name):
     data = model.createData()
     aba = _compiled_aba(model)
     rng = np.random.default_rng(0)
-    for theta, v, tau in _states(model, rng, 40):
+    for theta, v, tau in states(model, rng, 40):
         ours = aba(theta, v, tau)
-        q = _configuration(model, theta)
+        q = configuration(model, theta)
         scale = 1.0 + np.max(np.abs(ours))
         world = pin.aba(model, data, q, v, tau, pin.Convention.WORLD)
         np.testing.assert_allclose(ours, world, rtol=0, atol=1e-11 * scale)
@@ -118,7 +54,7 @@ def test_a_massless_subtree_gives_nan_as_pin_aba_does():
     model = rts.RobotModel.from_example_robot_data("bravo7_gripper").model
     assert model.inertias[model.njoints - 1].mass == 0.0
     q, v = np.zeros(model.nv), np.zeros(model.nv)
-    assert np.all(np.isnan(pin.aba(model, model.createData(), _configuration(model, q), v, v)))
+    assert np.all(np.isnan(pin.aba(model, model.createData(), configuration(model, q), v, v)))
     assert not np.any(np.isfinite(_compiled_aba(model)(q, v, v)))
 
 
@@ -200,7 +136,7 @@ def test_continuous_joints_step_in_one_compiled_call_as_the_loop_integrates_them
     assert isinstance(stepper, PinocchioSubstepper) and stepper.compiled_aba and stepper.q.shape == (robot.nq,)
     slow = _LoopIntegrated(robot, Friction(0.5, 0.2), SinusoidalDisturbance(0.3, 0.2, 2.0, nv=nv))
     rng = np.random.default_rng(1)
-    q0 = _configuration(robot.model, rng.uniform(-np.pi, np.pi, nv))
+    q0 = configuration(robot.model, rng.uniform(-np.pi, np.pi, nv))
     phase = np.arange(nv)
 
     def ctrl(t, q, v):  # open loop: the arm swings under gravity, friction and this
@@ -232,7 +168,7 @@ def test_a_written_configuration_is_where_the_next_substep_starts():
         turns += np.abs(stepper.v) * 1e-3 / (2.0 * np.pi)
     angles = stepper._X[RK4Row.DELTA, :nv]
     assert np.all(turns[[3, 5]] > 1.5) and np.all(np.abs(angles[[0, 3, 5]]) <= np.pi)  # continuous joints: round
-    q1 = _configuration(robot.model, np.linspace(-3.0, 3.0, nv))
+    q1 = configuration(robot.model, np.linspace(-3.0, 3.0, nv))
     stepper.q[:] = q1
     stepper.v[:] = 0.5
     fresh = plant.substepper(q1, np.full(nv, 0.5), 1e-3)

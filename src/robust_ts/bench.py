@@ -289,7 +289,8 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
     """Where the time of ``ctrl(t, q, v)`` goes [µs] (:func:`low_quantile`), as rows that add up to the call.
 
     Measured (interleaved, each as a bare statement): ``ctrl(t, q, v)``; ``ctrl.compute(t, q, v)`` (the
-    engine's step, no input checks); ``crba`` + ``nonLinearEffects``; the kernel call; an empty compiled
+    engine's step, no input checks); ``crba`` (+ ``nonLinearEffects`` when the engine calls it: a joint the
+    kernel's bias forces do not know); the kernel call; an empty compiled
     function with the kernel's arguments (numba's argument dispatch). The rows are Pinocchio, the kernel's
     work (kernel − dispatch), the dispatch, the engine's Python around those calls (compute − Pinocchio −
     kernel) and the input checks (call − compute); every row has its uncertainty ``noise`` (from the
@@ -307,13 +308,14 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
              data=engine._data, world=pin.Convention.WORLD, kernel=engine.entry, no_op=_no_op,
              address=engine._ints.ctypes.data,
              block=engine._block, ints=engine._ints, t=T_CALL, q=q, v=v)  # fmt: skip
+    pinocchio = "crba(model, data, q, world)" + ("" if engine.bias_compiled else "; nle(model, data, q, v)")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         x = interleaved({
             "globals": g,
             "call": "ctrl(t, q, v)",
             "compute": "compute(t, q, v)",
-            "pinocchio": "crba(model, data, q, world); nle(model, data, q, v)",
+            "pinocchio": pinocchio,
             "kernel": "kernel(t, q, v, address)",
             "dispatch": "no_op(t, q, v, address)",
             "empty": "pass",
@@ -327,7 +329,12 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
 
     python = med["compute"] - med["pinocchio"] - med["kernel"]
     rows = [
-        row("pinocchio crba + nonLinearEffects", med["pinocchio"], "measured", "pinocchio"),
+        row(
+            "pinocchio crba" + ("" if engine.bias_compiled else " + nonLinearEffects"),
+            med["pinocchio"],
+            "measured",
+            "pinocchio",
+        ),
         row("kernel work", med["kernel"] - med["dispatch"], "kernel - dispatch", "kernel dispatch"),
         row("kernel call (numba argument dispatch)", med["dispatch"], "measured", "dispatch"),
         row("engine step's Python (ctrl.compute)", python, "compute - pinocchio - kernel", "compute pinocchio kernel"),

@@ -6,11 +6,12 @@ arrays (named in :mod:`robust_ts.kernels.abi`) and then runs a step as
 
 1. ``pin.crba`` in the world convention: ``M_k``, every joint placement and the
    world joint Jacobians ``data.J``;
-2. ``pin.nonLinearEffects``: ``h_k``, and on the way each joint's velocity and
-   bias acceleration;
-3. :func:`~robust_ts.kernels.step.task_step_packed` on those buffers: the frame's
-   terms, the reference, φ(t), the task error and metric, the payload bound, the
-   posture and the law, into preallocated buffers.
+2. :func:`~robust_ts.kernels.step.task_step_packed` on those buffers: ``h_k`` and each
+   joint's velocity and bias acceleration from ``crba``'s kinematics
+   (:mod:`~robust_ts.kernels.rnea`), the frame's terms, the reference, φ(t), the task
+   error and metric, the payload bound, the posture and the law, into preallocated
+   buffers. A model with a joint of several velocities (a ball or free joint) calls
+   ``pin.nonLinearEffects`` for ``h_k`` before the kernel instead.
 
 A piece with no compiled form (a user's own task, reference, φ, ρ or bounds) runs
 in Python on that piece only — the law itself stays compiled — and the engine
@@ -34,7 +35,7 @@ from robust_ts.control.posture import Posture
 from robust_ts.errors import InvalidArgument, RobustTSWarning
 from robust_ts.kernels.abi import (
     DIAG_NAMES,
-    N_FLAGS,
+    JOINT_STATE_WIDTH,
     N_PARAMS,
     POSE_REF_ACC,
     POSE_REF_NU,
@@ -44,6 +45,7 @@ from robust_ts.kernels.abi import (
     Diag,
     Flag,
     Gains,
+    JointState,
     OutLayout,
     Param,
     PayloadMode,
@@ -51,8 +53,9 @@ from robust_ts.kernels.abi import (
     RhoKind,
     Status,
     constants_offsets,
+    flags_offsets,
 )
-from robust_ts.kernels.body_shares import I_REUSE_PAYLOAD
+from robust_ts.kernels.body_shares import ADDR_ACCELERATION, ADDR_VELOCITY, I_NB, I_PAYLOAD_BODY, I_REUSE_PAYLOAD
 from robust_ts.kernels.derived_rho import DerivedRhoKernel
 from robust_ts.kernels.law import (
     SPEC_DAMPING,
@@ -67,7 +70,8 @@ from robust_ts.kernels.law import (
     task_acceleration,
 )
 from robust_ts.kernels.references import POSE_KINDS, POSITION_KINDS
-from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, task_step_at, work_size
+from robust_ts.kernels.rnea import body_constants, joint_table
+from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, bias_offsets, task_step_at, work_size
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task, TaskState
 from robust_ts.tasks.pose import PoseTask
@@ -148,6 +152,11 @@ class LawEngine:
         self.pose = isinstance(task, PoseTask)
         self.layout = OutLayout(n, m, self.pose)
         self._rho_kind = _rho_kind(spec.rho, robot, m)
+        #: The joint table of the step's own bias forces (``None``: a joint of several velocities, so
+        #: ``pin.nonLinearEffects`` gives ``h_k``).
+        self._joints = joint_table(model, self._data)
+        #: Whether the kernel computes ``h_k`` itself (:mod:`~robust_ts.kernels.rnea`) instead of ``data.nle``.
+        self.bias_compiled = self._joints is not None
         kind, packed = self._packed_reference()
         self.python_pieces = self._python_pieces(kind)
         #: Whether the whole step is one compiled call (else: a task, ρ or bounds in Python, the law compiled).
@@ -232,7 +241,7 @@ class LawEngine:
         """``fc``: the :class:`Param` block, then the constants of :func:`constants_offsets`."""
         s, n, m = self.spec, self.n, self.m
         bounds, rho, phi, posture = s.bounds, s.rho, s.phi, s.posture
-        c_rif, c_pif, c_g, c_off, c_arm, c_rest, c_metric, c_ref = constants_offsets(n, m)
+        c_rif, c_pif, c_g, c_off, c_arm, c_rest, c_metric, c_bodies, c_ref = constants_offsets(n, m)
         fc = np.zeros(c_ref + packed.size)
         P = fc[:N_PARAMS]
         P[Param.K], P[Param.ALPHA], P[Param.EPSILON] = s.K, s.alpha, s.epsilon
@@ -258,6 +267,8 @@ class LawEngine:
         P[Param.OSC_KP], P[Param.OSC_KD] = s.osc_kp, s.osc_kd
         P[Param.MIN_SIGMA] = np.inf
         frame = self._model.frames[self._fid]
+        if self._joints is not None:
+            fc[c_bodies:c_ref] = body_constants(self._model)
         fc[c_rif : c_rif + 9] = frame.placement.rotation.ravel()
         fc[c_pif : c_pif + 3] = frame.placement.translation
         fc[c_g : c_g + 3] = self._model.gravity.linear
@@ -272,7 +283,8 @@ class LawEngine:
     def _flags(self, kind: int) -> np.ndarray:
         """``ic``: the :class:`Flag` block, the task rows and the frame's support mask."""
         s, n, m = self.spec, self.n, self.m
-        flags = np.zeros(N_FLAGS + m + n, dtype=np.int64)
+        i_rows, i_mask, i_joints, size = flags_offsets(n, m)
+        flags = np.zeros(size, dtype=np.int64)
         bounds = s.bounds
         payload = PayloadMode.NONE
         if isinstance(bounds, PayloadBounds):
@@ -285,11 +297,15 @@ class LawEngine:
         flags[Flag.POSTURE_GIVEN] = int(flags[Flag.NULL_SPACE] != 0 and s.model.nq != n)
         flags[Flag.PHI] = PhiKind.EXPONENTIAL_DECAY if isinstance(s.phi, ExponentialDecay) else PhiKind.GIVEN
         flags[Flag.RHO], flags[Flag.BOUNDS], flags[Flag.GAINS] = self._rho_kind, _bounds_kind(bounds), s.gains
-        flags[N_FLAGS : N_FLAGS + m] = np.asarray(s.task.rows, dtype=np.int64)
+        flags[i_rows : i_rows + m] = np.asarray(s.task.rows, dtype=np.int64)
         joint = self._model.frames[self._fid].parentJoint
+        flags[Flag.FRAME_JOINT] = joint
         for j in self._model.supports[joint]:
             start = self._model.idx_vs[j]
-            flags[N_FLAGS + m + start : N_FLAGS + m + start + self._model.nvs[j]] = 1
+            flags[i_mask + start : i_mask + start + self._model.nvs[j]] = 1
+        if self._joints is not None:
+            flags[Flag.BIAS] = 1
+            flags[i_joints:size] = self._joints.ravel()
         return flags
 
     def _derived_rho_arrays(self) -> tuple[np.ndarray, ...]:
@@ -310,6 +326,13 @@ class LawEngine:
                 and np.array_equal(np.asarray(bounds.payload.offset, float), np.asarray(U.payload_offset, float))
                 ):  # fmt: skip
             k.ic[I_REUSE_PAYLOAD] = 1  # the law's λ_min(J M_up⁻¹ Jᵀ) is the ρ's λ_up: the step hands it over
+        if self._joints is not None:  # each share reads its body's v, a_gf where the step's bias forces write them
+            state = self._work.ctypes.data + 8 * int(bias_offsets(self.n)[0])
+            for share in range(k.bodies.shape[0]):
+                body = share if share < k.ic[I_NB] else int(k.ic[I_PAYLOAD_BODY])
+                row = state + 8 * JOINT_STATE_WIDTH * body
+                k.bodies[share, ADDR_VELOCITY] = row + 8 * JointState.VELOCITY
+                k.bodies[share, ADDR_ACCELERATION] = row + 8 * JointState.ACCELERATION
         return k.fc, k.ic, k.bodies, k.work, k.out
 
     def _pinocchio_buffers(self) -> tuple[np.ndarray, ...]:
@@ -340,13 +363,15 @@ class LawEngine:
     def _fused_compute(
         self, checked: Callable[[Any, Any, Any], np.ndarray] | None = None
     ) -> Callable[[Any, Any, Any], np.ndarray]:
-        """The hot path as a closure (no attribute lookups): ``crba``, ``nonLinearEffects``, one kernel call.
+        """The hot path as a closure (no attribute lookups): ``crba``, one kernel call (``nonLinearEffects`` before
+        it only for a model the kernel's bias forces do not handle, :attr:`bias_compiled`).
 
         Without ``checked``: the step, no input checks (``compute``). With it (the step behind the full input
         checks): the public call, whose fast path checks nothing itself. Pinocchio rejects what is not an
-        array or has the wrong size, the kernel's one signature (:func:`~robust_ts.kernels.step.task_step_at`)
-        a wrong dtype or dimension, by raising; the call then hands its arguments to ``checked``, which raises
-        the ``InvalidArgument`` that says what is wrong (or converts, e.g. a list, and steps).
+        array or a ``q`` of the wrong size, the kernel's one signature (:func:`~robust_ts.kernels.step.task_step_at`)
+        a wrong dtype or dimension and the kernel a ``v`` of the wrong size, by raising; the call then hands its
+        arguments to ``checked``, which raises the ``InvalidArgument`` that says what is wrong (or converts, e.g. a
+        list, and steps).
         """
         from robust_ts._validate import raise_not_finite
 
@@ -361,6 +386,7 @@ class LawEngine:
         # plain ints: `int & IntEnum member` looks the member up every step
         singular, nonfinite = int(Status.SINGULAR), int(Status.NONFINITE_INPUT)
         me = self
+        bias_in_python = not self.bias_compiled
 
         def pieces(t: float, q: np.ndarray) -> None:
             """The step's pieces that run in Python (φ, the reference, ``q_rest ⊖ q``), before the kernel."""
@@ -378,7 +404,8 @@ class LawEngine:
             if python:
                 pieces(t, q)
             crba(model, data, q, world)
-            nle(model, data, q, v)
+            if bias_in_python:
+                nle(model, data, q, v)
             try:
                 status = at(t, q, v, address)
             except TypeError:  # not float64 vectors (no checks here): as float64, if they convert
@@ -398,7 +425,8 @@ class LawEngine:
                 if python:
                     pieces(t, q)
                 crba(model, data, q, world)
-                nle(model, data, q, v)
+                if bias_in_python:
+                    nle(model, data, q, v)
                 status = at(t, q, v, address)
             except Exception:  # not arrays, or a size, dtype or dimension Pinocchio or the signature rejects
                 return slow(t, q, v)

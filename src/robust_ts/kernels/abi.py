@@ -75,10 +75,45 @@ class Flag(IntEnum):
     BOUNDS = 11  #: :class:`BoundsKind`
     GAINS = 12  #: :class:`Gains`
     POSTURE_GIVEN = 13  #: 1: the caller writes the posture error ``q_rest ⊖ q`` where ``q_rest`` is (nq ≠ nv)
+    BIAS = 14  #: 1: the step computes ``h_k`` itself (:mod:`~robust_ts.kernels.rnea`); 0: ``data.nle`` is read
+    FRAME_JOINT = 15  #: the frame's parent joint (1 … nb)
 
 
-#: Number of :class:`Flag` slots; the task rows and the support mask follow.
+#: Number of :class:`Flag` slots; the task rows (m), the support mask (n) and the joint table (n rows of
+#: :class:`JointColumn`, read with :attr:`Flag.BIAS` only) follow: :func:`flags_offsets`.
 N_FLAGS = len(Flag)
+
+
+class JointColumn(IntEnum):
+    """Columns of the joint table the compiled bias forces read (:func:`~robust_ts.kernels.rnea.bias_forces`)."""
+
+    PARENT = 0  #: the parent joint (0: the universe)
+    VELOCITY = 1  #: the joint's velocity index
+    ROTATION = 2  #: the address of its ``data.oMi`` rotation (3 × 3, column-major)
+    TRANSLATION = 3  #: the address of its ``data.oMi`` translation
+
+
+N_JOINT_COLUMNS = len(JointColumn)
+
+
+class JointState(IntEnum):
+    """Offsets in a joint's row of the state :func:`~robust_ts.kernels.rnea.bias_forces` writes."""
+
+    VELOCITY = 0  #: ``data.v[i]`` (local, linear first): 6 floats
+    ACCELERATION = 6  #: ``data.a_gf[i]``: 6 floats
+
+
+JOINT_STATE_WIDTH = 12
+#: Floats per body of the bias forces' and the derived ρ's constants: mass, lever (3), rotational inertia about the
+#: COM (9, row-major), at :data:`~robust_ts.kernels.body_shares.BODY_MASS` … (``BODY_SIZE`` is this).
+BODY_CONSTANTS = 13
+
+
+@njit(cache=True)
+def flags_offsets(n: int, m: int) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
+    """Offsets in ``ic`` of the task rows (m), the frame's support mask (n), the joint table (n × ``N_JOINT_COLUMNS``,
+    row-major) and its end."""
+    return N_FLAGS, N_FLAGS + m, N_FLAGS + m + n, N_FLAGS + m + n + n * N_JOINT_COLUMNS
 
 
 class PayloadMode(IntEnum):
@@ -200,12 +235,17 @@ POSE_REF_P, POSE_REF_R, POSE_REF_NU, POSE_REF_ACC = 0, 3, 12, 18
 
 
 @njit(cache=True)
-def constants_offsets(n: int, m: int) -> tuple[int, int, int, int, int, int, int, int]:  # pragma: no cover - compiled
+def constants_offsets(
+    n: int, m: int
+) -> tuple[int, int, int, int, int, int, int, int, int]:  # pragma: no cover - compiled
     """Offsets in ``fc`` after the :class:`Param` block: the frame's placement in its parent joint ``R_if`` (9,
     row-major) and ``p_if`` (3), gravity (3), the payload offset (3), rotor armature (n), the posture's
-    ``q_rest`` (n), the task metric (m², row-major), then the packed reference (to the end)."""
+    ``q_rest`` (n), the task metric (m², row-major), the bodies of the bias forces (n × :data:`BODY_CONSTANTS`),
+    then the packed reference (to the end)."""
     o = N_PARAMS
-    return o, o + 9, o + 12, o + 15, o + 18, o + 18 + n, o + 18 + 2 * n, o + 18 + 2 * n + m * m
+    c_metric = o + 18 + 2 * n
+    c_bodies = c_metric + m * m
+    return o, o + 9, o + 12, o + 15, o + 18, o + 18 + n, c_metric, c_bodies, c_bodies + n * BODY_CONSTANTS
 
 
 class RK4Row(IntEnum):

@@ -5,7 +5,9 @@ inverse dynamics.
 After ``pin.crba(model, data, q, pin.Convention.WORLD)`` and ``pin.nonLinearEffects(model, data, q, v)``, ``data``
 holds for every joint ``i`` its placement ``oMi[i] = (R_i, p_i)``, its local velocity ``v_i = data.v[i]``, its local
 acceleration with gravity ``a_gf,i = data.a_gf[i]`` (with q̈ = 0) and the world joint Jacobians ``data.J``: all a
-body's share ``h_i`` (and its gravity share ``g_i``) needs (:func:`body_shares_into`). The kernels are
+body's share ``h_i`` (and its gravity share ``g_i``) needs (:func:`body_shares_into`). In the control step the
+velocities and accelerations are the step's own (:func:`~robust_ts.kernels.rnea.bias_forces` writes them, the same
+numbers to round-off, and the table points there). The kernels are
 :func:`~robust_ts.kernels.derived_rho.derived_rho_kernel` (Eq. 26–27, m = n) and
 :func:`~robust_ts.kernels.general_rho.general_rho_kernel` (m ≤ n, a payload).
 """
@@ -17,6 +19,7 @@ from typing import Any
 import numpy as np
 from numba import carray, farray, njit
 
+from robust_ts.kernels.abi import BODY_CONSTANTS
 from robust_ts.kernels.pointers import as_pointer as _as_pointer
 from robust_ts.kernels.pointers import matrix_view
 
@@ -26,7 +29,7 @@ __all__ = [
     "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS", "I_HEAD", "I_NB", "I_NS", "I_NV",
     "I_PAYLOAD_BODY", "I_REUSE_PAYLOAD", "OUT_A_U", "OUT_BETA", "OUT_INERTIA", "OUT_RHO", "OUT_SIZE", "OUT_XI_C",
     "OUT_XI_F_T", "OUT_XI_G", "OUT_XI_N", "TERMS", "body_addresses", "body_shares", "body_shares_into",
-    "derived_rho_constants", "friction_offset", "share_addresses",
+    "derived_rho_constants", "friction_offset", "inertia_times", "share_addresses", "world_wrench",
 ]  # fmt: skip
 
 # ------------------------------------------------------------------------------------------------ layouts
@@ -57,7 +60,7 @@ F_HEAD = 11
 BODY_MASS = 0
 BODY_LEVER = 1
 BODY_INERTIA = 4
-BODY_SIZE = 13
+BODY_SIZE = BODY_CONSTANTS
 #: ... then, from :func:`friction_offset`, the per-joint bounds ``b_fd``, ``b_fs``, ``b_td`` (nv each).
 
 #: Integer constants ``ic``: ``[nv, nb, ns, b_p, reuse]`` (``ns``: shares, nb + 1 with a payload; ``b_p``: the
@@ -202,7 +205,7 @@ def _body_torques(
 
 
 @njit(cache=True, inline="always")
-def _inertia_times(
+def inertia_times(
     mass: float,
     cx: float,
     cy: float,
@@ -224,6 +227,41 @@ def _inertia_times(
     Ly = Ic[1, 0] * wx + Ic[1, 1] * wy + Ic[1, 2] * wz + (cz * ux - cx * uz)
     Lz = Ic[2, 0] * wx + Ic[2, 1] * wy + Ic[2, 2] * wz + (cx * uy - cy * ux)
     return ux, uy, uz, Lx, Ly, Lz
+
+
+@njit(cache=True, inline="always")
+def world_wrench(
+    mass: float,
+    cx: float,
+    cy: float,
+    cz: float,
+    Ic: np.ndarray,
+    R: np.ndarray,
+    p: np.ndarray,
+    vel: np.ndarray,
+    agf: np.ndarray,
+) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+    r"""A body's wrench of the inverse dynamics at ``q̈ = 0``, ``f = I a_gf + v ×* (I v)`` from its local velocity
+    ``vel`` and acceleration ``agf`` (``data.v``, ``data.a_gf``), in the world frame at its origin for the
+    placement ``(R, p)``: ``(R f, R n + p × R f)``."""
+    nx, ny, nz, wx, wy, wz = vel[0], vel[1], vel[2], vel[3], vel[4], vel[5]
+    ux, uy, uz, Lx, Ly, Lz = inertia_times(mass, cx, cy, cz, Ic, nx, ny, nz, wx, wy, wz)  # I v
+    fx, fy, fz, tx, ty, tz = inertia_times(mass, cx, cy, cz, Ic, agf[0], agf[1], agf[2], agf[3], agf[4], agf[5])
+    # + v ×* (I v) = (ω × u, ω × L + ν × u)
+    fx += wy * uz - wz * uy
+    fy += wz * ux - wx * uz
+    fz += wx * uy - wy * ux
+    tx += wy * Lz - wz * Ly + ny * uz - nz * uy
+    ty += wz * Lx - wx * Lz + nz * ux - nx * uz
+    tz += wx * Ly - wy * Lx + nx * uy - ny * ux
+    # to the world frame: (R f, R n + p × R f)
+    Fx = R[0, 0] * fx + R[0, 1] * fy + R[0, 2] * fz
+    Fy = R[1, 0] * fx + R[1, 1] * fy + R[1, 2] * fz
+    Fz = R[2, 0] * fx + R[2, 1] * fy + R[2, 2] * fz
+    Nx = R[0, 0] * tx + R[0, 1] * ty + R[0, 2] * tz + (p[1] * Fz - p[2] * Fy)
+    Ny = R[1, 0] * tx + R[1, 1] * ty + R[1, 2] * tz + (p[2] * Fx - p[0] * Fz)
+    Nz = R[2, 0] * tx + R[2, 1] * ty + R[2, 2] * tz + (p[0] * Fy - p[1] * Fx)
+    return Fx, Fy, Fz, Nx, Ny, Nz
 
 
 @njit(cache=True)
@@ -249,23 +287,7 @@ def body_shares_into(
         mass = fc[ob + BODY_MASS]
         cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
         Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
-        nx, ny, nz, wx, wy, wz = vel[0], vel[1], vel[2], vel[3], vel[4], vel[5]
-        ux, uy, uz, Lx, Ly, Lz = _inertia_times(mass, cx, cy, cz, Ic, nx, ny, nz, wx, wy, wz)  # I v
-        fx, fy, fz, tx, ty, tz = _inertia_times(mass, cx, cy, cz, Ic, agf[0], agf[1], agf[2], agf[3], agf[4], agf[5])
-        # + v ×* (I v) = (ω × u, ω × L + ν × u)
-        fx += wy * uz - wz * uy
-        fy += wz * ux - wx * uz
-        fz += wx * uy - wy * ux
-        tx += wy * Lz - wz * Ly + ny * uz - nz * uy
-        ty += wz * Lx - wx * Lz + nz * ux - nx * uz
-        tz += wx * Ly - wy * Lx + nx * uy - ny * ux
-        # to the world frame: (R f, R n + p × R f)
-        Fx = R[0, 0] * fx + R[0, 1] * fy + R[0, 2] * fz
-        Fy = R[1, 0] * fx + R[1, 1] * fy + R[1, 2] * fz
-        Fz = R[2, 0] * fx + R[2, 1] * fy + R[2, 2] * fz
-        Nx = R[0, 0] * tx + R[0, 1] * ty + R[0, 2] * tz + (p[1] * Fz - p[2] * Fy)
-        Ny = R[1, 0] * tx + R[1, 1] * ty + R[1, 2] * tz + (p[2] * Fx - p[0] * Fz)
-        Nz = R[2, 0] * tx + R[2, 1] * ty + R[2, 2] * tz + (p[0] * Fy - p[1] * Fx)
+        Fx, Fy, Fz, Nx, Ny, Nz = world_wrench(mass, cx, cy, cz, Ic, R, p, vel, agf)
         _body_torques(Jw, mask, Fx, Fy, Fz, Nx, Ny, Nz, H[b])
         # gravity: the world force −m g at the world COM p + R c
         Fx, Fy, Fz = -mass * gx, -mass * gy, -mass * gz

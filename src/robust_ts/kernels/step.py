@@ -17,16 +17,20 @@ import numpy as np
 from numba import carray, farray, njit, types
 
 from robust_ts.kernels.abi import (
+    JOINT_STATE_WIDTH,
     N_DIAG,
     N_FLAGS,
+    N_JOINT_COLUMNS,
     N_PARAMS,
     Flag,
+    JointState,
     Param,
     PayloadMode,
     PhiKind,
     RhoKind,
     Status,
     constants_offsets,
+    flags_offsets,
     out_offsets,
 )
 from robust_ts.kernels.body_shares import ADDR_WIDTH, I_REUSE_PAYLOAD
@@ -50,14 +54,24 @@ from robust_ts.kernels.law import (
 )
 from robust_ts.kernels.pointers import as_int_pointer, as_pointer, matrix_view
 from robust_ts.kernels.references import evaluate_packed_pose, evaluate_packed_position
+from robust_ts.kernels.rnea import bias_forces, rnea_work_size
 from robust_ts.kernels.tasks import apply_metric, pose_coordinates, pose_error, position_error
+
+
+@njit(cache=True)
+def bias_offsets(n: int) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
+    """Where :func:`task_step` keeps the compiled bias forces at the head of its scratch: the joints' state
+    (n × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, at 0), ``h_k`` (n), the pass's scratch, and its end."""
+    o_h = n * JOINT_STATE_WIDTH
+    return 0, o_h, o_h + n, o_h + n + rnea_work_size(n)
 
 
 def work_size(n: int, m: int) -> int:
     """Floats of scratch :func:`task_step` needs (each kernel checks the part it carves)."""
     payload = 2 * n * n + 3 * n + n * m + 2 * m * m + 2 * m
     return (
-        6 * n
+        bias_offsets(n)[3]
+        + 6 * n
         + m * n
         + 3 * m
         + 33
@@ -94,9 +108,9 @@ def frame_task_error(
     into their places in ``out`` (the task's own, before the task metric). ``pose``: ``None`` for a position
     task (numba then compiles no pose code), anything else for a pose task."""
     n, m = ic[Flag.N], ic[Flag.M]
-    rows = ic[N_FLAGS : N_FLAGS + m]
-    mask = ic[N_FLAGS + m : N_FLAGS + m + n]
-    c_rif, c_pif, c_g, _, _, _, _, c_ref = constants_offsets(n, m)
+    i_rows, i_mask, _, _ = flags_offsets(n, m)
+    rows, mask = ic[i_rows : i_rows + m], ic[i_mask : i_mask + n]
+    c_rif, c_pif, c_g, _, _, _, _, _, c_ref = constants_offsets(n, m)
     _, _, o_task, o_task_J, o_ref = out_offsets(n, m)
     task, J = matrix_view(out, o_task, 5, m), matrix_view(out, o_task_J, m, n)
     e, de, drift = task[2], task[3], task[4]
@@ -170,16 +184,20 @@ def task_step(
     payload: Any,
     general: Any = None,
 ) -> int:  # pragma: no cover - compiled
-    r"""One whole control step after ``crba`` (world convention) and ``nonLinearEffects``.
+    r"""One whole control step after ``crba`` (world convention), and ``nonLinearEffects`` without
+    :attr:`~robust_ts.kernels.abi.Flag.BIAS`.
 
     Args:
         t, q, v: Time and state.
-        M, h, Jw: ``data.M``, ``data.nle``, ``data.J`` (world joint Jacobians).
+        M, h, Jw: ``data.M``, ``data.nle``, ``data.J`` (world joint Jacobians). With :attr:`Flag.BIAS` the step
+            computes ``h`` itself from ``crba``'s kinematics (:func:`~robust_ts.kernels.rnea.bias_forces`) and
+            ``data.nle`` is not read.
         Ri, pi, vi, agf: The frame's parent joint: ``oMi`` rotation and translation,
-            ``data.v`` and ``data.a_gf`` (6-vectors, linear first).
+            ``data.v`` and ``data.a_gf`` (6-vectors, linear first; with :attr:`Flag.BIAS`, the step's own).
         fc: :class:`~robust_ts.kernels.abi.Param`, then the constants of
             :func:`~robust_ts.kernels.abi.constants_offsets`.
-        ic: :class:`~robust_ts.kernels.abi.Flag`, the task rows (m), the support mask (n).
+        ic: :class:`~robust_ts.kernels.abi.Flag`, then :func:`~robust_ts.kernels.abi.flags_offsets`: the task
+            rows (m), the support mask (n), the joint table (:class:`~robust_ts.kernels.abi.JointColumn`).
         out: Laid out by :func:`~robust_ts.kernels.abi.out_offsets` (``e``, ``ė`` first in the
             controller's coordinates, after the task metric); with reference kind 0 the caller
             writes the reference buffer first.
@@ -198,10 +216,21 @@ def task_step(
         :class:`~robust_ts.kernels.abi.Status` bits.
     """
     n, m = ic[Flag.N], ic[Flag.M]
+    if v.shape[0] != n:
+        raise ValueError("the step's `v` has the wrong size")
     params = fc[:N_PARAMS]
-    _, _, _, c_off, c_arm, _, c_metric, _ = constants_offsets(n, m)
+    _, _, c_g, c_off, c_arm, _, c_metric, c_bodies, _ = constants_offsets(n, m)
     o_vec, o_diag, o_task, o_task_J, _ = out_offsets(n, m)
-    w = 0
+    if ic[Flag.BIAS] != 0:  # h_k and the joints' v, a_gf from crba's kinematics, instead of data.nle, data.v, data.a_gf
+        o_state, o_h, o_rnea, _ = bias_offsets(n)
+        state, h = matrix_view(work, o_state, n, JOINT_STATE_WIDTH), work[o_h : o_h + n]
+        _, _, i_joints, _ = flags_offsets(n, m)
+        joints = carray(as_int_pointer(ic[i_joints:].ctypes.data), (n, N_JOINT_COLUMNS))
+        bias_forces(v, Jw, joints, fc[c_bodies:], fc[c_g : c_g + 3], state, work[o_rnea:], h)
+        joint = ic[Flag.FRAME_JOINT] - 1
+        vi = state[joint, JointState.VELOCITY : JointState.VELOCITY + 6]
+        agf = state[joint, JointState.ACCELERATION : JointState.ACCELERATION + 6]
+    w = bias_offsets(n)[3]
     J6 = matrix_view(work, w, 6, n)
     J = matrix_view(work, w + 6 * n, m, n)
     w += 6 * n + m * n
@@ -362,7 +391,7 @@ def _task_step_at(
 ) -> int:  # pragma: no cover - compiled
     """:func:`task_step_packed` with ``ints`` given by its address, ``block`` by the address ``ints`` holds."""
     head = carray(as_int_pointer(address), (PACKED_HEAD + N_FLAGS,))
-    size = PACKED_HEAD + N_FLAGS + head[PACKED_HEAD + Flag.M] + head[PACKED_HEAD + Flag.N]
+    size = PACKED_HEAD + flags_offsets(head[PACKED_HEAD + Flag.N], head[PACKED_HEAD + Flag.M])[3]
     return _task_step_unpacked(t, q, v, head[HEAD_BLOCK], head[HEAD_BLOCK + 1], address, size, pose, derived,
                                payload, general)  # fmt: skip
 
