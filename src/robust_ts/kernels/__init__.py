@@ -13,4 +13,10 @@
 - :mod:`~robust_ts.kernels.step`: one control step and its packed entry point;
 - :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
 - :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant.
+
+The control step's pieces that take many arrays are inlined into it (``inline="always"``: the frame's
+terms, the task errors and SO(3) helpers, the operational-space core, the robust term, the bias forces):
+numba passes an array as seven machine words, so a call with a dozen arrays cost more than the work
+in it (the Panda pose step: about 0.5 µs of 5). Dense linear algebra stays out of line: it has many
+call sites, and inlining it would multiply the compile time for no measurable gain.
 """

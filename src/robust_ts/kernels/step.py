@@ -85,7 +85,7 @@ def work_size(n: int, m: int) -> int:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def frame_task_error(
     t: float,
     v: np.ndarray,
@@ -134,7 +134,7 @@ def frame_task_error(
             task[1, a] = ref[0, a]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def posture_torque(
     q: np.ndarray, v: np.ndarray, M: np.ndarray, fc: np.ndarray, ic: np.ndarray, tmp: np.ndarray, tau0: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -295,7 +295,7 @@ def task_step(
     return step_status(t, q, v, spec, params)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step_status(
     t: float, q: np.ndarray, v: np.ndarray, spec: np.ndarray, params: np.ndarray
 ) -> int:  # pragma: no cover
