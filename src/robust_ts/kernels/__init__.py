@@ -14,9 +14,9 @@
 - :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
 - :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant.
 
-The control step's pieces that take many arrays are inlined into it (``inline="always"``: the frame's
-terms, the task errors and SO(3) helpers, the operational-space core, the robust term, the bias forces):
-numba passes an array as seven machine words, so a call with a dozen arrays cost more than the work
-in it (the Panda pose step: about 0.5 µs of 5). Dense linear algebra stays out of line: it has many
-call sites, and inlining it would multiply the compile time for no measurable gain.
+The control step inlines (``inline="always"``) the three helpers it calls with the most arrays: the frame's terms
+and task error (16 arrays), the posture and the step's status. numba passes an array as seven machine words, so
+those calls cost more than their work (about 0.5 µs of the Panda pose step's 5). Inlining more (the task errors'
+and SO(3) helpers, the operational-space core, the bias forces) gained nothing measurable and cost 40–50 s more
+of cold compile for the Panda.
 """

@@ -50,7 +50,7 @@ SPEC_LAM_MIN, SPEC_LAM_MAX, SPEC_SIGMA, SPEC_DAMPING, SPEC_PAYLOAD_LOWER = 0, 1,
 SPEC_SIZE = 5
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def task_acceleration(
     e: np.ndarray,
     de: np.ndarray,
@@ -101,7 +101,7 @@ def operational_factors(
     return matrix_view(work, 0, n, n), matrix_view(work, n * n, n, nc), matrix_view(work, o_woodbury + 9, 3, m)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def operational_space(
     M: np.ndarray,
     h: np.ndarray,
@@ -185,7 +185,7 @@ def operational_space(
             cholesky_solve(Lp, wn, wn)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _woodbury_matrix(
     X: np.ndarray, Phi: np.ndarray, mu: float, hi: float, P: np.ndarray, work: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -210,7 +210,7 @@ def _woodbury_matrix(
             P[b, a] = x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float:  # pragma: no cover - compiled
     """``ρ = c₀ + c₁‖Z‖ + c₂‖Z‖²`` with ``Z = [e; ė]`` (paper Eq. 27, 55)."""
     z2 = 0.0
@@ -220,7 +220,7 @@ def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float: 
     return params[Param.RHO_C0] + z * (params[Param.RHO_C1] + params[Param.RHO_C2] * z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def robust_term(
     e: np.ndarray,
     r: np.ndarray,
@@ -284,7 +284,7 @@ def robust_term(
     scal[Diag.DAMPING] = damping
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def joint_torque(
     J: np.ndarray,
     w: np.ndarray,

@@ -30,7 +30,7 @@ from robust_ts.kernels.body_shares import BODY_INERTIA, BODY_LEVER, BODY_MASS, B
 from robust_ts.kernels.pointers import as_pointer, matrix_view
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def rnea_work_size(nb: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`bias_forces` needs: each joint's world velocity, acceleration and wrench."""
     return 18 * nb
@@ -70,7 +70,7 @@ def body_constants(model: Any) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def bias_forces(
     v: np.ndarray,
     Jw: np.ndarray,

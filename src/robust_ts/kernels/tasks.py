@@ -9,7 +9,7 @@ from robust_ts.kernels.pointers import matrix_view
 from robust_ts.kernels.so3 import hlog3_apply_with, jlog3_coefficients, jlog3_matrix, log3_into
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def pose_error(
     J6: np.ndarray,
     a6: np.ndarray,
@@ -64,7 +64,7 @@ def pose_error(
                 J[a, k] = l0 * J6[3, k] + l1 * J6[4, k] + l2 * J6[5, k]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rotation_error(
     J6: np.ndarray,
     a6: np.ndarray,
@@ -107,7 +107,7 @@ def _rotation_error(
         out[i] = Jl[i, 0] * dwf[0] + Jl[i, 1] * dwf[1] + Jl[i, 2] * dwf[2] + hw[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def pose_coordinates(
     p: np.ndarray,
     R: np.ndarray,
