@@ -308,7 +308,9 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
              data=engine._data, world=pin.Convention.WORLD, kernel=engine.entry, no_op=_no_op,
              address=engine._ints.ctypes.data,
              block=engine._block, ints=engine._ints, t=T_CALL, q=q, v=v)  # fmt: skip
-    pinocchio = "crba(model, data, q, world)" + ("" if engine.bias_compiled else "; nle(model, data, q, v)")
+    pinocchio, label = "crba(model, data, q, world)", "pinocchio crba"
+    if not engine.bias_compiled:
+        pinocchio, label = pinocchio + "; nle(model, data, q, v)", label + " + nonLinearEffects"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         x = interleaved({
@@ -329,12 +331,7 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
 
     python = med["compute"] - med["pinocchio"] - med["kernel"]
     rows = [
-        row(
-            "pinocchio crba" + ("" if engine.bias_compiled else " + nonLinearEffects"),
-            med["pinocchio"],
-            "measured",
-            "pinocchio",
-        ),
+        row(label, med["pinocchio"], "measured", "pinocchio"),
         row("kernel work", med["kernel"] - med["dispatch"], "kernel - dispatch", "kernel dispatch"),
         row("kernel call (numba argument dispatch)", med["dispatch"], "measured", "dispatch"),
         row("engine step's Python (ctrl.compute)", python, "compute - pinocchio - kernel", "compute pinocchio kernel"),

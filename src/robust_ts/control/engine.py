@@ -45,7 +45,6 @@ from robust_ts.kernels.abi import (
     Diag,
     Flag,
     Gains,
-    JointState,
     OutLayout,
     Param,
     PayloadMode,
@@ -55,7 +54,7 @@ from robust_ts.kernels.abi import (
     constants_offsets,
     flags_offsets,
 )
-from robust_ts.kernels.body_shares import ADDR_ACCELERATION, ADDR_VELOCITY, I_NB, I_PAYLOAD_BODY, I_REUSE_PAYLOAD
+from robust_ts.kernels.body_shares import I_REUSE_PAYLOAD
 from robust_ts.kernels.derived_rho import DerivedRhoKernel
 from robust_ts.kernels.law import (
     SPEC_DAMPING,
@@ -318,7 +317,11 @@ class LawEngine:
         general = self._rho_kind == RhoKind.DERIVED_GENERAL
         rho = self.spec.rho
         assert isinstance(rho, DerivedRho)  # _rho_kind
-        k = self._rho_kernel = DerivedRhoKernel(rho, self._data, general=general)
+        state = None  # each share reads its body's v, a_gf where the step's bias forces write them
+        if self._joints is not None:
+            o_state, o_h = bias_offsets(self.n)[:2]
+            state = self._work[o_state:o_h].reshape(self.n, JOINT_STATE_WIDTH)
+        k = self._rho_kernel = DerivedRhoKernel(rho, self._data, general=general, state=state)
         bounds, U = self.spec.bounds, rho.uncertainty
         if (general and isinstance(bounds, PayloadBounds) and rho.payload_max > 0 and rho.frame_id == self._fid
                 and not np.any(np.asarray(self._model.armature) != 0.0)  # the law's Woodbury form (PayloadMode)
@@ -326,13 +329,6 @@ class LawEngine:
                 and np.array_equal(np.asarray(bounds.payload.offset, float), np.asarray(U.payload_offset, float))
                 ):  # fmt: skip
             k.ic[I_REUSE_PAYLOAD] = 1  # the law's λ_min(J M_up⁻¹ Jᵀ) is the ρ's λ_up: the step hands it over
-        if self._joints is not None:  # each share reads its body's v, a_gf where the step's bias forces write them
-            state = self._work.ctypes.data + 8 * int(bias_offsets(self.n)[0])
-            for share in range(k.bodies.shape[0]):
-                body = share if share < k.ic[I_NB] else int(k.ic[I_PAYLOAD_BODY])
-                row = state + 8 * JOINT_STATE_WIDTH * body
-                k.bodies[share, ADDR_VELOCITY] = row + 8 * JointState.VELOCITY
-                k.bodies[share, ADDR_ACCELERATION] = row + 8 * JointState.ACCELERATION
         return k.fc, k.ic, k.bodies, k.work, k.out
 
     def _pinocchio_buffers(self) -> tuple[np.ndarray, ...]:

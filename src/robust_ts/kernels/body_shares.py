@@ -14,12 +14,13 @@ numbers to round-off, and the table points there). The kernels are
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numba import carray, farray, njit
 
-from robust_ts.kernels.abi import BODY_CONSTANTS
+from robust_ts.kernels.abi import BODY_CONSTANTS, JOINT_STATE_WIDTH, JointState
 from robust_ts.kernels.pointers import as_pointer as _as_pointer
 from robust_ts.kernels.pointers import matrix_view
 
@@ -29,7 +30,8 @@ __all__ = [
     "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS", "I_HEAD", "I_NB", "I_NS", "I_NV",
     "I_PAYLOAD_BODY", "I_REUSE_PAYLOAD", "OUT_A_U", "OUT_BETA", "OUT_INERTIA", "OUT_RHO", "OUT_SIZE", "OUT_XI_C",
     "OUT_XI_F_T", "OUT_XI_G", "OUT_XI_N", "TERMS", "body_addresses", "body_shares", "body_shares_into",
-    "derived_rho_constants", "friction_offset", "inertia_times", "share_addresses", "world_wrench",
+    "derived_rho_constants", "friction_offset", "inertia_constants", "inertia_times", "share_addresses",
+    "world_wrench",
 ]  # fmt: skip
 
 # ------------------------------------------------------------------------------------------------ layouts
@@ -133,11 +135,8 @@ def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError("derived_rho_constants: the model's gravity has an angular part")
     ic = np.zeros(I_HEAD + ns * nv + ns, dtype=np.int64)
     ic[I_NV], ic[I_NB], ic[I_NS], ic[I_PAYLOAD_BODY] = nv, nb, ns, parents[-1] if ns > nb else -1
-    for b, (inertia, parent) in enumerate(zip(inertias, parents, strict=True)):
-        o = F_HEAD + b * BODY_SIZE
-        fc[o + BODY_MASS] = inertia.mass
-        fc[o + BODY_LEVER : o + BODY_LEVER + 3] = inertia.lever
-        fc[o + BODY_INERTIA : o + BODY_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
+    fc[F_HEAD : F_HEAD + ns * BODY_SIZE] = inertia_constants(inertias)
+    for b, parent in enumerate(parents):
         mask = ic[I_HEAD + b * nv : I_HEAD + (b + 1) * nv]
         for j in model.supports[parent + 1]:
             mask[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = 1
@@ -147,19 +146,40 @@ def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
     return fc, ic
 
 
-def body_addresses(model: Any, data: Any) -> np.ndarray:
+def inertia_constants(inertias: Sequence[Any]) -> np.ndarray:
+    """``[mass, lever (3), inertia about the COM (9, row-major)]`` of each ``pin.Inertia``, :data:`BODY_SIZE` floats
+    apiece (:data:`BODY_MASS`, :data:`BODY_LEVER`, :data:`BODY_INERTIA`): the derived ρ's shares and the control
+    step's bias forces (:func:`~robust_ts.kernels.rnea.bias_forces`) read this layout."""
+    out = np.zeros(len(inertias) * BODY_SIZE)
+    for b, inertia in enumerate(inertias):
+        o = b * BODY_SIZE
+        out[o + BODY_MASS] = inertia.mass
+        out[o + BODY_LEVER : o + BODY_LEVER + 3] = inertia.lever
+        out[o + BODY_INERTIA : o + BODY_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
+    return out
+
+
+def body_addresses(model: Any, data: Any, state: np.ndarray | None = None) -> np.ndarray:
     """The ``(nb, ADDR_WIDTH)`` int64 table of where ``data`` keeps each moving joint's ``oMi``, ``v`` and ``a_gf``.
 
     Pinocchio updates those buffers in place and never reallocates them, so the table holds
     while ``data`` lives: **keep ``data`` alive** as long as the table is used (the kernel reads
     through the addresses). Checks the layouts the kernel assumes (column-major rotation,
-    contiguous float64 vectors).
+    contiguous float64 vectors). ``state``: the control step's own joint velocities and accelerations
+    (nb × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, :class:`~robust_ts.kernels.abi.JointState`, written by
+    :func:`~robust_ts.kernels.rnea.bias_forces`), read instead of ``data.v`` and ``data.a_gf`` (keep it alive too).
     """
     nb = model.njoints - 1
+    if state is not None and (state.shape != (nb, JOINT_STATE_WIDTH) or not state.flags.c_contiguous):
+        raise ValueError(f"body_addresses: `state` must be a C-contiguous ({nb}, {JOINT_STATE_WIDTH}) array")
     table = np.zeros((nb, ADDR_WIDTH), dtype=np.int64)
     for b in range(nb):
         placement = data.oMi[b + 1]
-        buffers = (placement.rotation, placement.translation, data.v[b + 1].vector, data.a_gf[b + 1].vector)
+        vel, acc = data.v[b + 1].vector, data.a_gf[b + 1].vector
+        if state is not None:
+            vel = state[b, JointState.VELOCITY : JointState.VELOCITY + 6]
+            acc = state[b, JointState.ACCELERATION : JointState.ACCELERATION + 6]
+        buffers = (placement.rotation, placement.translation, vel, acc)
         for col, (buf, order, size) in enumerate(zip(buffers, "FCCC", (9, 3, 6, 6), strict=True)):
             if buf.dtype != np.float64 or buf.size != size or not buf.flags[order + "_CONTIGUOUS"]:
                 raise ValueError(f"body_addresses: joint {b + 1}'s buffer {col} is not {order}-contiguous float64")
@@ -167,10 +187,10 @@ def body_addresses(model: Any, data: Any) -> np.ndarray:
     return table
 
 
-def share_addresses(model: Any, data: Any, ic: np.ndarray) -> np.ndarray:
-    """:func:`body_addresses` with a row per share of ``ic`` (:func:`derived_rho_constants`): the payload's share
-    reads its parent body's buffers."""
-    table = body_addresses(model, data)
+def share_addresses(model: Any, data: Any, ic: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    """:func:`body_addresses` (``state`` as there) with a row per share of ``ic`` (:func:`derived_rho_constants`):
+    the payload's share reads its parent body's buffers."""
+    table = body_addresses(model, data, state)
     if ic[I_NS] > ic[I_NB]:
         table = np.vstack((table, table[ic[I_PAYLOAD_BODY]][None, :]))
     return np.ascontiguousarray(table)

@@ -263,13 +263,16 @@ class DerivedRhoKernel:
             before each :meth:`evaluate`; it is kept alive here (the kernel reads it by address).
         general: Whether the caller runs :func:`general_rho_kernel` (m < n or a payload), for :attr:`last`'s keys;
             ``None``: as ``rho.general``.
+        state: The control step's own joint velocities and accelerations (its bias forces write them,
+            :func:`~robust_ts.kernels.rnea.bias_forces`), read instead of ``data.v`` and ``data.a_gf``; ``None``:
+            ``data``'s, filled by ``nonLinearEffects``.
 
     ``out`` holds the terms after each call (:attr:`last` as a dict): :data:`TERMS` from
     :func:`derived_rho_kernel` (m = n, no payload, as ``DerivedRho.at``), :data:`GENERAL_TERMS` from
     :func:`general_rho_kernel` (as ``DerivedRho.general_terms``).
     """
 
-    def __init__(self, rho: Any, data: Any, general: bool | None = None) -> None:
+    def __init__(self, rho: Any, data: Any, general: bool | None = None, state: np.ndarray | None = None) -> None:
         model = rho.model
         self.rho, self.data = rho, data
         self.nv, self.nb = model.nv, model.njoints - 1
@@ -277,7 +280,8 @@ class DerivedRhoKernel:
             raise ValueError("DerivedRhoKernel: `data` does not belong to the bound's model")
         self.fc, self.ic = derived_rho_constants(rho)
         self.ns = int(self.ic[I_NS])
-        self.bodies = share_addresses(model, data, self.ic)
+        self.bodies = share_addresses(model, data, self.ic, state)
+        self.state = state  # kept alive: the kernel reads it by address
         self.Jw = data.J  # a view of data's buffer (Pinocchio writes it in place)
         if not self.Jw.flags.f_contiguous:
             raise ValueError("DerivedRhoKernel: data.J is not column-major")

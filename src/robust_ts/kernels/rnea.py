@@ -26,7 +26,17 @@ import numpy as np
 from numba import carray, farray, njit
 
 from robust_ts.kernels.abi import N_JOINT_COLUMNS, JointColumn, JointState
-from robust_ts.kernels.body_shares import BODY_INERTIA, BODY_LEVER, BODY_MASS, BODY_SIZE, world_wrench
+from robust_ts.kernels.body_shares import (
+    ADDR_ROTATION,
+    ADDR_TRANSLATION,
+    BODY_INERTIA,
+    BODY_LEVER,
+    BODY_MASS,
+    BODY_SIZE,
+    body_addresses,
+    inertia_constants,
+    world_wrench,
+)
 from robust_ts.kernels.pointers import as_pointer, matrix_view
 
 
@@ -40,34 +50,25 @@ def joint_table(model: Any, data: Any) -> np.ndarray | None:
     """The ``(nb, N_JOINT_COLUMNS)`` int64 joint table of :func:`bias_forces` (:class:`JointColumn`), or ``None``
     when a joint has other than one velocity (the caller then keeps ``pin.nonLinearEffects``).
 
-    The addresses hold while ``data`` lives (Pinocchio updates ``oMi`` in place): keep ``data`` alive.
+    The placements' addresses are :func:`~robust_ts.kernels.body_shares.body_addresses`' (which checks their
+    layout); they hold while ``data`` lives (Pinocchio updates ``oMi`` in place): keep ``data`` alive.
     """
     nb = model.njoints - 1
     if nb != model.nv or any(model.nvs[j] != 1 for j in range(1, model.njoints)):
         return None
+    addresses = body_addresses(model, data)
     table = np.zeros((nb, N_JOINT_COLUMNS), dtype=np.int64)
-    for b in range(nb):
-        placement = data.oMi[b + 1]
-        R, p = placement.rotation, placement.translation
-        if R.dtype != np.float64 or not R.flags.f_contiguous or p.dtype != np.float64 or not p.flags.c_contiguous:
-            return None
-        row = table[b]
-        row[JointColumn.PARENT], row[JointColumn.VELOCITY] = model.parents[b + 1], model.idx_vs[b + 1]
-        row[JointColumn.ROTATION], row[JointColumn.TRANSLATION] = R.ctypes.data, p.ctypes.data
+    table[:, JointColumn.PARENT] = [model.parents[b + 1] for b in range(nb)]
+    table[:, JointColumn.VELOCITY] = [model.idx_vs[b + 1] for b in range(nb)]
+    table[:, JointColumn.ROTATION] = addresses[:, ADDR_ROTATION]
+    table[:, JointColumn.TRANSLATION] = addresses[:, ADDR_TRANSLATION]
     return table
 
 
 def body_constants(model: Any) -> np.ndarray:
     """Each joint's body (``model.inertias[1:]``): mass, lever (the COM in the joint frame) and rotational inertia
     about the COM (row-major), :data:`~robust_ts.kernels.body_shares.BODY_SIZE` floats per joint."""
-    nb = model.njoints - 1
-    out = np.zeros(nb * BODY_SIZE)
-    for b in range(nb):
-        inertia, o = model.inertias[b + 1], b * BODY_SIZE
-        out[o + BODY_MASS] = inertia.mass
-        out[o + BODY_LEVER : o + BODY_LEVER + 3] = inertia.lever
-        out[o + BODY_INERTIA : o + BODY_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
-    return out
+    return inertia_constants([model.inertias[b] for b in range(1, model.njoints)])
 
 
 @njit(cache=True)

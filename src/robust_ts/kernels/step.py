@@ -221,8 +221,8 @@ def task_step(
     params = fc[:N_PARAMS]
     _, _, c_g, c_off, c_arm, _, c_metric, c_bodies, _ = constants_offsets(n, m)
     o_vec, o_diag, o_task, o_task_J, _ = out_offsets(n, m)
+    o_state, o_h, o_rnea, w = bias_offsets(n)
     if ic[Flag.BIAS] != 0:  # h_k and the joints' v, a_gf from crba's kinematics, instead of data.nle, data.v, data.a_gf
-        o_state, o_h, o_rnea, _ = bias_offsets(n)
         state, h = matrix_view(work, o_state, n, JOINT_STATE_WIDTH), work[o_h : o_h + n]
         _, _, i_joints, _ = flags_offsets(n, m)
         joints = carray(as_int_pointer(ic[i_joints:].ctypes.data), (n, N_JOINT_COLUMNS))
@@ -230,7 +230,6 @@ def task_step(
         joint = ic[Flag.FRAME_JOINT] - 1
         vi = state[joint, JointState.VELOCITY : JointState.VELOCITY + 6]
         agf = state[joint, JointState.ACCELERATION : JointState.ACCELERATION + 6]
-    w = bias_offsets(n)[3]
     J6 = matrix_view(work, w, 6, n)
     J = matrix_view(work, w + 6 * n, m, n)
     w += 6 * n + m * n
