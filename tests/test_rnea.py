@@ -16,15 +16,16 @@ from robust_ts.kernels.rnea import bias_forces, body_constants, joint_table, rne
 @pytest.mark.parametrize("name", list(MODELS))
 def test_the_compiled_bias_forces_are_pinocchios_nle(name):
     """After ``crba`` (world), ``h`` equals ``pin.nonLinearEffects`` and each joint's state ``data.v`` and
-    ``data.a_gf`` of the same call, to round-off, over random states (skew axes, a branch, prismatic joints,
-    continuous joints and a gravity off the vertical included)."""
+    ``data.a_gf`` of the same call, and its body's world wrench ``⁰X_i*(I_i a_gf + v ×* I_i v)``, to round-off,
+    over random states (skew axes, a branch, prismatic joints, continuous joints and a gravity off the vertical
+    included)."""
     model = MODELS[name]()
     data, reference = model.createData(), model.createData()
     joints = joint_table(model, data)
     assert joints is not None
     bodies, g = body_constants(model), model.gravity.linear.copy()
     state, work, h = np.zeros((model.nv, JOINT_STATE_WIDTH)), np.zeros(rnea_work_size(model.nv)), np.zeros(model.nv)
-    V, A = JointState.VELOCITY, JointState.ACCELERATION
+    V, A, W = JointState.VELOCITY, JointState.ACCELERATION, JointState.WRENCH
     for theta, v, _ in states(model, np.random.default_rng(1), 40):
         q = configuration(model, theta)
         pin.crba(model, data, q, pin.Convention.WORLD)
@@ -35,6 +36,10 @@ def test_the_compiled_bias_forces_are_pinocchios_nle(name):
             vel, acc = reference.v[b + 1].vector, reference.a_gf[b + 1].vector
             np.testing.assert_allclose(state[b, V : V + 6], vel, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(vel))))
             np.testing.assert_allclose(state[b, A : A + 6], acc, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(acc))))
+            inertia, vel = model.inertias[b + 1], reference.v[b + 1]
+            own = inertia * reference.a_gf[b + 1] + vel.cross(inertia * vel)
+            wrench = data.oMi[b + 1].act(own).vector  # (nonLinearEffects leaves oMi as it was)
+            np.testing.assert_allclose(state[b, W : W + 6], wrench, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(wrench))))
 
 
 def _ball_arm() -> rts.RobotModel:

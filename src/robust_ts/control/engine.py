@@ -54,7 +54,7 @@ from robust_ts.kernels.abi import (
     constants_offsets,
     flags_offsets,
 )
-from robust_ts.kernels.body_shares import I_REUSE_PAYLOAD
+from robust_ts.kernels.body_shares import ADDR_WIDTH, I_REUSE_PAYLOAD
 from robust_ts.kernels.derived_rho import DerivedRhoKernel
 from robust_ts.kernels.law import (
     SPEC_DAMPING,
@@ -312,7 +312,7 @@ class LawEngine:
         when ρ is of another kind (the kernel does not read them)."""
         if self._rho_kind not in (RhoKind.DERIVED, RhoKind.DERIVED_GENERAL):
             self._rho_kernel = None
-            return (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros((1, 4), dtype=np.int64), np.zeros(1),
+            return (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros((1, ADDR_WIDTH), dtype=np.int64), np.zeros(1),
                     np.zeros(1))  # fmt: skip
         general = self._rho_kind == RhoKind.DERIVED_GENERAL
         rho = self.spec.rho

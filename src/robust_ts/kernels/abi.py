@@ -101,9 +101,10 @@ class JointState(IntEnum):
 
     VELOCITY = 0  #: ``data.v[i]`` (local, linear first): 6 floats
     ACCELERATION = 6  #: ``data.a_gf[i]``: 6 floats
+    WRENCH = 12  #: the body's own ``I a_gf + v ×* (I v)`` in the world frame at its origin (force first): 6 floats
 
 
-JOINT_STATE_WIDTH = 12
+JOINT_STATE_WIDTH = 18
 #: Floats per body of the bias forces' and the derived ρ's constants: mass, lever (3), rotational inertia about the
 #: COM (9, row-major), at :data:`~robust_ts.kernels.body_shares.BODY_MASS` … (``BODY_SIZE`` is this).
 BODY_CONSTANTS = 13

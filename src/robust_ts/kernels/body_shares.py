@@ -25,9 +25,9 @@ from robust_ts.kernels.pointers import as_pointer as _as_pointer
 from robust_ts.kernels.pointers import matrix_view
 
 __all__ = [
-    "ADDR_ACCELERATION", "ADDR_ROTATION", "ADDR_TRANSLATION", "ADDR_VELOCITY", "ADDR_WIDTH", "BODY_INERTIA",
-    "BODY_LEVER", "BODY_MASS", "BODY_SIZE", "F_C_M", "F_GRAVITY", "F_HEAD", "F_MARGIN", "F_MASS_HI", "F_MASS_LO",
-    "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS", "I_HEAD", "I_NB", "I_NS", "I_NV",
+    "ADDR_ACCELERATION", "ADDR_ROTATION", "ADDR_TRANSLATION", "ADDR_VELOCITY", "ADDR_WIDTH", "ADDR_WRENCH",
+    "BODY_INERTIA", "BODY_LEVER", "BODY_MASS", "BODY_SIZE", "F_C_M", "F_GRAVITY", "F_HEAD", "F_MARGIN", "F_MASS_HI",
+    "F_MASS_LO", "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS", "I_HEAD", "I_NB", "I_NS", "I_NV",
     "I_PAYLOAD_BODY", "I_REUSE_PAYLOAD", "OUT_A_U", "OUT_BETA", "OUT_INERTIA", "OUT_RHO", "OUT_SIZE", "OUT_XI_C",
     "OUT_XI_F_T", "OUT_XI_G", "OUT_XI_N", "TERMS", "body_addresses", "body_shares", "body_shares_into",
     "derived_rho_constants", "friction_offset", "inertia_constants", "inertia_times", "share_addresses",
@@ -78,12 +78,15 @@ I_REUSE_PAYLOAD = 4
 I_HEAD = 5
 
 #: Columns of :func:`body_addresses`' table: the addresses of joint ``b + 1``'s ``data.oMi`` rotation
-#: (3 × 3, column-major), ``data.oMi`` translation, ``data.v`` and ``data.a_gf`` (6-vectors, linear first).
+#: (3 × 3, column-major), ``data.oMi`` translation, ``data.v`` and ``data.a_gf`` (6-vectors, linear first), and of
+#: the body's world wrench if the control step's bias forces computed it (:attr:`JointState.WRENCH
+#: <robust_ts.kernels.abi.JointState.WRENCH>`), else 0.
 ADDR_ROTATION = 0
 ADDR_TRANSLATION = 1
 ADDR_VELOCITY = 2
 ADDR_ACCELERATION = 3
-ADDR_WIDTH = 4
+ADDR_WRENCH = 4
+ADDR_WIDTH = 5
 
 
 def friction_offset(ns: int) -> int:
@@ -160,14 +163,16 @@ def inertia_constants(inertias: Sequence[Any]) -> np.ndarray:
 
 
 def body_addresses(model: Any, data: Any, state: np.ndarray | None = None) -> np.ndarray:
-    """The ``(nb, ADDR_WIDTH)`` int64 table of where ``data`` keeps each moving joint's ``oMi``, ``v`` and ``a_gf``.
+    """The ``(nb, ADDR_WIDTH)`` int64 table of where ``data`` keeps each moving joint's ``oMi``, ``v`` and ``a_gf``
+    (and where the step keeps its body's wrench, or 0).
 
     Pinocchio updates those buffers in place and never reallocates them, so the table holds
     while ``data`` lives: **keep ``data`` alive** as long as the table is used (the kernel reads
     through the addresses). Checks the layouts the kernel assumes (column-major rotation,
     contiguous float64 vectors). ``state``: the control step's own joint velocities and accelerations
     (nb × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, :class:`~robust_ts.kernels.abi.JointState`, written by
-    :func:`~robust_ts.kernels.rnea.bias_forces`), read instead of ``data.v`` and ``data.a_gf`` (keep it alive too).
+    :func:`~robust_ts.kernels.rnea.bias_forces`), read instead of ``data.v`` and ``data.a_gf``, with the bodies'
+    wrenches it computed (keep it alive too).
     """
     nb = model.njoints - 1
     if state is not None and (state.shape != (nb, JOINT_STATE_WIDTH) or not state.flags.c_contiguous):
@@ -184,15 +189,18 @@ def body_addresses(model: Any, data: Any, state: np.ndarray | None = None) -> np
             if buf.dtype != np.float64 or buf.size != size or not buf.flags[order + "_CONTIGUOUS"]:
                 raise ValueError(f"body_addresses: joint {b + 1}'s buffer {col} is not {order}-contiguous float64")
             table[b, col] = buf.ctypes.data
+        if state is not None:
+            table[b, ADDR_WRENCH] = state[b, JointState.WRENCH :].ctypes.data
     return table
 
 
 def share_addresses(model: Any, data: Any, ic: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
     """:func:`body_addresses` (``state`` as there) with a row per share of ``ic`` (:func:`derived_rho_constants`):
-    the payload's share reads its parent body's buffers."""
+    the payload's share reads its parent body's buffers (but not its wrench: the payload's inertia is its own)."""
     table = body_addresses(model, data, state)
     if ic[I_NS] > ic[I_NB]:
         table = np.vstack((table, table[ic[I_PAYLOAD_BODY]][None, :]))
+        table[-1, ADDR_WRENCH] = 0
     return np.ascontiguousarray(table)
 
 
@@ -291,9 +299,9 @@ def body_shares_into(
     r"""Every body's share ``h_i(q, q̇)`` (row ``i`` of ``H``) and ``g_i(q)`` (of ``G``) of the known inverse dynamics,
     for the first ``H.shape[0]`` shares of ``fc`` (the bodies, then the payload's unit mass).
 
-    The local wrench ``f_i = I_i a_{gf,i} + v_i ×* (I_i v_i)`` in the world frame, through the world
-    joint Jacobians of the joints supporting body ``i``; gravity alone is ``−m g`` at the world COM
-    (see :func:`derived_rho_kernel`).
+    The local wrench ``f_i = I_i a_{gf,i} + v_i ×* (I_i v_i)`` in the world frame (:func:`world_wrench`, or the
+    control step's, where the table has its address), through the world joint Jacobians of the joints supporting
+    body ``i``; gravity alone is ``−m g`` at the world COM (see :func:`derived_rho_kernel`).
     """
     n, nb = ic[I_NV], H.shape[0]
     gx, gy, gz = fc[F_GRAVITY], fc[F_GRAVITY + 1], fc[F_GRAVITY + 2]
@@ -307,7 +315,11 @@ def body_shares_into(
         mass = fc[ob + BODY_MASS]
         cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
         Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
-        Fx, Fy, Fz, Nx, Ny, Nz = world_wrench(mass, cx, cy, cz, Ic, R, p, vel, agf)
+        if bodies[b, ADDR_WRENCH] != 0:  # the step's bias forces formed it
+            f = carray(_as_pointer(bodies[b, ADDR_WRENCH]), (6,))
+            Fx, Fy, Fz, Nx, Ny, Nz = f[0], f[1], f[2], f[3], f[4], f[5]
+        else:
+            Fx, Fy, Fz, Nx, Ny, Nz = world_wrench(mass, cx, cy, cz, Ic, R, p, vel, agf)
         _body_torques(Jw, mask, Fx, Fy, Fz, Nx, Ny, Nz, H[b])
         # gravity: the world force −m g at the world COM p + R c
         Fx, Fy, Fz = -mass * gx, -mass * gy, -mass * gz

@@ -8,7 +8,8 @@ Table 5.1) for 1-DoF joints, on the world joint Jacobians' columns ``S_i`` and t
    (``v_0 = 0``, ``a_0 = (−g, 0)``: gravity as a base acceleration, so ``a_i`` is Pinocchio's ``a_gf``);
    then in the joint's frame, as ``data.v[i]`` and ``data.a_gf[i]``: ``ω = R_iᵀ ω_w``, ``ν = R_iᵀ(ν_w + ω_w × p_i)``.
 2. The body's wrench ``f_i = I_i a_i + v_i ×* (I_i v_i)``, in the world frame
-   (:func:`~robust_ts.kernels.body_shares.world_wrench`, the derived ρ's per-body shares use it too).
+   (:func:`~robust_ts.kernels.body_shares.world_wrench`); kept in the joint's state, where the derived ρ's
+   per-body shares read it instead of forming it again.
 3. Tip to root: ``F_λ += F_i`` (world frame: no change of frame), ``h_i = S_iᵀ F_i``.
 
 It stands in for ``pin.nonLinearEffects`` on the control step: that second Pinocchio call from Python
@@ -82,8 +83,9 @@ def bias_forces(
     work: np.ndarray,
     h: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    r"""``h = C(q, q̇) q̇ + g(q)`` (the module's three passes), and each joint's ``data.v``, ``data.a_gf`` into the
-    rows of ``state`` (:class:`~robust_ts.kernels.abi.JointState`), after ``crba`` (world convention) at ``q``.
+    r"""``h = C(q, q̇) q̇ + g(q)`` (the module's three passes), and each joint's ``data.v``, ``data.a_gf`` and its
+    body's world wrench into the rows of ``state`` (:class:`~robust_ts.kernels.abi.JointState`), after ``crba``
+    (world convention) at ``q``.
 
     Args:
         v: q̇.
@@ -130,7 +132,8 @@ def bias_forces(
             st[A + r] = R[0, r] * c0 + R[1, r] * c1 + R[2, r] * c2
             st[A + 3 + r] = R[0, r] * d0 + R[1, r] * d1 + R[2, r] * d2
         o = b * BODY_SIZE
-        F[b, 0], F[b, 1], F[b, 2], F[b, 3], F[b, 4], F[b, 5] = world_wrench(
+        W = JointState.WRENCH
+        st[W], st[W + 1], st[W + 2], st[W + 3], st[W + 4], st[W + 5] = world_wrench(
             bodies[o + BODY_MASS],
             bodies[o + BODY_LEVER],
             bodies[o + BODY_LEVER + 1],
@@ -141,6 +144,8 @@ def bias_forces(
             st[V : V + 6],
             st[A : A + 6],
         )
+        for r in range(6):
+            F[b, r] = st[W + r]
     for b in range(nb - 1, -1, -1):
         k, parent = joints[b, JointColumn.VELOCITY], joints[b, JointColumn.PARENT] - 1
         acc = 0.0
