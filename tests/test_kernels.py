@@ -98,6 +98,26 @@ def test_extreme_eigvals_equal_lapack(rng):
             assert abs(lo - lam[0]) <= tol and abs(hi - lam[-1]) <= tol, (A, psd, lo, hi, lam)
 
 
+def test_the_closed_form_largest_eigenvalue_of_a_3x3_equals_lapack(rng):
+    """``largest_eigval_3`` against LAPACK: random, semi-definite, diagonal, badly conditioned, a multiple
+    eigenvalue (all three equal, or the two largest: its fallback) and two largest ever closer."""
+    from robust_ts.kernels.linalg import largest_eigval_3
+
+    cases = [np.zeros((3, 3)), 2.5 * np.eye(3)]
+    for _ in range(300):
+        U = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        A = rng.normal(size=(3, 5))
+        cases += [A[:, :3] + A[:, :3].T, A @ A.T, np.diag(rng.normal(size=3))]
+        cases.append(U @ np.diag(np.geomspace(1e-8, 1e3, 3)) @ U.T)
+        cases.append(U @ np.diag([0.3, 2.0, 2.0]) @ U.T)
+        cases.append(U @ np.diag([0.3, 2.0, 2.0 + 10.0 ** rng.uniform(-16, -1)]) @ U.T)
+        cases.append(U @ np.diag([1.0, 1.0 + 1e-9, 1.0 - 1e-9]) @ U.T)
+    T, d, e = np.empty((3, 3)), np.empty(3), np.empty(3)
+    for A in cases:
+        lam = np.linalg.eigvalsh(A)[-1]
+        assert abs(largest_eigval_3(A, T, d, e) - lam) <= 1e-12 * max(1.0, np.abs(A).max()), (A, lam)
+
+
 @pytest.mark.parametrize("block", [1, 2, 3, 4])
 def test_a_column_already_reduced_leaves_no_scratch_in_the_tridiagonal(rng, block):
     """Regression: when column k = block − 1 of a block-diagonal matrix is already zero below the diagonal

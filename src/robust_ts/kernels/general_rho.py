@@ -41,7 +41,14 @@ from robust_ts.kernels.body_shares import (
     OUT_XI_N,
     body_shares_into,
 )
-from robust_ts.kernels.linalg import cholesky, cholesky_solve, extreme_eigvals, forward_substitute, gram
+from robust_ts.kernels.linalg import (
+    cholesky,
+    cholesky_solve,
+    extreme_eigvals,
+    forward_substitute,
+    gram,
+    largest_eigval_3,
+)
 from robust_ts.kernels.pointers import as_int_pointer, check_scratch, matrix_view
 from robust_ts.kernels.pointers import as_pointer as _as_pointer
 
@@ -140,7 +147,7 @@ def floored_inverse(
 @njit(cache=True)
 def general_rho_work_size(nv: int, m: int, ns: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`general_rho_kernel` needs for a task of dimension ``m`` and ``ns`` shares."""
-    return 2 * ns * nv + 4 * nv * nv + 2 * nv * m + (m + nv) * nv + 6 * m * m + 10 * m + 7 * nv + 33
+    return 2 * ns * nv + 4 * nv * nv + 2 * nv * m + (m + nv) * nv + 6 * m * m + 10 * m + 7 * nv + 24
 
 
 @njit(cache=True, inline="always")
@@ -242,14 +249,13 @@ class _Blocks(NamedTuple):
 
 
 class _PayloadScratch(NamedTuple):
-    """The payload's: ``J_c``, ``X_c = L⁻¹J_cᵀ``, ``W`` and ``W_T`` (3 × 3), a 3 × 3 eigenvalue scratch ``T₃, d₃,
-    e₃``, ``Zᵀ`` and ``ZΛ_k`` (3 × m)."""
+    """The payload's: ``J_c``, ``X_c = L⁻¹J_cᵀ``, ``W`` and ``W_T`` (3 × 3; ``W_T`` also the scratch of ``λ_max(W)``
+    with ``d₃, e₃``), ``Zᵀ`` and ``ZΛ_k`` (3 × m)."""
 
     Jc: np.ndarray
     Xc: np.ndarray
     W3: np.ndarray
     W3T: np.ndarray
-    T3: np.ndarray
     d3: np.ndarray
     e3: np.ndarray
     Zt: np.ndarray
@@ -284,12 +290,12 @@ def _general_scratch(
     Jc, Xc = matrix_view(work, o, 3, n), matrix_view(work, o + 3 * n, n, 3)
     o += 6 * n
     W3, W3T = matrix_view(work, o, 3, 3), matrix_view(work, o + 9, 3, 3)
-    T3, d3, e3 = _vector(work, o + 18, 9), _vector(work, o + 27, 3), _vector(work, o + 30, 3)
-    o += 33
+    d3, e3 = _vector(work, o + 18, 3), _vector(work, o + 21, 3)
+    o += 24
     Zt, ZL = matrix_view(work, o, 3, m), matrix_view(work, o + 3 * m, 3, m)
     o += 6 * m
     check_scratch(o, work)
-    return shares, factors, small, _PayloadScratch(Jc, Xc, W3, W3T, T3, d3, e3, Zt, ZL)
+    return shares, factors, small, _PayloadScratch(Jc, Xc, W3, W3T, d3, e3, Zt, ZL)
 
 
 @njit(cache=True, inline="always")
@@ -524,14 +530,12 @@ def _payload_deviation(
     payload) and ``A_u = max((1 − lo)/λ_min(Φ), λ_max(Λ_up − Λ_k))``."""
     lo, hi, m_max = fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD]
     m = small.Phi.shape[0]
-    Xc, W3, W3T, T3, d3, e3, Zt = pay.Xc, pay.W3, pay.W3T, pay.T3, pay.d3, pay.e3, pay.Zt
+    Xc, W3, W3T, d3, e3, Zt = pay.Xc, pay.W3, pay.W3T, pay.d3, pay.e3, pay.Zt
     T, P, d, sub = small.T, small.P, small.d, small.sub
     given = law is not None and up_min >= 0.0  # the law's X_c (columns m + 2 … m + 4 of X) and Z
     _payload_columns(Jw, bodies, fc, ic, L, X, m, given, pay)
     gram(Xc, 0, 3, W3)
-    for a in range(9):  # −W: its λ_min alone (one Laguerre iteration, not two) is −λ_max(W)
-        T3[a] = -W3[a // 3, a % 3]
-    hi_eff = hi - m_max * extreme_eigvals(matrix_view(T3, 0, 3, 3), W3T, d3, e3, False, False)[0]
+    hi_eff = hi + m_max * largest_eigval_3(W3, W3T, d3, e3)
     if given:
         Zl = law[2]
         for a in range(3):

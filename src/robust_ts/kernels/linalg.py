@@ -385,6 +385,30 @@ def extreme_eigvals(
 
 
 @njit(cache=True)
+def largest_eigval_3(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -> float:  # pragma: no cover
+    r"""``λ_max`` of a symmetric 3 × 3 ``A`` (lower triangle read), in closed form (Smith, *Comm. ACM* 4(4), 1961).
+
+    With ``q = tr A/3``, ``B = A − qI``, ``p = √(tr B²/6)`` and ``r = det B/(2p³) ∈ [−1, 1]``:
+    ``λ_max = q + 2p cos(arccos(r)/3)``, to ~10⁻¹³ of ``‖A‖`` while ``r > −1 + 10⁻³`` (``cos(arccos(r)/3)``
+    amplifies an error in ``r`` at most 7.5 times there). Towards ``r = −1`` (the two largest eigenvalues meet) it
+    loses half the digits of ``r``: there :func:`extreme_eigvals` takes over (``T, d, e``: its scratch).
+    """
+    a, b, c = A[0, 0], A[1, 1], A[2, 2]
+    d10, d21, d20 = A[1, 0], A[2, 1], A[2, 0]
+    q = (a + b + c) / 3.0
+    aq, bq, cq = a - q, b - q, c - q
+    p2 = (aq * aq + bq * bq + cq * cq + 2.0 * (d10 * d10 + d21 * d21 + d20 * d20)) / 6.0
+    if p2 == 0.0:  # A = qI
+        return q
+    p = np.sqrt(p2)
+    det = aq * (bq * cq - d21 * d21) - d10 * (d10 * cq - d21 * d20) + d20 * (d10 * d21 - bq * d20)
+    r = min(det / (2.0 * p2 * p), 1.0)
+    if r <= -1.0 + 1e-3:
+        return extreme_eigvals(A, T, d, e, False, True)[1]
+    return q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
+
+
+@njit(cache=True)
 def _tridiagonal_extremes(
     d: np.ndarray, e: np.ndarray, scale: float, psd: bool, want_max: bool
 ) -> tuple[float, float]:  # pragma: no cover - compiled
