@@ -673,9 +673,10 @@ def general_rho_kernel(
         lam_min, lam_max: ``λ_min, λ_max`` of ``Φ`` if the caller has them (the law's spectrum), else
             ``lam_max ≤ 0`` (computed here).
         up_min: ``λ_min(Φ_up)`` if the caller has it (the law's payload bound, for the same payload), else < 0.
-        law: ``None``, or the law's factors of this step ``(L, X, Z)``
-            (:func:`~robust_ts.kernels.law.operational_space`'s ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]`` and, with
-            ``up_min`` given, its Woodbury ``Z`` for the same payload): then they are not formed again.
+        law: ``None``, or the law's factors of this step ``(L, X, Z, Φ_δ, undamped)``
+            (:func:`~robust_ts.kernels.law.operational_factors`: ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]``, with
+            ``up_min`` given its Woodbury ``Z`` for the same payload, and ``Φ_δ = Φ + δλ_max I``, which is ``Φ`` if
+            ``undamped``): then they are not formed again.
         fc, ic: :func:`~robust_ts.kernels.body_shares.derived_rho_constants`.
         work: Scratch of :func:`general_rho_work_size` floats (the shares first, as
             :func:`~robust_ts.kernels.body_shares.body_shares` reads them).
@@ -697,10 +698,16 @@ def general_rho_kernel(
     H, G = shares
     body_shares_into(Jw, bodies, fc, ic, H, G)
 
-    # ---- L, X = L⁻¹Jᵀ (the law's, if given), L⁻¹, Φ and its spectrum
+    # ---- L, X = L⁻¹Jᵀ and Φ (the law's, if given), L⁻¹, and Φ's spectrum
     L, X = _factors(M, J, law, factors)
     Phi, T, d, sub = small.Phi, small.T, small.d, small.sub
-    gram(X, 0, m, Phi)
+    if law is not None and law[4]:  # the law's Φ (undamped: Φ + 0·I, to the bit)
+        law_phi = law[3]
+        for a in range(m):
+            for b in range(m):
+                Phi[a, b] = law_phi[a, b]
+    else:
+        gram(X, 0, m, Phi)
     if lam_max <= 0.0:
         lam_min, lam_max = extreme_eigvals(Phi, T, d, sub, True, True)
     floor = 1e-12 * lam_max
