@@ -36,8 +36,8 @@ def test_the_compiled_bias_forces_are_pinocchios_nle(name):
             vel, acc = reference.v[b + 1].vector, reference.a_gf[b + 1].vector
             np.testing.assert_allclose(state[b, V : V + 6], vel, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(vel))))
             np.testing.assert_allclose(state[b, A : A + 6], acc, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(acc))))
-            inertia, vel = model.inertias[b + 1], reference.v[b + 1]
-            own = inertia * reference.a_gf[b + 1] + vel.cross(inertia * vel)
+            inertia, motion = model.inertias[b + 1], reference.v[b + 1]
+            own = inertia * reference.a_gf[b + 1] + motion.cross(inertia * motion)
             wrench = data.oMi[b + 1].act(own).vector  # (nonLinearEffects leaves oMi as it was)
             np.testing.assert_allclose(state[b, W : W + 6], wrench, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(wrench))))
 

@@ -190,7 +190,7 @@ def body_addresses(model: Any, data: Any, state: np.ndarray | None = None) -> np
                 raise ValueError(f"body_addresses: joint {b + 1}'s buffer {col} is not {order}-contiguous float64")
             table[b, col] = buf.ctypes.data
         if state is not None:
-            table[b, ADDR_WRENCH] = state[b, JointState.WRENCH :].ctypes.data
+            table[b, ADDR_WRENCH] = state[b, JointState.WRENCH : JointState.WRENCH + 6].ctypes.data
     return table
 
 
@@ -308,17 +308,17 @@ def body_shares_into(
     for b in range(nb):
         R = farray(_as_pointer(bodies[b, ADDR_ROTATION]), (3, 3))
         p = carray(_as_pointer(bodies[b, ADDR_TRANSLATION]), (3,))
-        vel = carray(_as_pointer(bodies[b, ADDR_VELOCITY]), (6,))
-        agf = carray(_as_pointer(bodies[b, ADDR_ACCELERATION]), (6,))
         mask = ic[I_HEAD + b * n : I_HEAD + (b + 1) * n]
         ob = F_HEAD + b * BODY_SIZE
         mass = fc[ob + BODY_MASS]
         cx, cy, cz = fc[ob + BODY_LEVER], fc[ob + BODY_LEVER + 1], fc[ob + BODY_LEVER + 2]
-        Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
         if bodies[b, ADDR_WRENCH] != 0:  # the step's bias forces formed it
             f = carray(_as_pointer(bodies[b, ADDR_WRENCH]), (6,))
             Fx, Fy, Fz, Nx, Ny, Nz = f[0], f[1], f[2], f[3], f[4], f[5]
         else:
+            vel = carray(_as_pointer(bodies[b, ADDR_VELOCITY]), (6,))
+            agf = carray(_as_pointer(bodies[b, ADDR_ACCELERATION]), (6,))
+            Ic = matrix_view(fc, ob + BODY_INERTIA, 3, 3)
             Fx, Fy, Fz, Nx, Ny, Nz = world_wrench(mass, cx, cy, cz, Ic, R, p, vel, agf)
         _body_torques(Jw, mask, Fx, Fy, Fz, Nx, Ny, Nz, H[b])
         # gravity: the world force −m g at the world COM p + R c

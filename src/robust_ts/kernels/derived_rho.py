@@ -263,9 +263,9 @@ class DerivedRhoKernel:
             before each :meth:`evaluate`; it is kept alive here (the kernel reads it by address).
         general: Whether the caller runs :func:`general_rho_kernel` (m < n or a payload), for :attr:`last`'s keys;
             ``None``: as ``rho.general``.
-        state: The control step's own joint velocities and accelerations (its bias forces write them,
-            :func:`~robust_ts.kernels.rnea.bias_forces`), read instead of ``data.v`` and ``data.a_gf``; ``None``:
-            ``data``'s, filled by ``nonLinearEffects``.
+        state: The control step's own joint velocities, accelerations and body wrenches (its bias forces write
+            them, :func:`~robust_ts.kernels.rnea.bias_forces`), read instead of ``data.v`` and ``data.a_gf`` and of
+            forming each wrench again; ``None``: ``data``'s, filled by ``nonLinearEffects``.
 
     ``out`` holds the terms after each call (:attr:`last` as a dict): :data:`TERMS` from
     :func:`derived_rho_kernel` (m = n, no payload, as ``DerivedRho.at``), :data:`GENERAL_TERMS` from

@@ -43,7 +43,8 @@ from robust_ts.kernels.pointers import as_pointer, matrix_view
 
 @njit(cache=True)
 def rnea_work_size(nb: int) -> int:  # pragma: no cover - compiled
-    """Floats of scratch :func:`bias_forces` needs: each joint's world velocity, acceleration and wrench."""
+    """Floats of scratch :func:`bias_forces` needs: each joint's world velocity and acceleration, and the wrenches
+    summed tip to root."""
     return 18 * nb
 
 
