@@ -519,15 +519,16 @@ def _payload_deviation(
     X: np.ndarray,
     law: Any,
     up_min: float,
-    lam_min: float,
     lam_lo: float,
     floor: float,
+    by_woodbury: bool,
     small: _Blocks,
     pay: _PayloadScratch,
 ) -> tuple[float, float, float]:  # pragma: no cover - compiled
     r"""``(A_u, hi_eff, λ_up)`` with an unknown payload of up to ``m_max``: ``hi_eff = hi + m_max λ_max(X_cᵀX_c)``,
     ``Φ_up = (Φ − ZᵀZ)/hi`` by Woodbury, ``λ_up = λ_min(Φ_up)`` (the law's ``up_min`` if it bounds the same
-    payload) and ``A_u = max((1 − lo)/λ_min(Φ), λ_max(Λ_up − Λ_k))``."""
+    payload) and ``A_u = max((1 − lo)/λ_min(Φ), λ_max(Λ_up − Λ_k))``; ``by_woodbury``: the gap by
+    :func:`_gap_by_woodbury` (``λ_up`` given, nothing floored), else by :func:`_gap_by_inverses` (which reads Φ)."""
     lo, hi, m_max = fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD]
     m = small.Phi.shape[0]
     Xc, W3, W3T, d3, e3, Zt = pay.Xc, pay.W3, pay.W3T, pay.d3, pay.e3, pay.Zt
@@ -543,7 +544,7 @@ def _payload_deviation(
                 Zt[a, c] = Zl[a, c]
     else:
         _woodbury_z(X, m_max / hi, m, pay)
-    if lam_min >= floor and up_min >= floor / hi:  # λ_up given, nothing floored (λ_max(Φ_up) ≤ λ_max(Φ)/hi)
+    if by_woodbury:
         lam_up = up_min
         _gap_by_woodbury(hi, small, pay)
     else:
@@ -673,10 +674,9 @@ def general_rho_kernel(
         lam_min, lam_max: ``λ_min, λ_max`` of ``Φ`` if the caller has them (the law's spectrum), else
             ``lam_max ≤ 0`` (computed here).
         up_min: ``λ_min(Φ_up)`` if the caller has it (the law's payload bound, for the same payload), else < 0.
-        law: ``None``, or the law's factors of this step ``(L, X, Z, Φ_δ, undamped)``
-            (:func:`~robust_ts.kernels.law.operational_factors`: ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]``, with
-            ``up_min`` given its Woodbury ``Z`` for the same payload, and ``Φ_δ = Φ + δλ_max I``, which is ``Φ`` if
-            ``undamped``): then they are not formed again.
+        law: ``None``, or the law's factors of this step ``(L, X, Z)``
+            (:func:`~robust_ts.kernels.law.operational_space`'s ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]`` and, with
+            ``up_min`` given, its Woodbury ``Z`` for the same payload): then they are not formed again.
         fc, ic: :func:`~robust_ts.kernels.body_shares.derived_rho_constants`.
         work: Scratch of :func:`general_rho_work_size` floats (the shares first, as
             :func:`~robust_ts.kernels.body_shares.body_shares` reads them).
@@ -698,19 +698,18 @@ def general_rho_kernel(
     H, G = shares
     body_shares_into(Jw, bodies, fc, ic, H, G)
 
-    # ---- L, X = L⁻¹Jᵀ and Φ (the law's, if given), L⁻¹, and Φ's spectrum
+    # ---- L, X = L⁻¹Jᵀ (the law's, if given), L⁻¹, and Φ = XᵀX with its spectrum where they are not given
     L, X = _factors(M, J, law, factors)
     Phi, T, d, sub = small.Phi, small.T, small.d, small.sub
-    if law is not None and law[4]:  # the law's Φ (undamped: Φ + 0·I, to the bit)
-        law_phi = law[3]
-        for a in range(m):
-            for b in range(m):
-                Phi[a, b] = law_phi[a, b]
-    else:
+    formed = lam_max <= 0.0
+    if formed:
         gram(X, 0, m, Phi)
-    if lam_max <= 0.0:
         lam_min, lam_max = extreme_eigvals(Phi, T, d, sub, True, True)
     floor = 1e-12 * lam_max
+    # the payload's gap by Woodbury: λ_up given, nothing floored (λ_max(Φ_up) ≤ λ_max(Φ)/hi)
+    by_woodbury = lam_min >= floor and up_min >= floor / hi
+    if not formed and (lam_min < floor or (payload and not by_woodbury)):  # Φ itself: floored inverses read it
+        gram(X, 0, m, Phi)
 
     # ---- the rows of J̄_kᵀ and of the null-space map (and Λ_k), A_u and β
     if lam_min >= floor:
@@ -721,7 +720,7 @@ def general_rho_kernel(
     R = matrix_view(factors.rows, 0, nrow, n)
     A_dev, hi_eff, lam_up = c_M / lam_lo, hi, lam_lo / hi
     if payload:
-        A_dev, hi_eff, lam_up = _payload_deviation(Jw, bodies, fc, ic, L, X, law, up_min, lam_min, lam_lo, floor,
+        A_dev, hi_eff, lam_up = _payload_deviation(Jw, bodies, fc, ic, L, X, law, up_min, lam_lo, floor, by_woodbury,
                                                    small, pay)  # fmt: skip
     c_inv = max(1.0 / lo - 1.0, 1.0 - 1.0 / hi_eff)
     beta = c_inv * np.sqrt(lam_max) / lam_up

@@ -38,7 +38,6 @@ from robust_ts.kernels.derived_rho import derived_rho_kernel
 from robust_ts.kernels.frames import frame_terms, point_jacobian
 from robust_ts.kernels.general_rho import general_rho_kernel
 from robust_ts.kernels.law import (
-    SPEC_DAMPING,
     SPEC_LAM_MAX,
     SPEC_LAM_MIN,
     SPEC_PAYLOAD_LOWER,
@@ -283,11 +282,10 @@ def task_step(
         if general is not None:
             if rho_kind == RhoKind.DERIVED_GENERAL:
                 up_min = spec[SPEC_PAYLOAD_LOWER] if derived[1][I_REUSE_PAYLOAD] != 0 else -1.0
-                L_k, X_k, Z_k, Phi_k = operational_factors(rest, n, m, mu > 0.0)
-                law = (L_k, X_k, Z_k, Phi_k, spec[SPEC_DAMPING] == 0.0)
                 rho = general_rho_kernel(Jw, derived[2], J, M, h, tau0, e, de, drift, r, v, params[Param.K],
                                          params[Param.ALPHA], spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX], up_min,
-                                         derived[0], derived[1], derived[3], derived[4], law)  # fmt: skip
+                                         derived[0], derived[1], derived[3], derived[4],
+                                         operational_factors(rest, n, m, mu > 0.0))  # fmt: skip
         elif rho_kind == RhoKind.DERIVED:
             rho = derived_rho_kernel(Jw, derived[2], J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
                                      spec[SPEC_LAM_MIN], derived[0], derived[1], derived[3], derived[4])  # fmt: skip
