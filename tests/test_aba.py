@@ -10,8 +10,9 @@ import robust_ts as rts
 from dynamics_models import MODELS, configuration, states
 from robust_ts.kernels.aba import articulated_body_acceleration
 from robust_ts.kernels.abi import N_BODY_WORK, RK4Row
+from robust_ts.model.articulation import articulated_model
 from robust_ts.plants import Friction, SinusoidalDisturbance
-from robust_ts.plants.pinocchio import PinocchioSubstepper, articulated_model
+from robust_ts.plants.pinocchio import PinocchioSubstepper
 
 
 def _compiled_aba(model: pin.Model):

@@ -289,8 +289,9 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
     """Where the time of ``ctrl(t, q, v)`` goes [µs] (:func:`low_quantile`), as rows that add up to the call.
 
     Measured (interleaved, each as a bare statement): ``ctrl(t, q, v)``; ``ctrl.compute(t, q, v)`` (the
-    engine's step, no input checks); ``crba`` (+ ``nonLinearEffects`` when the engine calls it: a joint the
-    kernel's bias forces do not know); the kernel call; an empty compiled
+    engine's step, no input checks); ``crba`` when the engine calls it (a model the kernel's own kinematics do not
+    know), with ``nonLinearEffects`` when the engine calls it (a joint the kernel's bias forces do not know); the
+    kernel call; an empty compiled
     function with the kernel's arguments (numba's argument dispatch). The rows are Pinocchio, the kernel's
     work (kernel − dispatch), the dispatch, the engine's Python around those calls (compute − Pinocchio −
     kernel) and the input checks (call − compute); every row has its uncertainty ``noise`` (from the
@@ -308,7 +309,9 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
              data=engine._data, world=pin.Convention.WORLD, kernel=engine.entry, no_op=_no_op,
              address=engine._ints.ctypes.data,
              block=engine._block, ints=engine._ints, t=T_CALL, q=q, v=v)  # fmt: skip
-    pinocchio, label = "crba(model, data, q, world)", "pinocchio crba"
+    pinocchio, label = "pass", "pinocchio (none: crba and its bias forces compiled)"
+    if not engine.kinematics_compiled:
+        pinocchio, label = "crba(model, data, q, world)", "pinocchio crba"
     if not engine.bias_compiled:
         pinocchio, label = pinocchio + "; nle(model, data, q, v)", label + " + nonLinearEffects"
     with warnings.catch_warnings():

@@ -4,10 +4,11 @@ A :class:`LawSpec` says what to run (the model, task, reference, gains, ρ, the
 bounds, the posture...). :class:`LawEngine` packs it once into the kernel's
 arrays (named in :mod:`robust_ts.kernels.abi`) and then runs a step as
 
-1. ``pin.crba`` in the world convention: ``M_k``, every joint placement and the
-   world joint Jacobians ``data.J``;
+1. what ``pin.crba`` computes in the world convention: ``M_k``, every joint placement and the
+   world joint Jacobians ``data.J``, compiled into ``data``'s own buffers for 1-DoF revolute and
+   prismatic joints (:mod:`~robust_ts.kernels.kinematics`; any other model calls ``pin.crba`` first);
 2. :func:`~robust_ts.kernels.step.task_step_packed` on those buffers: ``h_k`` and each
-   joint's velocity and bias acceleration from ``crba``'s kinematics
+   joint's velocity and bias acceleration from those kinematics
    (:mod:`~robust_ts.kernels.rnea`), the frame's terms, the reference, φ(t), the task
    error and metric, the payload bound, the posture and the law, into preallocated
    buffers. A model with a joint of several velocities (a ball or free joint) calls
@@ -41,10 +42,12 @@ from robust_ts.kernels.abi import (
     POSE_REF_NU,
     POSE_REF_P,
     POSE_REF_R,
+    BodyInt,
     BoundsKind,
     Diag,
     Flag,
     Gains,
+    JointColumn,
     OutLayout,
     Param,
     PayloadMode,
@@ -71,6 +74,7 @@ from robust_ts.kernels.law import (
 from robust_ts.kernels.references import POSE_KINDS, POSITION_KINDS
 from robust_ts.kernels.rnea import body_constants, joint_table
 from robust_ts.kernels.step import BUFFERS, PACKED_HEAD, bias_offsets, task_step_at, work_size
+from robust_ts.model.articulation import articulated_model
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task, TaskState
 from robust_ts.tasks.pose import PoseTask
@@ -156,6 +160,13 @@ class LawEngine:
         self._joints = joint_table(model, self._data)
         #: Whether the kernel computes ``h_k`` itself (:mod:`~robust_ts.kernels.rnea`) instead of ``data.nle``.
         self.bias_compiled = self._joints is not None
+        #: The joints' rows of the step's own kinematics and ``M`` (:mod:`~robust_ts.kernels.kinematics`), or
+        #: ``None``: ``pin.crba`` before the step (a joint the compiled passes do not know).
+        self._articulation = articulated_model(model) if self._joints is not None else None
+        #: Whether the kernel fills ``data.oMi``, ``data.J`` and ``data.M`` itself instead of ``pin.crba``.
+        self.kinematics_compiled = self._articulation is not None
+        if self._articulation is not None and self._joints is not None:
+            self._joints[:, JointColumn.KIND] = self._articulation[1][:, BodyInt.KIND]
         kind, packed = self._packed_reference()
         self.python_pieces = self._python_pieces(kind)
         #: Whether the whole step is one compiled call (else: a task, ρ or bounds in Python, the law compiled).
@@ -240,7 +251,7 @@ class LawEngine:
         """``fc``: the :class:`Param` block, then the constants of :func:`constants_offsets`."""
         s, n, m = self.spec, self.n, self.m
         bounds, rho, phi, posture = s.bounds, s.rho, s.phi, s.posture
-        c_rif, c_pif, c_g, c_off, c_arm, c_rest, c_metric, c_bodies, c_ref = constants_offsets(n, m)
+        c_rif, c_pif, c_g, c_off, c_arm, c_rest, c_metric, c_bodies, c_model, c_ref = constants_offsets(n, m)
         fc = np.zeros(c_ref + packed.size)
         P = fc[:N_PARAMS]
         P[Param.K], P[Param.ALPHA], P[Param.EPSILON] = s.K, s.alpha, s.epsilon
@@ -267,7 +278,9 @@ class LawEngine:
         P[Param.MIN_SIGMA] = np.inf
         frame = self._model.frames[self._fid]
         if self._joints is not None:
-            fc[c_bodies:c_ref] = body_constants(self._model)
+            fc[c_bodies:c_model] = body_constants(self._model)
+        if self._articulation is not None:
+            fc[c_model:c_ref] = self._articulation[0].ravel()
         fc[c_rif : c_rif + 9] = frame.placement.rotation.ravel()
         fc[c_pif : c_pif + 3] = frame.placement.translation
         fc[c_g : c_g + 3] = self._model.gravity.linear
@@ -304,6 +317,7 @@ class LawEngine:
             flags[i_mask + start : i_mask + start + self._model.nvs[j]] = 1
         if self._joints is not None:
             flags[Flag.BIAS] = 1
+            flags[Flag.KINEMATICS] = int(self.kinematics_compiled)
             flags[i_joints:size] = self._joints.ravel()
         return flags
 
@@ -359,13 +373,14 @@ class LawEngine:
     def _fused_compute(
         self, checked: Callable[[Any, Any, Any], np.ndarray] | None = None
     ) -> Callable[[Any, Any, Any], np.ndarray]:
-        """The hot path as a closure (no attribute lookups): ``crba``, one kernel call (``nonLinearEffects`` before
-        it only for a model the kernel's bias forces do not handle, :attr:`bias_compiled`).
+        """The hot path as a closure (no attribute lookups): one kernel call (``crba`` before it only for a model
+        the kernel's kinematics do not handle, :attr:`kinematics_compiled`, ``nonLinearEffects`` only for one its
+        bias forces do not handle, :attr:`bias_compiled`).
 
         Without ``checked``: the step, no input checks (``compute``). With it (the step behind the full input
-        checks): the public call, whose fast path checks nothing itself. Pinocchio rejects what is not an
-        array or a ``q`` of the wrong size, the kernel's one signature (:func:`~robust_ts.kernels.step.task_step_at`)
-        a wrong dtype or dimension and the kernel a ``v`` of the wrong size, by raising; the call then hands its
+        checks): the public call, whose fast path checks nothing itself. The kernel's one signature
+        (:func:`~robust_ts.kernels.step.task_step_at`) rejects what is not a float64 vector, the kernel (or
+        Pinocchio, where it is called) a ``q`` or ``v`` of the wrong size, by raising; the call then hands its
         arguments to ``checked``, which raises the ``InvalidArgument`` that says what is wrong (or converts, e.g. a
         list, and steps).
         """
@@ -382,7 +397,7 @@ class LawEngine:
         # plain ints: `int & IntEnum member` looks the member up every step
         singular, nonfinite = int(Status.SINGULAR), int(Status.NONFINITE_INPUT)
         me = self
-        bias_in_python = not self.bias_compiled
+        bias_in_python, crba_in_python = not self.bias_compiled, not self.kinematics_compiled
 
         def pieces(t: float, q: np.ndarray) -> None:
             """The step's pieces that run in Python (φ, the reference, ``q_rest ⊖ q``), before the kernel."""
@@ -399,7 +414,8 @@ class LawEngine:
             me._t = t
             if python:
                 pieces(t, q)
-            crba(model, data, q, world)
+            if crba_in_python:
+                crba(model, data, q, world)
             if bias_in_python:
                 nle(model, data, q, v)
             try:
@@ -420,7 +436,8 @@ class LawEngine:
             try:
                 if python:
                     pieces(t, q)
-                crba(model, data, q, world)
+                if crba_in_python:
+                    crba(model, data, q, world)
                 if bias_in_python:
                     nle(model, data, q, v)
                 status = at(t, q, v, address)

@@ -25,70 +25,34 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from robust_ts.kernels.abi import BodyColumn, BodyInt, BodyWork, JointKind
-
-
-@njit(cache=True, inline="always")
-def _placement(body: np.ndarray, kind: int, q: float) -> tuple[float, ...]:  # pragma: no cover
-    """``M_λi · exp(S q)``: the joint frame in its parent's, as ``(R row-major (9), p (3))``
-    (:class:`~robust_ts.kernels.abi.BodyColumn`: ``B₂ + cos q B₀ + sin q B₁``, or a shift along ``R_λi a``)."""
-    B0, B1, B2, P, A = BodyColumn.B0, BodyColumn.B1, BodyColumn.B2, BodyColumn.P, BodyColumn.PARENT_AXIS
-    if kind == JointKind.REVOLUTE:
-        c, s = np.cos(q), np.sin(q)
-        return (body[B2] + c * body[B0] + s * body[B1], body[B2 + 1] + c * body[B0 + 1] + s * body[B1 + 1],
-                body[B2 + 2] + c * body[B0 + 2] + s * body[B1 + 2], body[B2 + 3] + c * body[B0 + 3] + s * body[B1 + 3],
-                body[B2 + 4] + c * body[B0 + 4] + s * body[B1 + 4], body[B2 + 5] + c * body[B0 + 5] + s * body[B1 + 5],
-                body[B2 + 6] + c * body[B0 + 6] + s * body[B1 + 6], body[B2 + 7] + c * body[B0 + 7] + s * body[B1 + 7],
-                body[B2 + 8] + c * body[B0 + 8] + s * body[B1 + 8], body[P], body[P + 1], body[P + 2])  # fmt: skip
-    return (body[B0], body[B0 + 1], body[B0 + 2], body[B0 + 3], body[B0 + 4], body[B0 + 5],
-            body[B0 + 6], body[B0 + 7], body[B0 + 8],
-            body[P] + q * body[A], body[P + 1] + q * body[A + 1], body[P + 2] + q * body[A + 2])  # fmt: skip
+from robust_ts.kernels.abi import BodyColumn, BodyInt, BodyWork
+from robust_ts.kernels.kinematics import compose_placement, joint_placement, motion_subspace, world_inertia
 
 
 @njit(cache=True, inline="always")
 def _world_placement(w: np.ndarray, parent: np.ndarray, L: tuple[float, ...], root: bool) -> None:  # pragma: no cover
     """``⁰M_i = ⁰M_λ · L`` into the workspace row ``w`` (``root``: ``⁰M_i = L``)."""
-    R, P = BodyWork.R, BodyWork.P
-    if root:
-        for e in range(12):
-            w[R + e] = L[e]
-        return
-    for r in range(3):
-        x0, x1, x2 = parent[R + 3 * r], parent[R + 3 * r + 1], parent[R + 3 * r + 2]
-        w[R + 3 * r] = x0 * L[0] + x1 * L[3] + x2 * L[6]
-        w[R + 3 * r + 1] = x0 * L[1] + x1 * L[4] + x2 * L[7]
-        w[R + 3 * r + 2] = x0 * L[2] + x1 * L[5] + x2 * L[8]
-        w[P + r] = parent[P + r] + x0 * L[9] + x1 * L[10] + x2 * L[11]
+    R = BodyWork.R
+    if not root:
+        L = compose_placement(_row_placement(parent), L)
+    for e in range(12):
+        w[R + e] = L[e]
+
+
+@njit(cache=True, inline="always")
+def _row_placement(w: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
+    """A workspace row's ``(R row-major (9), p (3))``."""
+    R = BodyWork.R
+    return (w[R], w[R + 1], w[R + 2], w[R + 3], w[R + 4], w[R + 5], w[R + 6], w[R + 7], w[R + 8],
+            w[R + 9], w[R + 10], w[R + 11])  # fmt: skip
 
 
 @njit(cache=True, inline="always")
 def _world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pragma: no cover
-    """The body's spatial inertia at the world origin into ``I^A`` (row-major 6×6),
-    ``Y = [[m 1, −m [c]×], [m [c]×, R I_c Rᵀ − m [c]×[c]×]]`` with ``c`` the world centre of mass;
-    returns ``(m, m c, the lower-right block's 6 entries)`` for ``Y v``."""
-    R, P, IA = BodyWork.R, BodyWork.P, BodyWork.IA
-    m, L, I = body[BodyColumn.MASS], BodyColumn.LEVER, BodyColumn.INERTIA
-    l0, l1, l2 = body[L], body[L + 1], body[L + 2]
-    cx = w[P] + w[R] * l0 + w[R + 1] * l1 + w[R + 2] * l2
-    cy = w[P + 1] + w[R + 3] * l0 + w[R + 4] * l1 + w[R + 5] * l2
-    cz = w[P + 2] + w[R + 6] * l0 + w[R + 7] * l1 + w[R + 8] * l2
-    # T = R I_c, then R I_c Rᵀ = T Rᵀ (its upper triangle)
-    T = (w[R] * body[I] + w[R + 1] * body[I + 3] + w[R + 2] * body[I + 6],
-         w[R] * body[I + 1] + w[R + 1] * body[I + 4] + w[R + 2] * body[I + 7],
-         w[R] * body[I + 2] + w[R + 1] * body[I + 5] + w[R + 2] * body[I + 8],
-         w[R + 3] * body[I] + w[R + 4] * body[I + 3] + w[R + 5] * body[I + 6],
-         w[R + 3] * body[I + 1] + w[R + 4] * body[I + 4] + w[R + 5] * body[I + 7],
-         w[R + 3] * body[I + 2] + w[R + 4] * body[I + 5] + w[R + 5] * body[I + 8],
-         w[R + 6] * body[I] + w[R + 7] * body[I + 3] + w[R + 8] * body[I + 6],
-         w[R + 6] * body[I + 1] + w[R + 7] * body[I + 4] + w[R + 8] * body[I + 7],
-         w[R + 6] * body[I + 2] + w[R + 7] * body[I + 5] + w[R + 8] * body[I + 8])  # fmt: skip
-    mx, my, mz = m * cx, m * cy, m * cz
-    b00 = T[0] * w[R] + T[1] * w[R + 1] + T[2] * w[R + 2] + my * cy + mz * cz
-    b01 = T[0] * w[R + 3] + T[1] * w[R + 4] + T[2] * w[R + 5] - mx * cy
-    b02 = T[0] * w[R + 6] + T[1] * w[R + 7] + T[2] * w[R + 8] - mx * cz
-    b11 = T[3] * w[R + 3] + T[4] * w[R + 4] + T[5] * w[R + 5] + mx * cx + mz * cz
-    b12 = T[3] * w[R + 6] + T[4] * w[R + 7] + T[5] * w[R + 8] - my * cz
-    b22 = T[6] * w[R + 6] + T[7] * w[R + 7] + T[8] * w[R + 8] + mx * cx + my * cy
+    """The body's spatial inertia at the world origin (:func:`~robust_ts.kernels.kinematics.world_inertia`) into
+    ``I^A`` (row-major 6×6); returns ``(m, m c, the lower-right block's 6 entries)`` for ``Y v``."""
+    IA = BodyWork.IA
+    m, mx, my, mz, b00, b01, b02, b11, b12, b22 = world_inertia(_row_placement(w), body)
     Y = (m, 0.0, 0.0, 0.0, mz, -my,
          0.0, m, 0.0, -mz, 0.0, mx,
          0.0, 0.0, m, my, -mx, 0.0,
@@ -111,21 +75,9 @@ def _root_to_tip(
         parent, kind, k = ints[i, BodyInt.PARENT], ints[i, BodyInt.KIND], ints[i, BodyInt.IDX_V]
         root = parent < 0
         pw = W[0] if root else W[parent]
-        _world_placement(w, pw, _placement(body, kind, q[k]), root)
-        # the axis in the world, w = ⁰R_λ (R_λi a) (a rotation about a leaves a where it is)
-        a, R, P = BodyColumn.PARENT_AXIS, BodyWork.R, BodyWork.P
-        a0, a1, a2 = body[a], body[a + 1], body[a + 2]
-        if root:
-            w0, w1, w2 = a0, a1, a2
-        else:
-            w0 = pw[R] * a0 + pw[R + 1] * a1 + pw[R + 2] * a2
-            w1 = pw[R + 3] * a0 + pw[R + 4] * a1 + pw[R + 5] * a2
-            w2 = pw[R + 6] * a0 + pw[R + 7] * a1 + pw[R + 8] * a2
-        if kind == JointKind.REVOLUTE:
-            px, py, pz = w[P], w[P + 1], w[P + 2]
-            s = (py * w2 - pz * w1, pz * w0 - px * w2, px * w1 - py * w0, w0, w1, w2)
-        else:
-            s = (w0, w1, w2, 0.0, 0.0, 0.0)
+        _world_placement(w, pw, joint_placement(body, kind, q[k]), root)
+        P = BodyWork.P
+        s = motion_subspace(_row_placement(pw), body, kind, (w[P], w[P + 1], w[P + 2]), root)
         for e in range(6):
             w[S + e] = s[e]
         qd = v[k]

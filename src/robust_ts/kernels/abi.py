@@ -77,6 +77,10 @@ class Flag(IntEnum):
     POSTURE_GIVEN = 13  #: 1: the caller writes the posture error ``q_rest ⊖ q`` where ``q_rest`` is (nq ≠ nv)
     BIAS = 14  #: 1: the step computes ``h_k`` itself (:mod:`~robust_ts.kernels.rnea`); 0: ``data.nle`` is read
     FRAME_JOINT = 15  #: the frame's parent joint (1 … nb)
+    #: 1: the step computes ``data.oMi``, ``data.J`` and ``data.M`` itself (:mod:`~robust_ts.kernels.kinematics`,
+    #: the :func:`constants_offsets` model block) instead of ``pin.crba`` before it; needs :attr:`BIAS` and joints
+    #: the compiled passes know
+    KINEMATICS = 16
 
 
 #: Number of :class:`Flag` slots; the task rows (m), the support mask (n) and the joint table (n rows of
@@ -85,12 +89,16 @@ N_FLAGS = len(Flag)
 
 
 class JointColumn(IntEnum):
-    """Columns of the joint table the compiled bias forces read (:func:`~robust_ts.kernels.rnea.bias_forces`)."""
+    """Columns of the joint table the compiled bias forces and kinematics read
+    (:func:`~robust_ts.kernels.rnea.bias_forces`, :func:`~robust_ts.kernels.kinematics.joint_space_inertia`)."""
 
     PARENT = 0  #: the parent joint (0: the universe)
     VELOCITY = 1  #: the joint's velocity index
     ROTATION = 2  #: the address of its ``data.oMi`` rotation (3 × 3, column-major)
     TRANSLATION = 3  #: the address of its ``data.oMi`` translation
+    KIND = 4  #: its :class:`JointKind` (read with :attr:`Flag.KINEMATICS` only)
+    CONFIG = 5  #: its first index in q
+    UNBOUNDED = 6  #: 1: a continuous joint, whose q holds ``(cos θ, sin θ)``; 0: q holds the angle or offset
 
 
 N_JOINT_COLUMNS = len(JointColumn)
@@ -238,15 +246,17 @@ POSE_REF_P, POSE_REF_R, POSE_REF_NU, POSE_REF_ACC = 0, 3, 12, 18
 @njit(cache=True)
 def constants_offsets(
     n: int, m: int
-) -> tuple[int, int, int, int, int, int, int, int, int]:  # pragma: no cover - compiled
+) -> tuple[int, int, int, int, int, int, int, int, int, int]:  # pragma: no cover - compiled
     """Offsets in ``fc`` after the :class:`Param` block: the frame's placement in its parent joint ``R_if`` (9,
     row-major) and ``p_if`` (3), gravity (3), the payload offset (3), rotor armature (n), the posture's
     ``q_rest`` (n), the task metric (m², row-major), the bodies of the bias forces (n × :data:`BODY_CONSTANTS`),
-    then the packed reference (to the end)."""
+    the model block of the kinematics (n × :data:`N_BODY_COLUMNS`, :class:`BodyColumn`, read with
+    :attr:`Flag.KINEMATICS`), then the packed reference (to the end)."""
     o = N_PARAMS
     c_metric = o + 18 + 2 * n
     c_bodies = c_metric + m * m
-    return o, o + 9, o + 12, o + 15, o + 18, o + 18 + n, c_metric, c_bodies, c_bodies + n * BODY_CONSTANTS
+    c_model = c_bodies + n * BODY_CONSTANTS
+    return o, o + 9, o + 12, o + 15, o + 18, o + 18 + n, c_metric, c_bodies, c_model, c_model + n * N_BODY_COLUMNS
 
 
 class RK4Row(IntEnum):

@@ -62,6 +62,8 @@ def joint_table(model: Any, data: Any) -> np.ndarray | None:
     table = np.zeros((nb, N_JOINT_COLUMNS), dtype=np.int64)
     table[:, JointColumn.PARENT] = [model.parents[b + 1] for b in range(nb)]
     table[:, JointColumn.VELOCITY] = [model.idx_vs[b + 1] for b in range(nb)]
+    table[:, JointColumn.CONFIG] = [model.idx_qs[b + 1] for b in range(nb)]
+    table[:, JointColumn.UNBOUNDED] = [int(model.nqs[b + 1] == 2) for b in range(nb)]
     table[:, JointColumn.ROTATION] = addresses[:, ADDR_ROTATION]
     table[:, JointColumn.TRANSLATION] = addresses[:, ADDR_TRANSLATION]
     return table

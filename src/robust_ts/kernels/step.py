@@ -1,4 +1,5 @@
-r"""One whole control step after Pinocchio's ``crba`` (world convention) and ``nonLinearEffects``.
+r"""One whole control step at ``q, q̇``: Pinocchio's ``crba`` (world convention) and ``nonLinearEffects`` compiled
+where the model allows (:mod:`~robust_ts.kernels.kinematics`, :mod:`~robust_ts.kernels.rnea`), then the law.
 
 :func:`task_step` turns the Pinocchio buffers into the frame's terms
 (:mod:`~robust_ts.kernels.frames`), the task error (:mod:`~robust_ts.kernels.tasks`),
@@ -18,11 +19,13 @@ from numba import carray, farray, njit, types
 
 from robust_ts.kernels.abi import (
     JOINT_STATE_WIDTH,
+    N_BODY_COLUMNS,
     N_DIAG,
     N_FLAGS,
     N_JOINT_COLUMNS,
     N_PARAMS,
     Flag,
+    JointColumn,
     JointState,
     Param,
     PayloadMode,
@@ -37,6 +40,7 @@ from robust_ts.kernels.body_shares import ADDR_WIDTH, I_REUSE_PAYLOAD
 from robust_ts.kernels.derived_rho import derived_rho_kernel
 from robust_ts.kernels.frames import frame_terms, point_jacobian
 from robust_ts.kernels.general_rho import general_rho_kernel
+from robust_ts.kernels.kinematics import COMPOSITE_SIZE, joint_space_inertia
 from robust_ts.kernels.law import (
     SPEC_LAM_MAX,
     SPEC_LAM_MIN,
@@ -61,9 +65,10 @@ from robust_ts.kernels.tasks import apply_metric, pose_coordinates, pose_error, 
 @njit(cache=True)
 def bias_offsets(n: int) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
     """Where :func:`task_step` keeps the compiled bias forces at the head of its scratch: the joints' state
-    (n × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, at 0), ``h_k`` (n), the pass's scratch, and its end."""
+    (n × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, at 0), ``h_k`` (n), the pass's scratch (before the pass,
+    the composite inertias of :func:`~robust_ts.kernels.kinematics.joint_space_inertia`), and its end."""
     o_h = n * JOINT_STATE_WIDTH
-    return 0, o_h, o_h + n, o_h + n + rnea_work_size(n)
+    return 0, o_h, o_h + n, o_h + n + max(rnea_work_size(n), COMPOSITE_SIZE * n)
 
 
 def work_size(n: int, m: int) -> int:
@@ -110,7 +115,7 @@ def frame_task_error(
     n, m = ic[Flag.N], ic[Flag.M]
     i_rows, i_mask, _, _ = flags_offsets(n, m)
     rows, mask = ic[i_rows : i_rows + m], ic[i_mask : i_mask + n]
-    c_rif, c_pif, c_g, _, _, _, _, _, c_ref = constants_offsets(n, m)
+    c_rif, c_pif, c_g, _, _, _, _, _, _, c_ref = constants_offsets(n, m)
     _, _, o_task, o_task_J, o_ref = out_offsets(n, m)
     task, J = matrix_view(out, o_task, 5, m), matrix_view(out, o_task_J, m, n)
     e, de, drift = task[2], task[3], task[4]
@@ -184,7 +189,8 @@ def task_step(
     payload: Any,
     general: Any = None,
 ) -> int:  # pragma: no cover - compiled
-    r"""One whole control step after ``crba`` (world convention), and ``nonLinearEffects`` without
+    r"""One whole control step: after ``crba`` (world convention) without :attr:`~robust_ts.kernels.abi.Flag.KINEMATICS`
+    (with it the step fills ``data.oMi``, ``data.J`` and ``data.M`` itself) and ``nonLinearEffects`` without
     :attr:`~robust_ts.kernels.abi.Flag.BIAS`.
 
     Args:
@@ -219,13 +225,19 @@ def task_step(
     if v.shape[0] != n:
         raise ValueError("the step's `v` has the wrong size")
     params = fc[:N_PARAMS]
-    _, _, c_g, c_off, c_arm, _, c_metric, c_bodies, _ = constants_offsets(n, m)
+    _, _, c_g, c_off, c_arm, _, c_metric, c_bodies, c_model, _ = constants_offsets(n, m)
     o_vec, o_diag, o_task, o_task_J, _ = out_offsets(n, m)
     o_state, o_h, o_rnea, w = bias_offsets(n)
+    _, _, i_joints, _ = flags_offsets(n, m)
+    joints = carray(as_int_pointer(ic[i_joints:].ctypes.data), (n, N_JOINT_COLUMNS))
+    if ic[Flag.KINEMATICS] != 0:  # data.oMi, data.J and data.M at q, instead of pin.crba (its scratch: the pass's)
+        last = joints[n - 1]  # the last joint's coordinates end q (Pinocchio orders them)
+        if q.shape[0] != last[JointColumn.CONFIG] + 1 + last[JointColumn.UNBOUNDED]:
+            raise ValueError("the step's `q` has the wrong size")
+        joint_space_inertia(q, matrix_view(fc, c_model, n, N_BODY_COLUMNS), joints,
+                            matrix_view(work, o_rnea, n, COMPOSITE_SIZE), Jw, M)  # fmt: skip
     if ic[Flag.BIAS] != 0:  # h_k and the joints' v, a_gf from crba's kinematics, instead of data.nle, data.v, data.a_gf
         state, h = matrix_view(work, o_state, n, JOINT_STATE_WIDTH), work[o_h : o_h + n]
-        _, _, i_joints, _ = flags_offsets(n, m)
-        joints = carray(as_int_pointer(ic[i_joints:].ctypes.data), (n, N_JOINT_COLUMNS))
         bias_forces(v, Jw, joints, fc[c_bodies:], fc[c_g : c_g + 3], state, work[o_rnea:], h)
         joint = ic[Flag.FRAME_JOINT] - 1
         vi = state[joint, JointState.VELOCITY : JointState.VELOCITY + 6]
