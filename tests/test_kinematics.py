@@ -10,7 +10,7 @@ import robust_ts as rts
 from dynamics_models import MODELS, configuration, states
 from oracle import oracle
 from robust_ts.kernels.abi import BodyInt, JointColumn
-from robust_ts.kernels.kinematics import COMPOSITE_SIZE, joint_space_inertia
+from robust_ts.kernels.kinematics import WORK_WIDTH, joint_space_inertia
 from robust_ts.kernels.rnea import joint_table
 from robust_ts.model.articulation import articulated_model
 
@@ -25,12 +25,12 @@ def test_the_compiled_kinematics_are_pinocchios_crba(name):
     bodies, ints = articulated_model(model)
     joints = joint_table(model, data)
     joints[:, JointColumn.KIND] = ints[:, BodyInt.KIND]
-    composite = np.zeros((model.nv, COMPOSITE_SIZE))
+    scratch = np.zeros((model.nv, WORK_WIDTH))
     rng = np.random.default_rng(2)
     for theta, _, _ in states(model, rng, 30):
         q = configuration(model, theta)
         pin.crba(model, reference, q, pin.Convention.WORLD)
-        joint_space_inertia(q, bodies, joints, composite, data.J, data.M)
+        joint_space_inertia(q, bodies, joints, scratch, data.J, data.M)
         scale = 1.0 + np.max(np.abs(reference.M))
         np.testing.assert_allclose(data.M, reference.M, rtol=0, atol=1e-12 * scale)
         np.testing.assert_allclose(data.J, reference.J, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(reference.J))))

@@ -26,25 +26,7 @@ import numpy as np
 from numba import njit
 
 from robust_ts.kernels.abi import BodyColumn, BodyInt, BodyWork
-from robust_ts.kernels.kinematics import compose_placement, joint_placement, motion_subspace, world_inertia
-
-
-@njit(cache=True, inline="always")
-def _world_placement(w: np.ndarray, parent: np.ndarray, L: tuple[float, ...], root: bool) -> None:  # pragma: no cover
-    """``⁰M_i = ⁰M_λ · L`` into the workspace row ``w`` (``root``: ``⁰M_i = L``)."""
-    R = BodyWork.R
-    if not root:
-        L = compose_placement(_row_placement(parent), L)
-    for e in range(12):
-        w[R + e] = L[e]
-
-
-@njit(cache=True, inline="always")
-def _row_placement(w: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
-    """A workspace row's ``(R row-major (9), p (3))``."""
-    R = BodyWork.R
-    return (w[R], w[R + 1], w[R + 2], w[R + 3], w[R + 4], w[R + 5], w[R + 6], w[R + 7], w[R + 8],
-            w[R + 9], w[R + 10], w[R + 11])  # fmt: skip
+from robust_ts.kernels.kinematics import joint_placement, motion_subspace, world_inertia, world_placement
 
 
 @njit(cache=True, inline="always")
@@ -52,7 +34,7 @@ def _world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pra
     """The body's spatial inertia at the world origin (:func:`~robust_ts.kernels.kinematics.world_inertia`) into
     ``I^A`` (row-major 6×6); returns ``(m, m c, the lower-right block's 6 entries)`` for ``Y v``."""
     IA = BodyWork.IA
-    m, mx, my, mz, b00, b01, b02, b11, b12, b22 = world_inertia(_row_placement(w), body)
+    m, mx, my, mz, b00, b01, b02, b11, b12, b22 = world_inertia(w, body)
     Y = (m, 0.0, 0.0, 0.0, mz, -my,
          0.0, m, 0.0, -mz, 0.0, mx,
          0.0, 0.0, m, my, -mx, 0.0,
@@ -75,9 +57,8 @@ def _root_to_tip(
         parent, kind, k = ints[i, BodyInt.PARENT], ints[i, BodyInt.KIND], ints[i, BodyInt.IDX_V]
         root = parent < 0
         pw = W[0] if root else W[parent]
-        _world_placement(w, pw, joint_placement(body, kind, q[k]), root)
-        P = BodyWork.P
-        s = motion_subspace(_row_placement(pw), body, kind, (w[P], w[P + 1], w[P + 2]), root)
+        world_placement(w, pw, joint_placement(body, kind, q[k]), root)
+        s = motion_subspace(w, pw, body, kind, root)
         for e in range(6):
             w[S + e] = s[e]
         qd = v[k]

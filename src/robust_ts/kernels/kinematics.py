@@ -4,7 +4,7 @@ For 1-DoF revolute (continuous too) and prismatic joints (:class:`~robust_ts.ker
 quantity in the world
 frame at its origin, spatial vectors (linear, angular) as in Pinocchio:
 
-1. Root to tip: ``⁰M_i = ⁰M_λ · M_λi · exp(S q_i)`` (:func:`joint_placement`, :func:`compose_placement`), the
+1. Root to tip: ``⁰M_i = ⁰M_λ · M_λi · exp(S q_i)`` (:func:`joint_placement`, :func:`world_placement`), the
    motion subspace ``S_i = (p_i × w_i, w_i)`` of a rotation about the world axis ``w_i`` through ``p_i`` (``(w_i,
    0)`` for a translation, :func:`motion_subspace`), the column ``i`` of ``data.J``; the body's spatial inertia
    ``Y_i`` at the origin (:func:`world_inertia`).
@@ -24,11 +24,13 @@ from __future__ import annotations
 import numpy as np
 from numba import carray, farray, njit
 
-from robust_ts.kernels.abi import BodyColumn, JointColumn, JointKind
+from robust_ts.kernels.abi import BodyColumn, BodyWork, JointColumn, JointKind
 from robust_ts.kernels.pointers import as_pointer
 
-#: Floats per joint of :func:`joint_space_inertia`'s scratch: the composite inertia ``(m, m c, B)`` (10).
-COMPOSITE_SIZE = 10
+#: Where a row of :func:`joint_space_inertia`'s scratch holds the composite inertia ``(m, m c, B)`` (10 floats),
+#: after the placement (``R`` row-major, ``p``, at :attr:`BodyWork.R` and :attr:`BodyWork.P`, as the
+#: articulated-body workspace holds them); the row's width.
+COMPOSITE, WORK_WIDTH = 12, 22
 
 
 @njit(cache=True, inline="always")
@@ -56,86 +58,77 @@ def rotated_placement(body: np.ndarray, c: float, s: float) -> tuple[float, ...]
 
 
 @njit(cache=True, inline="always")
-def compose_placement(parent: tuple[float, ...], L: tuple[float, ...]) -> tuple[float, ...]:  # pragma: no cover
-    """``⁰M_i = ⁰M_λ · L``, both as ``(R row-major (9), p (3))``."""
-    out = (
-        parent[0] * L[0] + parent[1] * L[3] + parent[2] * L[6],
-        parent[0] * L[1] + parent[1] * L[4] + parent[2] * L[7],
-        parent[0] * L[2] + parent[1] * L[5] + parent[2] * L[8],
-        parent[3] * L[0] + parent[4] * L[3] + parent[5] * L[6],
-        parent[3] * L[1] + parent[4] * L[4] + parent[5] * L[7],
-        parent[3] * L[2] + parent[4] * L[5] + parent[5] * L[8],
-        parent[6] * L[0] + parent[7] * L[3] + parent[8] * L[6],
-        parent[6] * L[1] + parent[7] * L[4] + parent[8] * L[7],
-        parent[6] * L[2] + parent[7] * L[5] + parent[8] * L[8],
-        parent[9] + parent[0] * L[9] + parent[1] * L[10] + parent[2] * L[11],
-        parent[10] + parent[3] * L[9] + parent[4] * L[10] + parent[5] * L[11],
-        parent[11] + parent[6] * L[9] + parent[7] * L[10] + parent[8] * L[11],
-    )
-    return out
+def world_placement(w: np.ndarray, parent: np.ndarray, L: tuple[float, ...], root: bool) -> None:  # pragma: no cover
+    """``⁰M_i = ⁰M_λ · L`` into the row ``w`` (``R`` row-major at :attr:`BodyWork.R`, ``p`` at :attr:`BodyWork.P`)
+    from the parent's row (``root``: ``⁰M_i = L``)."""
+    R, P = BodyWork.R, BodyWork.P
+    if root:
+        for e in range(12):
+            w[R + e] = L[e]
+        return
+    for r in range(3):
+        x0, x1, x2 = parent[R + 3 * r], parent[R + 3 * r + 1], parent[R + 3 * r + 2]
+        w[R + 3 * r] = x0 * L[0] + x1 * L[3] + x2 * L[6]
+        w[R + 3 * r + 1] = x0 * L[1] + x1 * L[4] + x2 * L[7]
+        w[R + 3 * r + 2] = x0 * L[2] + x1 * L[5] + x2 * L[8]
+        w[P + r] = parent[P + r] + x0 * L[9] + x1 * L[10] + x2 * L[11]
 
 
 @njit(cache=True, inline="always")
 def motion_subspace(
-    parent: tuple[float, ...], body: np.ndarray, kind: int, p: tuple[float, ...], root: bool
+    w: np.ndarray, parent: np.ndarray, body: np.ndarray, kind: int, root: bool
 ) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
-    """``S_i`` in the world frame at its origin: the axis ``w = ⁰R_λ (R_λi a)`` (a rotation about ``a`` leaves ``a``
-    where it is), ``(p × w, w)`` for a rotation about it through the joint's origin ``p``, ``(w, 0)`` for a
-    translation along it (``root``: ``⁰R_λ = I``)."""
-    a = BodyColumn.PARENT_AXIS
+    """``S_i`` in the world frame at its origin, from the joint's row ``w`` and its parent's: the axis
+    ``w_i = ⁰R_λ (R_λi a)`` (a rotation about ``a`` leaves ``a`` where it is), ``(p_i × w_i, w_i)`` for a rotation
+    about it through the joint's origin ``p_i``, ``(w_i, 0)`` for a translation along it (``root``: ``⁰R_λ = I``)."""
+    a, R, P = BodyColumn.PARENT_AXIS, BodyWork.R, BodyWork.P
     a0, a1, a2 = body[a], body[a + 1], body[a + 2]
     if root:
         w0, w1, w2 = a0, a1, a2
     else:
-        w0 = parent[0] * a0 + parent[1] * a1 + parent[2] * a2
-        w1 = parent[3] * a0 + parent[4] * a1 + parent[5] * a2
-        w2 = parent[6] * a0 + parent[7] * a1 + parent[8] * a2
+        w0 = parent[R] * a0 + parent[R + 1] * a1 + parent[R + 2] * a2
+        w1 = parent[R + 3] * a0 + parent[R + 4] * a1 + parent[R + 5] * a2
+        w2 = parent[R + 6] * a0 + parent[R + 7] * a1 + parent[R + 8] * a2
     if kind == JointKind.REVOLUTE:
-        return p[1] * w2 - p[2] * w1, p[2] * w0 - p[0] * w2, p[0] * w1 - p[1] * w0, w0, w1, w2
+        px, py, pz = w[P], w[P + 1], w[P + 2]
+        return py * w2 - pz * w1, pz * w0 - px * w2, px * w1 - py * w0, w0, w1, w2
     return w0, w1, w2, 0.0, 0.0, 0.0
 
 
 @njit(cache=True, inline="always")
-def world_inertia(M: tuple[float, ...], body: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
+def world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
     """The body's spatial inertia at the world origin ``Y = [[m 1, −m [c]×], [m [c]×, R I_c Rᵀ − m [c]×[c]×]]``
-    (``c`` the world centre of mass, ``M = ⁰M_i``), as ``(m, m c (3), the lower-right block's upper triangle
-    b₀₀, b₀₁, b₀₂, b₁₁, b₁₂, b₂₂)``."""
+    (``c`` the world centre of mass, ``⁰M_i`` from the joint's row ``w``), as ``(m, m c (3), the lower-right
+    block's upper triangle b₀₀, b₀₁, b₀₂, b₁₁, b₁₂, b₂₂)``."""
+    R, P = BodyWork.R, BodyWork.P
     m, L, I = body[BodyColumn.MASS], BodyColumn.LEVER, BodyColumn.INERTIA
     l0, l1, l2 = body[L], body[L + 1], body[L + 2]
-    cx = M[9] + M[0] * l0 + M[1] * l1 + M[2] * l2
-    cy = M[10] + M[3] * l0 + M[4] * l1 + M[5] * l2
-    cz = M[11] + M[6] * l0 + M[7] * l1 + M[8] * l2
+    cx = w[P] + w[R] * l0 + w[R + 1] * l1 + w[R + 2] * l2
+    cy = w[P + 1] + w[R + 3] * l0 + w[R + 4] * l1 + w[R + 5] * l2
+    cz = w[P + 2] + w[R + 6] * l0 + w[R + 7] * l1 + w[R + 8] * l2
     # T = R I_c, then R I_c Rᵀ = T Rᵀ (its upper triangle)
-    T = (M[0] * body[I] + M[1] * body[I + 3] + M[2] * body[I + 6],
-         M[0] * body[I + 1] + M[1] * body[I + 4] + M[2] * body[I + 7],
-         M[0] * body[I + 2] + M[1] * body[I + 5] + M[2] * body[I + 8],
-         M[3] * body[I] + M[4] * body[I + 3] + M[5] * body[I + 6],
-         M[3] * body[I + 1] + M[4] * body[I + 4] + M[5] * body[I + 7],
-         M[3] * body[I + 2] + M[4] * body[I + 5] + M[5] * body[I + 8],
-         M[6] * body[I] + M[7] * body[I + 3] + M[8] * body[I + 6],
-         M[6] * body[I + 1] + M[7] * body[I + 4] + M[8] * body[I + 7],
-         M[6] * body[I + 2] + M[7] * body[I + 5] + M[8] * body[I + 8])  # fmt: skip
+    T = (w[R] * body[I] + w[R + 1] * body[I + 3] + w[R + 2] * body[I + 6],
+         w[R] * body[I + 1] + w[R + 1] * body[I + 4] + w[R + 2] * body[I + 7],
+         w[R] * body[I + 2] + w[R + 1] * body[I + 5] + w[R + 2] * body[I + 8],
+         w[R + 3] * body[I] + w[R + 4] * body[I + 3] + w[R + 5] * body[I + 6],
+         w[R + 3] * body[I + 1] + w[R + 4] * body[I + 4] + w[R + 5] * body[I + 7],
+         w[R + 3] * body[I + 2] + w[R + 4] * body[I + 5] + w[R + 5] * body[I + 8],
+         w[R + 6] * body[I] + w[R + 7] * body[I + 3] + w[R + 8] * body[I + 6],
+         w[R + 6] * body[I + 1] + w[R + 7] * body[I + 4] + w[R + 8] * body[I + 7],
+         w[R + 6] * body[I + 2] + w[R + 7] * body[I + 5] + w[R + 8] * body[I + 8])  # fmt: skip
     mx, my, mz = m * cx, m * cy, m * cz
-    b00 = T[0] * M[0] + T[1] * M[1] + T[2] * M[2] + my * cy + mz * cz
-    b01 = T[0] * M[3] + T[1] * M[4] + T[2] * M[5] - mx * cy
-    b02 = T[0] * M[6] + T[1] * M[7] + T[2] * M[8] - mx * cz
-    b11 = T[3] * M[3] + T[4] * M[4] + T[5] * M[5] + mx * cx + mz * cz
-    b12 = T[3] * M[6] + T[4] * M[7] + T[5] * M[8] - my * cz
-    b22 = T[6] * M[6] + T[7] * M[7] + T[8] * M[8] + mx * cx + my * cy
+    b00 = T[0] * w[R] + T[1] * w[R + 1] + T[2] * w[R + 2] + my * cy + mz * cz
+    b01 = T[0] * w[R + 3] + T[1] * w[R + 4] + T[2] * w[R + 5] - mx * cy
+    b02 = T[0] * w[R + 6] + T[1] * w[R + 7] + T[2] * w[R + 8] - mx * cz
+    b11 = T[3] * w[R + 3] + T[4] * w[R + 4] + T[5] * w[R + 5] + mx * cx + mz * cz
+    b12 = T[3] * w[R + 6] + T[4] * w[R + 7] + T[5] * w[R + 8] - my * cz
+    b22 = T[6] * w[R + 6] + T[7] * w[R + 7] + T[8] * w[R + 8] + mx * cx + my * cy
     return m, mx, my, mz, b00, b01, b02, b11, b12, b22
-
-
-@njit(cache=True, inline="always")
-def _read_placement(rotation: int, translation: int) -> tuple[float, ...]:  # pragma: no cover - compiled
-    """A ``data.oMi`` (column-major rotation, translation) as ``(R row-major (9), p (3))``."""
-    R = farray(as_pointer(rotation), (3, 3))
-    p = carray(as_pointer(translation), (3,))
-    return (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2], p[0], p[1], p[2])
 
 
 @njit(cache=True)
 def joint_space_inertia(
-    q: np.ndarray, bodies: np.ndarray, joints: np.ndarray, Ic: np.ndarray, J: np.ndarray, M: np.ndarray
+    q: np.ndarray, bodies: np.ndarray, joints: np.ndarray, W: np.ndarray, J: np.ndarray, M: np.ndarray
 ) -> None:  # pragma: no cover - compiled
     r"""``data.oMi``, ``data.J`` (world) and ``data.M`` (both triangles) at ``q``: the two passes of the module.
 
@@ -145,47 +138,45 @@ def joint_space_inertia(
             armature), parents first.
         joints: The joint table (:class:`~robust_ts.kernels.abi.JointColumn`): parent (0: the universe), velocity
             and configuration index, the addresses of each ``data.oMi`` (written), the kind and whether continuous.
-        Ic: Scratch, ``(nb, COMPOSITE_SIZE)``: the composite inertias.
+        W: Scratch, ``(nb, WORK_WIDTH)``: each joint's placement (as the articulated-body workspace holds it) and
+            composite inertia ``(m, m c, B)`` (at :data:`COMPOSITE`).
         J, M: ``data.J`` (6 × nv) and ``data.M`` (nv × nv), written.
     """
     nb = bodies.shape[0]
+    R, P, C = BodyWork.R, BodyWork.P, COMPOSITE
     for i in range(nb):
-        body, kind = bodies[i], joints[i, JointColumn.KIND]
+        body, kind, w = bodies[i], joints[i, JointColumn.KIND], W[i]
         parent = joints[i, JointColumn.PARENT] - 1
         root = parent < 0
+        pw = W[0] if root else W[parent]
         k, iq = joints[i, JointColumn.VELOCITY], joints[i, JointColumn.CONFIG]
         if joints[i, JointColumn.UNBOUNDED] != 0:  # q = (cos θ, sin θ)
-            L = rotated_placement(body, q[iq], q[iq + 1])
+            world_placement(w, pw, rotated_placement(body, q[iq], q[iq + 1]), root)
         else:
-            L = joint_placement(body, kind, q[iq])
-        if root:
-            P = L
-            W = L
-        else:
-            W = _read_placement(joints[parent, JointColumn.ROTATION], joints[parent, JointColumn.TRANSLATION])
-            P = compose_placement(W, L)
-        R = farray(as_pointer(joints[i, JointColumn.ROTATION]), (3, 3))
-        p = carray(as_pointer(joints[i, JointColumn.TRANSLATION]), (3,))
-        R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2] = P[0], P[1], P[2], P[3], P[4], P[5]
-        R[2, 0], R[2, 1], R[2, 2], p[0], p[1], p[2] = P[6], P[7], P[8], P[9], P[10], P[11]
-        s = motion_subspace(W, body, kind, (P[9], P[10], P[11]), root)
+            world_placement(w, pw, joint_placement(body, kind, q[iq]), root)
+        Ri = farray(as_pointer(joints[i, JointColumn.ROTATION]), (3, 3))
+        pi = carray(as_pointer(joints[i, JointColumn.TRANSLATION]), (3,))
+        for r in range(3):
+            Ri[r, 0], Ri[r, 1], Ri[r, 2] = w[R + 3 * r], w[R + 3 * r + 1], w[R + 3 * r + 2]
+            pi[r] = w[P + r]
+        s = motion_subspace(w, pw, body, kind, root)
         for r in range(6):
             J[r, k] = s[r]
-        y = world_inertia(P, body)
-        for r in range(COMPOSITE_SIZE):
-            Ic[i, r] = y[r]
+        y = world_inertia(w, body)
+        for r in range(10):
+            w[C + r] = y[r]
     for i in range(nb - 1, -1, -1):
-        c = Ic[i]
+        c = W[i]
         k = joints[i, JointColumn.VELOCITY]
-        m, mx, my, mz = c[0], c[1], c[2], c[3]
+        m, mx, my, mz = c[C], c[C + 1], c[C + 2], c[C + 3]
         s0, s1, s2, s3, s4, s5 = J[0, k], J[1, k], J[2, k], J[3, k], J[4, k], J[5, k]
         # F = I^c S: linear m s_lin + s_ang × (m c), angular (m c) × s_lin + B s_ang
         f0 = m * s0 + s4 * mz - s5 * my
         f1 = m * s1 + s5 * mx - s3 * mz
         f2 = m * s2 + s3 * my - s4 * mx
-        f3 = my * s2 - mz * s1 + c[4] * s3 + c[5] * s4 + c[6] * s5
-        f4 = mz * s0 - mx * s2 + c[5] * s3 + c[7] * s4 + c[8] * s5
-        f5 = mx * s1 - my * s0 + c[6] * s3 + c[8] * s4 + c[9] * s5
+        f3 = my * s2 - mz * s1 + c[C + 4] * s3 + c[C + 5] * s4 + c[C + 6] * s5
+        f4 = mz * s0 - mx * s2 + c[C + 5] * s3 + c[C + 7] * s4 + c[C + 8] * s5
+        f5 = mx * s1 - my * s0 + c[C + 6] * s3 + c[C + 8] * s4 + c[C + 9] * s5
         M[k, k] = s0 * f0 + s1 * f1 + s2 * f2 + s3 * f3 + s4 * f4 + s5 * f5 + bodies[i, BodyColumn.ARMATURE]
         j = joints[i, JointColumn.PARENT] - 1
         while j >= 0:
@@ -196,5 +187,6 @@ def joint_space_inertia(
             j = joints[j, JointColumn.PARENT] - 1
         parent = joints[i, JointColumn.PARENT] - 1
         if parent >= 0:
-            for r in range(COMPOSITE_SIZE):
-                Ic[parent, r] += c[r]
+            pc = W[parent]
+            for r in range(10):
+                pc[C + r] += c[C + r]

@@ -40,7 +40,7 @@ from robust_ts.kernels.body_shares import ADDR_WIDTH, I_REUSE_PAYLOAD
 from robust_ts.kernels.derived_rho import derived_rho_kernel
 from robust_ts.kernels.frames import frame_terms, point_jacobian
 from robust_ts.kernels.general_rho import general_rho_kernel
-from robust_ts.kernels.kinematics import COMPOSITE_SIZE, joint_space_inertia
+from robust_ts.kernels.kinematics import WORK_WIDTH, joint_space_inertia
 from robust_ts.kernels.law import (
     SPEC_LAM_MAX,
     SPEC_LAM_MIN,
@@ -66,9 +66,9 @@ from robust_ts.kernels.tasks import apply_metric, pose_coordinates, pose_error, 
 def bias_offsets(n: int) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
     """Where :func:`task_step` keeps the compiled bias forces at the head of its scratch: the joints' state
     (n × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, at 0), ``h_k`` (n), the pass's scratch (before the pass,
-    the composite inertias of :func:`~robust_ts.kernels.kinematics.joint_space_inertia`), and its end."""
+    the placements and composite inertias of :func:`~robust_ts.kernels.kinematics.joint_space_inertia`), and its end."""
     o_h = n * JOINT_STATE_WIDTH
-    return 0, o_h, o_h + n, o_h + n + max(rnea_work_size(n), COMPOSITE_SIZE * n)
+    return 0, o_h, o_h + n, o_h + n + max(rnea_work_size(n), WORK_WIDTH * n)
 
 
 def work_size(n: int, m: int) -> int:
@@ -235,7 +235,7 @@ def task_step(
         if q.shape[0] != last[JointColumn.CONFIG] + 1 + last[JointColumn.UNBOUNDED]:
             raise ValueError("the step's `q` has the wrong size")
         joint_space_inertia(q, matrix_view(fc, c_model, n, N_BODY_COLUMNS), joints,
-                            matrix_view(work, o_rnea, n, COMPOSITE_SIZE), Jw, M)  # fmt: skip
+                            matrix_view(work, o_rnea, n, WORK_WIDTH), Jw, M)  # fmt: skip
     if ic[Flag.BIAS] != 0:  # h_k and the joints' v, a_gf from crba's kinematics, instead of data.nle, data.v, data.a_gf
         state, h = matrix_view(work, o_state, n, JOINT_STATE_WIDTH), work[o_h : o_h + n]
         bias_forces(v, Jw, joints, fc[c_bodies:], fc[c_g : c_g + 3], state, work[o_rnea:], h)
