@@ -154,6 +154,15 @@ def test_settings_are_fixed_at_construction():
         ctrl.replace(gain=1.0)
 
 
+def test_a_task_frame_no_joint_moves_is_named():
+    """A frame fixed to the base (``J ≡ 0``, so ``Φ = 0``) is rejected at construction in one line, not by a
+    division by zero in the first step."""
+    robot = rts.RobotModel.from_urdf(rts.bundled_urdf(), ee_frame="universe")
+    with pytest.raises(rts.InvalidArgument, match="'universe' is fixed to the base"):
+        rts.RobustTaskSpaceController(robot, rts.PositionTask("xy"), rts.Circle(np.array([0.5, 0.0]), 0.1), K=25.0,
+                                      alpha=5.0, rho=2.0, epsilon=0.5)  # fmt: skip
+
+
 def test_non_finite_input_is_named(rng):
     ctrl, q = _panda_controller()
     v = np.zeros(9)

@@ -150,6 +150,9 @@ class LawEngine:
         model = robot.model
         self._model, self._data = model, model.createData()
         self._fid = robot.frame_id(spec.frame)
+        frame = model.frames[self._fid]
+        if frame.parentJoint == 0:  # J ≡ 0: Φ = 0, no task to control
+            raise InvalidArgument(f"the task frame {frame.name!r} is fixed to the base: no joint moves it")
         n, m = robot.nv, task.m
         self.n, self.m = n, m
         self.pose = isinstance(task, PoseTask)
