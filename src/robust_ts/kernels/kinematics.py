@@ -38,12 +38,18 @@ def joint_placement(body: np.ndarray, kind: int, q: float) -> tuple[float, ...]:
     """``M_λi · exp(S q)``: the joint frame in its parent's, as ``(R row-major (9), p (3))``
     (:class:`~robust_ts.kernels.abi.BodyColumn`: :func:`rotated_placement` at ``cos q, sin q``, or a shift along
     ``R_λi a``)."""
-    B0, P, A = BodyColumn.B0, BodyColumn.P, BodyColumn.PARENT_AXIS
     if kind == JointKind.REVOLUTE:
         return rotated_placement(body, np.cos(q), np.sin(q))
+    return shifted_placement(body, q)
+
+
+@njit(cache=True, inline="always")
+def shifted_placement(body: np.ndarray, x: float) -> tuple[float, ...]:  # pragma: no cover - compiled
+    """A prismatic joint's frame in its parent's at the offset ``x``: ``R_λi``, ``p_λi + x R_λi a``."""
+    B0, P, A = BodyColumn.B0, BodyColumn.P, BodyColumn.PARENT_AXIS
     return (body[B0], body[B0 + 1], body[B0 + 2], body[B0 + 3], body[B0 + 4], body[B0 + 5],
             body[B0 + 6], body[B0 + 7], body[B0 + 8],
-            body[P] + q * body[A], body[P + 1] + q * body[A + 1], body[P + 2] + q * body[A + 2])  # fmt: skip
+            body[P] + x * body[A], body[P + 1] + x * body[A + 1], body[P + 2] + x * body[A + 2])  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -150,10 +156,13 @@ def joint_space_inertia(
         root = parent < 0
         pw = W[0] if root else W[parent]
         k, iq = joints[i, JointColumn.VELOCITY], joints[i, JointColumn.CONFIG]
-        if joints[i, JointColumn.UNBOUNDED] != 0:  # q = (cos θ, sin θ)
-            world_placement(w, pw, rotated_placement(body, q[iq], q[iq + 1]), root)
+        x = q[iq]
+        if kind == JointKind.REVOLUTE:
+            unbounded = joints[i, JointColumn.UNBOUNDED] != 0  # q = (cos θ, sin θ)
+            L = rotated_placement(body, x if unbounded else np.cos(x), q[iq + 1] if unbounded else np.sin(x))
         else:
-            world_placement(w, pw, joint_placement(body, kind, q[iq]), root)
+            L = shifted_placement(body, x)
+        world_placement(w, pw, L, root)
         Ri = farray(as_pointer(joints[i, JointColumn.ROTATION]), (3, 3))
         pi = carray(as_pointer(joints[i, JointColumn.TRANSLATION]), (3,))
         for r in range(3):
