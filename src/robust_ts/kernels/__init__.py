@@ -7,7 +7,8 @@
 - :mod:`~robust_ts.kernels.tasks`: position and pose task errors, the task metric;
 - :mod:`~robust_ts.kernels.law`: Eq. 18 + 42 with the operational-space core;
 - :mod:`~robust_ts.kernels.body_shares`: each body's share of ``h`` and the derived ρ's buffer layouts;
-- :mod:`~robust_ts.kernels.rnea`: the control step's ``h = C q̇ + g`` on ``crba``'s kinematics (Newton–Euler);
+- :mod:`~robust_ts.kernels.kinematics`: the control step's ``crba``: placements, world joint Jacobians and ``M``;
+- :mod:`~robust_ts.kernels.rnea`: the control step's ``h = C q̇ + g`` on those kinematics (Newton–Euler);
 - :mod:`~robust_ts.kernels.derived_rho`: the derived ρ of Eq. 26–27 (m = n) and its buffers' holder;
 - :mod:`~robust_ts.kernels.general_rho`: the general derived ρ (m ≤ n, a payload);
 - :mod:`~robust_ts.kernels.step`: one control step and its packed entry point;
