@@ -174,6 +174,23 @@ def test_non_finite_input_is_named(rng):
         ctrl(0.0, q, np.zeros(8))
 
 
+def test_a_torque_that_overflows_is_named_not_returned():
+    """A finite state whose torque is not (``q̇ = 10¹⁶⁰``: ``C q̇`` overflows): ``ctrl(t, q, v)`` raises
+    :class:`~robust_ts.errors.NumericalBreakdown` in one line instead of returning inf or NaN; ``compute``, the
+    simulators' entry, leaves it to their divergence checks (the status says so)."""
+    from robust_ts.errors import NumericalBreakdown
+    from robust_ts.kernels.abi import Status
+
+    for ctrl in (rts.scenarios.panda_pose().controller, rts.scenarios.paper_two_link().controller):
+        q, n = np.asarray(ctrl.model.neutral, float), ctrl.model.nv
+        v = np.full(n, 1e160)
+        with pytest.raises(NumericalBreakdown, match=r"torque is not finite at t = 0\.1 s .*\(max \|v\| = 1e\+160\)"):
+            ctrl(0.1, q, v)
+        tau = ctrl.compute(0.1, q, v)
+        assert not np.all(np.isfinite(tau)) and ctrl.engine.status & Status.NONFINITE_TORQUE
+        assert np.all(np.isfinite(ctrl(0.1, q, np.zeros(n))))  # and the next finite step is fine
+
+
 class _Unlogged:
     """The same controller seen without its log: the simulator keeps one diagnostics object per sample."""
 

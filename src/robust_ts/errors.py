@@ -48,6 +48,11 @@ class SimulationDiverged(RobustTSError, RuntimeError):
         self.result = result
 
 
+class NumericalBreakdown(RobustTSError, ArithmeticError):
+    """A control step whose torque is not finite although its time and state are: an overflow or a division by
+    zero in the law's arithmetic (a velocity too large for the model, a setting that divides by zero)."""
+
+
 class EngineMismatch(InvalidArgument):
     """A robot model that a second physics engine (MuJoCo) cannot take as given: an invalid inertia,
     an unsupported joint type, a mimic joint, a floating base. The message names the link or joint."""

@@ -33,7 +33,7 @@ from robust_ts.contracts import InertiaBounds, PackedReference, Reference, RhoBo
 from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
-from robust_ts.errors import InvalidArgument, RobustTSWarning
+from robust_ts.errors import InvalidArgument, NumericalBreakdown, RobustTSWarning
 from robust_ts.kernels.abi import (
     DIAG_NAMES,
     JOINT_STATE_WIDTH,
@@ -207,6 +207,7 @@ class LawEngine:
         from robust_ts._validate import raise_not_finite, time, vector
 
         compute, nq, f64, nonfinite = self.compute, robot.nq, np.dtype(np.float64), int(Status.NONFINITE_INPUT)
+        breakdown = int(Status.NONFINITE_TORQUE)
 
         def checked(t: Any, q: Any, v: Any) -> np.ndarray:
             """``compute`` behind the public call's input checks (``InvalidArgument`` for a wrong shape or value)."""
@@ -217,6 +218,8 @@ class LawEngine:
             tau = compute(time(t), q, v)
             if self.status & nonfinite:
                 raise_not_finite(t, q, v)
+            if self.status & breakdown:
+                self._raise_breakdown(t, v)
             return tau
 
         #: ``compute`` with the input checks of a controller's ``__call__`` (which is this); the fused step's fast
@@ -398,7 +401,7 @@ class LawEngine:
         python = phi is not None or fill is not None or posture is not None
         asarray = np.asarray
         # plain ints: `int & IntEnum member` looks the member up every step
-        singular, nonfinite = int(Status.SINGULAR), int(Status.NONFINITE_INPUT)
+        singular, nonfinite, breakdown = int(Status.SINGULAR), int(Status.NONFINITE_INPUT), int(Status.NONFINITE_TORQUE)
         me = self
         bias_in_python, crba_in_python = not self.bias_compiled, not self.kinematics_compiled
 
@@ -452,6 +455,8 @@ class LawEngine:
                     me._warn_singular(t)
                 if status & nonfinite:
                     raise_not_finite(t, q, v)
+                if status & breakdown:
+                    me._raise_breakdown(t, v)
             return tau
 
         return call
@@ -519,9 +524,20 @@ class LawEngine:
         self.status = Status.SINGULAR if scal[Diag.SIGMA] < s.singular_threshold else Status.OK
         if not (np.isfinite(t) and np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             self.status |= Status.NONFINITE_INPUT
+        elif not np.all(np.isfinite(self._tau)):
+            self.status |= Status.NONFINITE_TORQUE
         if self.status & Status.SINGULAR:
             self._warn_singular(t)
         return self._tau
+
+    def _raise_breakdown(self, t: float, v: np.ndarray) -> None:
+        """Raise :class:`NumericalBreakdown` for a non-finite τ from a finite ``t, q, v``
+        (:attr:`~robust_ts.kernels.abi.Status.NONFINITE_TORQUE`; ``compute``, the simulators' entry, leaves it to
+        their divergence checks on the state)."""
+        raise NumericalBreakdown(
+            f"the control step's torque is not finite at t = {float(t):.6g} s although t, q and v are (max |v| = "
+            f"{float(np.max(np.abs(v))):.3g}): an overflow or a division by zero in the law"
+        )
 
     def _warn_singular(self, t: float) -> None:
         if self._singular_warned:
