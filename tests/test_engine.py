@@ -177,7 +177,8 @@ def test_non_finite_input_is_named(rng):
 def test_a_torque_that_overflows_is_named_not_returned():
     """A finite state whose torque is not (``q̇ = 10¹⁶⁰``: ``C q̇`` overflows): ``ctrl(t, q, v)`` raises
     :class:`~robust_ts.errors.NumericalBreakdown` in one line instead of returning inf or NaN; ``compute``, the
-    simulators' entry, leaves it to their divergence checks (the status says so)."""
+    simulators' entry, leaves it to their divergence checks (the status says so). A division by zero in the step
+    (a boundary layer φ = 0) is named the same way, not as a bare ``ZeroDivisionError``."""
     from robust_ts.errors import NumericalBreakdown
     from robust_ts.kernels.abi import Status
 
@@ -189,6 +190,10 @@ def test_a_torque_that_overflows_is_named_not_returned():
         tau = ctrl.compute(0.1, q, v)
         assert not np.all(np.isfinite(tau)) and ctrl.engine.status & Status.NONFINITE_TORQUE
         assert np.all(np.isfinite(ctrl(0.1, q, np.zeros(n))))  # and the next finite step is fine
+    with pytest.warns(PythonPathWarning, match="phi"):
+        zero_layer = rts.scenarios.paper_two_link().controller.replace(phi=lambda t: 0.0)  # Eq. 42 divides by φ
+    with pytest.raises(NumericalBreakdown, match="a division by zero in the law"):
+        zero_layer(0.1, zero_layer.model.neutral, np.zeros(2))
 
 
 class _Unlogged:

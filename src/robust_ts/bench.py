@@ -242,7 +242,7 @@ def run_10s(arm: Arm) -> float:
     return time.perf_counter() - start
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _no_op(t: float, q: np.ndarray, v: np.ndarray, address: int) -> None:  # pragma: no cover
     """The compiled step's signature with no work: what calling into numba costs."""
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import pinocchio as pin
@@ -215,7 +215,10 @@ class LawEngine:
                 q = vector(q, nq, "q")
             if type(v) is not np.ndarray or v.dtype is not f64 or v.shape != (n,):
                 v = vector(v, n, "v")
-            tau = compute(time(t), q, v)
+            try:
+                tau = compute(time(t), q, v)
+            except ZeroDivisionError:
+                self._raise_breakdown(t, v, "a division by zero")
             if self.status & nonfinite:
                 raise_not_finite(t, q, v)
             if self.status & breakdown:
@@ -530,14 +533,14 @@ class LawEngine:
             self._warn_singular(t)
         return self._tau
 
-    def _raise_breakdown(self, t: float, v: np.ndarray) -> None:
+    def _raise_breakdown(self, t: float, v: np.ndarray, cause: str = "an overflow") -> NoReturn:
         """Raise :class:`NumericalBreakdown` for a non-finite τ from a finite ``t, q, v``
         (:attr:`~robust_ts.kernels.abi.Status.NONFINITE_TORQUE`; ``compute``, the simulators' entry, leaves it to
-        their divergence checks on the state)."""
+        their divergence checks on the state) or a division by zero in the step."""
         raise NumericalBreakdown(
             f"the control step's torque is not finite at t = {float(t):.6g} s although t, q and v are (max |v| = "
-            f"{float(np.max(np.abs(v))):.3g}): an overflow or a division by zero in the law"
-        )
+            f"{float(np.max(np.abs(v))):.3g}): {cause} in the law"
+        ) from None
 
     def _warn_singular(self, t: float) -> None:
         if self._singular_warned:

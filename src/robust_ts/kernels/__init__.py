@@ -15,11 +15,10 @@
 - :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
 - :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant.
 
-Every kernel is compiled with NumPy's floating-point error model (``error_model="numpy"``): a division by zero
-gives inf or NaN instead of raising, which spares each division its test (0.10–0.19 µs of the certified Panda step).
-What the step produces is checked instead: a τ that is not finite from a finite ``t, q, v`` sets
+What the step produces is checked: a τ that is not finite from a finite ``t, q, v`` (an overflow) sets
 :attr:`~robust_ts.kernels.abi.Status.NONFINITE_TORQUE`, and ``ctrl(t, q, v)`` raises
-:class:`~robust_ts.errors.NumericalBreakdown`.
+:class:`~robust_ts.errors.NumericalBreakdown` (as it does for a division by zero, which numba raises as
+``ZeroDivisionError``).
 
 The control step inlines (``inline="always"``) the three helpers it calls with the most arrays: the frame's terms
 and task error (16 arrays), the posture and the step's status. numba passes an array as seven machine words, so

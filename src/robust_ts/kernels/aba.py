@@ -29,7 +29,7 @@ from robust_ts.kernels.abi import BodyColumn, BodyInt, BodyWork
 from robust_ts.kernels.kinematics import joint_placement, motion_subspace, world_inertia, world_placement
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pragma: no cover
     """The body's spatial inertia at the world origin (:func:`~robust_ts.kernels.kinematics.world_inertia`) into
     ``I^A`` (row-major 6×6); returns ``(m, m c, the lower-right block's 6 entries)`` for ``Y v``."""
@@ -46,7 +46,7 @@ def _world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pra
     return m, mx, my, mz, b00, b01, b02, b11, b12, b22
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _root_to_tip(
     bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, q: np.ndarray, v: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -92,7 +92,7 @@ def _root_to_tip(
         w[PA + 5] = u3 * h4 - u4 * h3 + u0 * h1 - u1 * h0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _tip_to_root(bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, tau: np.ndarray) -> None:  # pragma: no cover
     """Pass 2: ``U_i``, ``D_i⁻¹``, ``u_i``, and each joint's articulated inertia and bias force into its parent."""
     S, C, IA, PA, U = BodyWork.S, BodyWork.C, BodyWork.IA, BodyWork.PA, BodyWork.U
@@ -127,7 +127,7 @@ def _tip_to_root(bodies: np.ndarray, ints: np.ndarray, W: np.ndarray, tau: np.nd
             pw[PA + r] += w[PA + r] + acc + w[U + r] * coef
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _accelerations(ints: np.ndarray, W: np.ndarray, gravity: np.ndarray, ddq: np.ndarray) -> None:  # pragma: no cover
     """Pass 3: ``a'_i = a_λ + c_i`` (``a_0 = −g``), ``q̈_i = D_i⁻¹ (u_i − U_iᵀ a'_i)``, ``a_i = a'_i + S_i q̈_i``."""
     S, C, U, A = BodyWork.S, BodyWork.C, BodyWork.U, BodyWork.A
@@ -153,7 +153,7 @@ def _accelerations(ints: np.ndarray, W: np.ndarray, gravity: np.ndarray, ddq: np
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, fastmath=_FAST)
 def articulated_body_acceleration(
     bodies: np.ndarray,
     ints: np.ndarray,

@@ -118,7 +118,7 @@ JOINT_STATE_WIDTH = 18
 BODY_CONSTANTS = 13
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def flags_offsets(n: int, m: int) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
     """Offsets in ``ic`` of the task rows (m), the frame's support mask (n), the joint table (n × ``N_JOINT_COLUMNS``,
     row-major) and its end."""
@@ -165,8 +165,7 @@ class Status(IntEnum):
     OK = 0
     NONFINITE_INPUT = 1  #: t, q or v is not finite (the step is computed anyway; the caller raises)
     SINGULAR = 2  #: σ < σ₀: the operational-space inertia was damped
-    #: τ is not finite from a finite t, q, v (an overflow, or a division by zero: the kernels use NumPy's error
-    #: model, which gives inf or NaN where Python's raises); ``ctrl(t, q, v)`` raises
+    #: τ is not finite from a finite t, q, v (an overflow); ``ctrl(t, q, v)`` raises
     NONFINITE_TORQUE = 4
 
 
@@ -190,7 +189,7 @@ if [d.name for d in Diag] != [name.upper() for name in DIAG_NAMES]:  # pragma: n
 N_DIAG = len(Diag)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def out_offsets(n: int, m: int) -> tuple[int, int, int, int, int]:  # pragma: no cover - compiled
     """Offsets in ``out`` of ``e`` (then ``ė, r, u_r, f``), the diagnostics, the task's ``x`` (then ``x_d, e,
     ė, drift``), its Jacobian and the reference buffer: ``[τ (n) | e, ė, r, u_r, f (m each) | diagnostics |
@@ -246,7 +245,7 @@ class OutLayout:
 POSE_REF_P, POSE_REF_R, POSE_REF_NU, POSE_REF_ACC = 0, 3, 12, 18
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def constants_offsets(
     n: int, m: int
 ) -> tuple[int, int, int, int, int, int, int, int, int, int]:  # pragma: no cover - compiled

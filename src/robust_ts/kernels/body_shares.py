@@ -211,7 +211,7 @@ def body_shares(work: np.ndarray, nv: int, nb: int) -> tuple[np.ndarray, np.ndar
 
 
 # ------------------------------------------------------------------------------------------------ the kernel
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _body_torques(
     Jw: np.ndarray,
     mask: np.ndarray,
@@ -232,7 +232,7 @@ def _body_torques(
             out[k] = 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def inertia_times(
     mass: float,
     cx: float,
@@ -257,7 +257,7 @@ def inertia_times(
     return ux, uy, uz, Lx, Ly, Lz
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def world_wrench(
     mass: float,
     cx: float,
@@ -292,7 +292,7 @@ def world_wrench(
     return Fx, Fy, Fz, Nx, Ny, Nz
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def body_shares_into(
     Jw: np.ndarray, bodies: np.ndarray, fc: np.ndarray, ic: np.ndarray, H: np.ndarray, G: np.ndarray
 ) -> None:  # pragma: no cover - compiled

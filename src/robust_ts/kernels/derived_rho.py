@@ -72,14 +72,14 @@ from robust_ts.kernels.pointers import check_scratch, matrix_view
 __all__ = ["DerivedRhoKernel", "derived_rho_kernel", "derived_rho_work_size"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def derived_rho_work_size(nv: int, nb: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`derived_rho_kernel` needs: ``H, G`` (nb × nv each), the right-hand sides
     (nv × 2nb), the LU factors (nv × nv), ``J Jᵀ`` and its tridiagonal scratch (2 nv² + 2 nv)."""
     return 2 * nb * nv + 2 * nb * nv + 3 * nv * nv + 2 * nv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def solve_transposed(J: np.ndarray, A: np.ndarray, X: np.ndarray) -> None:  # pragma: no cover - compiled
     """``X ← J⁻ᵀ X`` for a square ``J`` by Gaussian elimination with partial pivoting on ``A = Jᵀ`` (scratch,
     overwritten by its LU factors; the row swaps are applied to ``X`` as they come, as ``numpy.linalg.solve``)."""
@@ -118,7 +118,7 @@ def solve_transposed(J: np.ndarray, A: np.ndarray, X: np.ndarray) -> None:  # pr
             X[i, c] = s * inv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def derived_rho_kernel(
     Jw: np.ndarray,
     bodies: np.ndarray,

@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def frame_terms(
     Ri: np.ndarray,
     pi: np.ndarray,
@@ -73,7 +73,7 @@ def frame_terms(
         a6[3 + r] = Ri[r, 0] * dx + Ri[r, 1] * dy + Ri[r, 2] * dz
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def point_jacobian(J6: np.ndarray, R: np.ndarray, offset: np.ndarray, Jc: np.ndarray) -> None:  # pragma: no cover
     """World-aligned Jacobian of the point at ``offset`` in the frame: ``J_c = J_lin − [R o]_× J_ω`` (v + ω × r)."""
     rx = R[0, 0] * offset[0] + R[0, 1] * offset[1] + R[0, 2] * offset[2]

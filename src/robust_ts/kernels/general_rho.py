@@ -55,7 +55,7 @@ from robust_ts.kernels.pointers import as_pointer as _as_pointer
 __all__ = ["floored_inverse", "general_rho_kernel", "general_rho_work_size"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _jacobi_eigh(A: np.ndarray, V: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover - compiled
     """``A = V diag(w) Vᵀ`` for a small symmetric ``A`` (overwritten) by cyclic Jacobi rotations.
 
@@ -102,7 +102,7 @@ def _jacobi_eigh(A: np.ndarray, V: np.ndarray, w: np.ndarray) -> None:  # pragma
         w[i] = A[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def floored_inverse(
     P: np.ndarray, lam_min: float, lam_max: float, inv: np.ndarray, T: np.ndarray, V: np.ndarray, w: np.ndarray
 ) -> float:  # pragma: no cover - compiled
@@ -144,25 +144,25 @@ def floored_inverse(
     return max(smallest, floor)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def general_rho_work_size(nv: int, m: int, ns: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`general_rho_kernel` needs for a task of dimension ``m`` and ``ns`` shares."""
     return 2 * ns * nv + 4 * nv * nv + 2 * nv * m + (m + nv) * nv + 6 * m * m + 10 * m + 7 * nv + 24
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _vector(buf: np.ndarray, offset: int, size: int) -> np.ndarray:  # pragma: no cover - compiled
     """``buf[offset : offset + size]`` rebuilt from its address (no reference count, as :func:`matrix_view`)."""
     return carray(_as_pointer(buf.ctypes.data + 8 * offset), (size,))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _int_vector(buf: np.ndarray, offset: int, size: int) -> np.ndarray:  # pragma: no cover - compiled
     """:func:`_vector` of an int64 array."""
     return carray(as_int_pointer(buf.ctypes.data + 8 * offset), (size,))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _householder_rows(X: np.ndarray, B: np.ndarray, rdiag: np.ndarray, t: np.ndarray) -> None:  # pragma: no cover
     r"""Householder QR ``X = Q R`` of a tall ``X`` (n × m, full column rank), in place, applying ``Qᵀ`` to ``B``.
 
@@ -203,7 +203,7 @@ def _householder_rows(X: np.ndarray, B: np.ndarray, rdiag: np.ndarray, t: np.nda
         rdiag[j] = alpha
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _column_bounds(Rows: np.ndarray, m: int, y: np.ndarray, extent: int) -> tuple[float, float]:  # pragma: no cover
     """``(‖Rows[:m] y‖, ‖Rows[m:] y‖)`` for a ``y`` that is 0 from ``extent`` on."""
     s1, s2 = 0.0, 0.0
@@ -262,7 +262,7 @@ class _PayloadScratch(NamedTuple):
     ZL: np.ndarray
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _general_scratch(
     work: np.ndarray, n: int, m: int, ns: int
 ) -> tuple[tuple[np.ndarray, np.ndarray], _Factors, _Blocks, _PayloadScratch]:  # pragma: no cover - compiled
@@ -298,7 +298,7 @@ def _general_scratch(
     return shares, factors, small, _PayloadScratch(Jc, Xc, W3, W3T, d3, e3, Zt, ZL)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _factors(
     M: np.ndarray, J: np.ndarray, law: Any, factors: _Factors
 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
@@ -321,7 +321,7 @@ def _factors(
     return L, X
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _qr_rows(X: np.ndarray, factors: _Factors, small: _Blocks, payload: bool) -> None:  # pragma: no cover - compiled
     r"""Away from rank loss: the rows of ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` (m) and of ``Q₂ᵀL⁻¹`` (n − m) from the Householder QR
     ``X = Q R`` (:func:`_householder_rows`); with a ``payload`` also ``Λ_k = R⁻¹R⁻ᵀ`` (``R⁻¹``, upper triangular,
@@ -363,7 +363,7 @@ def _qr_rows(X: np.ndarray, factors: _Factors, small: _Blocks, payload: bool) ->
             Lam[j, i] = acc
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _floored_rows(
     X: np.ndarray, lam_min: float, lam_max: float, factors: _Factors, small: _Blocks
 ) -> float:  # pragma: no cover - compiled
@@ -394,7 +394,7 @@ def _floored_rows(
     return lam_lo
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _payload_columns(
     Jw: np.ndarray,
     bodies: np.ndarray,
@@ -436,7 +436,7 @@ def _payload_columns(
     forward_substitute(L, Xc)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _woodbury_z(X: np.ndarray, mu: float, m: int, pay: _PayloadScratch) -> None:  # pragma: no cover - compiled
     """``Z = L_W⁻¹ X_cᵀX`` (into ``Zᵀ``'s slot) with ``W = I/μ + X_cᵀX_c = L_W L_Wᵀ`` (``W`` holds ``X_cᵀX_c``)."""
     Xc, W3, Zt = pay.Xc, pay.W3, pay.Zt
@@ -452,7 +452,7 @@ def _woodbury_z(X: np.ndarray, mu: float, m: int, pay: _PayloadScratch) -> None:
     forward_substitute(W3, Zt)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _gap_by_woodbury(hi: float, small: _Blocks, pay: _PayloadScratch) -> None:  # pragma: no cover - compiled
     r"""``P = −(Λ_up − Λ_k) = (1 − hi)Λ_k − hi Y Yᵀ`` with ``Yᵀ = L_S⁻¹ ZΛ_k``, ``L_S L_Sᵀ = S = I − ZΛ_kZᵀ``:
     Woodbury, without ``Φ_up``'s inverse (nothing floored)."""
@@ -484,7 +484,7 @@ def _gap_by_woodbury(hi: float, small: _Blocks, pay: _PayloadScratch) -> None:  
             P[j, i] = x
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _gap_by_inverses(
     hi: float, up_min: float, floor: float, small: _Blocks, pay: _PayloadScratch
 ) -> float:  # pragma: no cover
@@ -509,7 +509,7 @@ def _gap_by_inverses(
     return lam_up
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _payload_deviation(
     Jw: np.ndarray,
     bodies: np.ndarray,
@@ -553,7 +553,7 @@ def _payload_deviation(
     return A_dev, hi_eff, lam_up
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _share_bounds(
     R: np.ndarray, H: np.ndarray, G: np.ndarray, extents: np.ndarray, m: int, nb: int, beta: float
 ) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
@@ -586,7 +586,7 @@ def _share_bounds(
     return xi_c, xi_g, xp_c, xp_g
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _friction_bound(
     R: np.ndarray, m: int, v: np.ndarray, fc: np.ndarray, of: int, beta: float
 ) -> float:  # pragma: no cover - compiled
@@ -606,7 +606,7 @@ def _friction_bound(
     return xi_ft
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def general_rho_kernel(
     Jw: np.ndarray,
     bodies: np.ndarray,

@@ -33,7 +33,7 @@ from robust_ts.kernels.pointers import as_pointer
 COMPOSITE, WORK_WIDTH = 12, 22
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def joint_placement(body: np.ndarray, kind: int, q: float) -> tuple[float, ...]:  # pragma: no cover
     """``M_λi · exp(S q)``: the joint frame in its parent's, as ``(R row-major (9), p (3))``
     (:class:`~robust_ts.kernels.abi.BodyColumn`: :func:`rotated_placement` at ``cos q, sin q``, or a shift along
@@ -43,7 +43,7 @@ def joint_placement(body: np.ndarray, kind: int, q: float) -> tuple[float, ...]:
     return shifted_placement(body, q)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def shifted_placement(body: np.ndarray, x: float) -> tuple[float, ...]:  # pragma: no cover - compiled
     """A prismatic joint's frame in its parent's at the offset ``x``: ``R_λi``, ``p_λi + x R_λi a``."""
     B0, P, A = BodyColumn.B0, BodyColumn.P, BodyColumn.PARENT_AXIS
@@ -52,7 +52,7 @@ def shifted_placement(body: np.ndarray, x: float) -> tuple[float, ...]:  # pragm
             body[P] + x * body[A], body[P + 1] + x * body[A + 1], body[P + 2] + x * body[A + 2])  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def rotated_placement(body: np.ndarray, c: float, s: float) -> tuple[float, ...]:  # pragma: no cover - compiled
     """A revolute joint's frame in its parent's at ``(cos θ, sin θ) = (c, s)``: ``B₂ + c B₀ + s B₁``, ``p_λi``."""
     B0, B1, B2, P = BodyColumn.B0, BodyColumn.B1, BodyColumn.B2, BodyColumn.P
@@ -63,7 +63,7 @@ def rotated_placement(body: np.ndarray, c: float, s: float) -> tuple[float, ...]
                 body[B2 + 8] + c * body[B0 + 8] + s * body[B1 + 8], body[P], body[P + 1], body[P + 2])  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def world_placement(w: np.ndarray, parent: np.ndarray, L: tuple[float, ...], root: bool) -> None:  # pragma: no cover
     """``⁰M_i = ⁰M_λ · L`` into the row ``w`` (``R`` row-major at :attr:`BodyWork.R`, ``p`` at :attr:`BodyWork.P`)
     from the parent's row (``root``: ``⁰M_i = L``)."""
@@ -80,7 +80,7 @@ def world_placement(w: np.ndarray, parent: np.ndarray, L: tuple[float, ...], roo
         w[P + r] = parent[P + r] + x0 * L[9] + x1 * L[10] + x2 * L[11]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def motion_subspace(
     w: np.ndarray, parent: np.ndarray, body: np.ndarray, kind: int, root: bool
 ) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
@@ -101,7 +101,7 @@ def motion_subspace(
     return w0, w1, w2, 0.0, 0.0, 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
     """The body's spatial inertia at the world origin ``Y = [[m 1, −m [c]×], [m [c]×, R I_c Rᵀ − m [c]×[c]×]]``
     (``c`` the world centre of mass, ``⁰M_i`` from the joint's row ``w``), as ``(m, m c (3), the lower-right
@@ -132,7 +132,7 @@ def world_inertia(w: np.ndarray, body: np.ndarray) -> tuple[float, ...]:  # prag
     return m, mx, my, mz, b00, b01, b02, b11, b12, b22
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def joint_space_inertia(
     q: np.ndarray, bodies: np.ndarray, joints: np.ndarray, W: np.ndarray, J: np.ndarray, M: np.ndarray
 ) -> None:  # pragma: no cover - compiled

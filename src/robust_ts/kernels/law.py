@@ -50,7 +50,7 @@ SPEC_LAM_MIN, SPEC_LAM_MAX, SPEC_SIGMA, SPEC_DAMPING, SPEC_PAYLOAD_LOWER = 0, 1,
 SPEC_SIZE = 5
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def task_acceleration(
     e: np.ndarray,
     de: np.ndarray,
@@ -78,7 +78,7 @@ def operational_space_work_size(n: int, m: int) -> int:
     return n * n + n * (m + 5) + 3 * m * m + 4 * m + 9 + 3 * m
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def scratch_offsets(n: int, m: int, woodbury: bool) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
     """How :func:`operational_space` carves its scratch: the columns ``nc`` of ``X`` (after ``L``, n × n, at 0
     and ``X``, n × nc, at n²), then the offsets of ``Φ, T, L_Φ`` (m × m each), of the four spectra (m each)
@@ -89,7 +89,7 @@ def scratch_offsets(n: int, m: int, woodbury: bool) -> tuple[int, int, int, int]
     return nc, o_phi, o_spectra, o_spectra + 4 * m
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def operational_factors(
     work: np.ndarray, n: int, m: int, woodbury: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
@@ -101,7 +101,7 @@ def operational_factors(
     return matrix_view(work, 0, n, n), matrix_view(work, n * n, n, nc), matrix_view(work, o_woodbury + 9, 3, m)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def operational_space(
     M: np.ndarray,
     h: np.ndarray,
@@ -185,7 +185,7 @@ def operational_space(
             cholesky_solve(Lp, wn, wn)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _woodbury_matrix(
     X: np.ndarray, Phi: np.ndarray, mu: float, hi: float, P: np.ndarray, work: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -210,7 +210,7 @@ def _woodbury_matrix(
             P[b, a] = x
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float:  # pragma: no cover - compiled
     """``ρ = c₀ + c₁‖Z‖ + c₂‖Z‖²`` with ``Z = [e; ė]`` (paper Eq. 27, 55)."""
     z2 = 0.0
@@ -220,7 +220,7 @@ def polynomial_rho(e: np.ndarray, de: np.ndarray, params: np.ndarray) -> float: 
     return params[Param.RHO_C0] + z * (params[Param.RHO_C1] + params[Param.RHO_C2] * z)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def robust_term(
     e: np.ndarray,
     r: np.ndarray,
@@ -284,7 +284,7 @@ def robust_term(
     scal[Diag.DAMPING] = damping
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def joint_torque(
     J: np.ndarray,
     w: np.ndarray,
@@ -307,7 +307,7 @@ def joint_torque(
         tau[i] = acc + (tau0[i] if use_null else 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def payload_lower_bound(
     M: np.ndarray,
     J: np.ndarray,

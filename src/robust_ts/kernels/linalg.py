@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def cholesky(A: np.ndarray, L: np.ndarray) -> bool:  # pragma: no cover - compiled
     """``L Lᵀ = A`` into the lower triangle of ``L``, **with the diagonal stored inverted** (``1/L_jj``).
 
@@ -29,7 +29,7 @@ def cholesky(A: np.ndarray, L: np.ndarray) -> bool:  # pragma: no cover - compil
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def forward_substitute(L: np.ndarray, X: np.ndarray) -> None:  # pragma: no cover - compiled
     """``X ← L⁻¹ X`` in place for a factor of :func:`cholesky` (row by row, all columns at once)."""
     n = L.shape[0]
@@ -44,7 +44,7 @@ def forward_substitute(L: np.ndarray, X: np.ndarray) -> None:  # pragma: no cove
             X[i, j] *= inv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def cholesky_solve(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """``out = (L Lᵀ)⁻¹ b`` for a vector ``b`` and a factor of :func:`cholesky` (``out`` may be ``b``)."""
     n = L.shape[0]
@@ -60,7 +60,7 @@ def cholesky_solve(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pr
         out[i] = acc * L[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def cholesky_solve_two(L: np.ndarray, b: np.ndarray, c: np.ndarray) -> None:  # pragma: no cover - compiled
     """:func:`cholesky_solve` of two vectors in place, in one pair of sweeps (the same arithmetic for each)."""
     n = L.shape[0]
@@ -78,7 +78,7 @@ def cholesky_solve_two(L: np.ndarray, b: np.ndarray, c: np.ndarray) -> None:  # 
         b[i], c[i] = acc * L[i, i], acc2 * L[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def gram(X: np.ndarray, first: int, count: int, G: np.ndarray) -> None:  # pragma: no cover - compiled
     """``G = YᵀY`` for the columns ``Y = X[:, first : first + count]`` (exactly symmetric)."""
     n = X.shape[0]
@@ -91,7 +91,7 @@ def gram(X: np.ndarray, first: int, count: int, G: np.ndarray) -> None:  # pragm
             G[b, a] = acc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -> None:  # pragma: no cover
     """Householder reduction of a small symmetric ``A`` to tridiagonal ``(d, e)`` (``T``: scratch; ``T`` may be ``A``).
 
@@ -145,7 +145,7 @@ def tridiagonalize(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -
         d[i] = T[i, i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _recurrence(
     t: float, b2: float, p0: float, p1: float, q0: float, q1: float, r0: float, r1: float
 ) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
@@ -154,7 +154,7 @@ def _recurrence(
     return p1, t * p1 - b2 * p0, q1, p1 + t * q1 - b2 * q0, r1, 2.0 * q1 + t * r1 - b2 * r0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _laguerre_step(
     p: float, dp: float, ddp: float, m: int, x: float, direction: float, scale: float
 ) -> tuple[float, float, bool]:  # pragma: no cover - compiled
@@ -182,7 +182,7 @@ def _laguerre_step(
     return x - step, direction, abs(step) <= 4e-16 * scale
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _laguerre_extreme(
     d: np.ndarray, e: np.ndarray, first: int, last: int, x: float, scale: float
 ) -> float:  # pragma: no cover - compiled
@@ -210,7 +210,7 @@ def _laguerre_extreme(
     return x
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _laguerre_pair(
     d: np.ndarray, e: np.ndarray, first: int, last: int, lo: float, hi: float, scale: float
 ) -> tuple[float, float]:  # pragma: no cover - compiled
@@ -242,7 +242,7 @@ def _laguerre_pair(
     return lo, hi
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _laguerre_three(
     d: np.ndarray,
     e: np.ndarray,
@@ -291,7 +291,7 @@ def _laguerre_three(
     return lo, hi, lo2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _spectral_scale(d: np.ndarray, e: np.ndarray) -> float:  # pragma: no cover - compiled
     """The tridiagonal matrix's largest Gershgorin radius about 0 (the scale of round-off and of splitting)."""
     m = d.shape[0]
@@ -301,7 +301,7 @@ def _spectral_scale(d: np.ndarray, e: np.ndarray) -> float:  # pragma: no cover 
     return scale
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _block_start(
     d: np.ndarray, e: np.ndarray, first: int, last: int, scale: float, psd: bool
 ) -> tuple[float, float]:  # pragma: no cover - compiled
@@ -318,7 +318,7 @@ def _block_start(
     return lo - pad, hi + pad
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _splits(d: np.ndarray, e: np.ndarray, scale: float) -> tuple[int, int, int, float, float]:  # pragma: no cover
     """Where :func:`extreme_eigvals` splits ``(d, e)``: ``(first, last)`` of the first block of two rows or
     more, how many such blocks there are, and the smallest and largest one-row block (their eigenvalues)."""
@@ -338,7 +338,7 @@ def _splits(d: np.ndarray, e: np.ndarray, scale: float) -> tuple[int, int, int, 
     return f0, l0, count, lo1, hi1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def extreme_eigvals_two(
     A: np.ndarray,
     B: np.ndarray,
@@ -368,7 +368,7 @@ def extreme_eigvals_two(
     return min(lo, lo1), max(hi, hi1), min(lo2, lo12)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def extreme_eigvals(
     A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray, psd: bool = False, want_max: bool = True
 ) -> tuple[float, float]:  # pragma: no cover
@@ -384,7 +384,7 @@ def extreme_eigvals(
     return _tridiagonal_extremes(d, e, _spectral_scale(d, e), psd, want_max)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def largest_eigval_3(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray) -> float:  # pragma: no cover
     r"""``λ_max`` of a symmetric 3 × 3 ``A`` (lower triangle read), in closed form (Smith, *Comm. ACM* 4(4), 1961).
 
@@ -408,7 +408,7 @@ def largest_eigval_3(A: np.ndarray, T: np.ndarray, d: np.ndarray, e: np.ndarray)
     return q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _tridiagonal_extremes(
     d: np.ndarray, e: np.ndarray, scale: float, psd: bool, want_max: bool
 ) -> tuple[float, float]:  # pragma: no cover - compiled

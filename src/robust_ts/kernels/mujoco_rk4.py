@@ -35,7 +35,7 @@ class MuJoCoInt(IntEnum):
 N_MUJOCO_INTS = max(MuJoCoInt) + 1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def mujoco_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
     r"""Finish RK4 stage ``k`` (``k = −1``: none) from ``data.qacc`` and load stage ``k + 1`` into MuJoCo.
 
@@ -56,7 +56,7 @@ def mujoco_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: n
         qfrc[i] = X[RK4Row.NET, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def mujoco_begin(X: np.ndarray, sizes: np.ndarray, tau: np.ndarray) -> None:  # pragma: no cover - compiled
     """Hold ``tau`` (into ``data.ctrl``) and load RK4 stage 0 into MuJoCo: :func:`mujoco_stage` ``(−1, …)``."""
     n = sizes[MuJoCoInt.N]

@@ -19,7 +19,7 @@ from robust_ts.kernels.abi import (
 from robust_ts.kernels.pointers import as_int_pointer, as_pointer
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def axpy(x: np.ndarray, a: float, y: np.ndarray, out: np.ndarray) -> np.ndarray:  # pragma: no cover
     """``out = x + a y``."""
     for i in range(x.shape[0]):
@@ -27,7 +27,7 @@ def axpy(x: np.ndarray, a: float, y: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rk4_combine(
     x: np.ndarray, k1: np.ndarray, k2: np.ndarray, k3: np.ndarray, k4: np.ndarray, h: float, out: np.ndarray
 ) -> np.ndarray:  # pragma: no cover
@@ -38,7 +38,7 @@ def rk4_combine(
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def friction_input(
     tau: np.ndarray,
     v: np.ndarray,
@@ -54,7 +54,7 @@ def friction_input(
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pragma: no cover
     """True if ``q`` or ``v`` holds NaN/inf or ``|v_i| ≥ max_velocity``."""
     for i in range(q.shape[0]):
@@ -66,7 +66,7 @@ def bad_state(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:  # pra
     return False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def first_bad_sample(
     Q: np.ndarray, V: np.ndarray, start: int, stop: int, max_velocity: float
 ) -> int:  # pragma: no cover - compiled
@@ -77,7 +77,7 @@ def first_bad_sample(
     return -1
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover
     r"""Finish RK4 stage ``k`` with its acceleration ``a`` (the plant's ``data.ddq``) and prepare stage ``k + 1``.
 
@@ -138,14 +138,14 @@ def rk4_stage(k: int, X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
         X[R.NET, i] = X[R.TAU, i] - (X[R.VISCOUS, i] * vi + X[R.COULOMB, i] * np.tanh(vi / width) + td)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _configuration(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """The configuration block ``(2, nq)`` and the map ``(nv, 2)`` of :attr:`~robust_ts.kernels.abi.RK4Int.CONFIG`."""
     config = carray(as_pointer(sizes[RK4Int.CONFIG_ADDRESS]), (2, sizes[RK4Int.NQ]))
     return config, carray(as_int_pointer(sizes[RK4Int.CONFIG_MAP_ADDRESS]), (sizes[RK4Int.N], 2))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _angles_from_configuration(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
     """``θ`` (row ``DELTA``) from the configuration: ``q[idx_q]`` for a 1-DoF joint, ``atan2(s, c)`` for a
     continuous one whose ``(c, s)`` differ from what the last substep wrote (the caller set it; else θ is
@@ -162,7 +162,7 @@ def _angles_from_configuration(X: np.ndarray, sizes: np.ndarray) -> None:  # pra
             config[1, iq], config[1, iq + 1] = c, s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _configuration_from_angles(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
     """The configuration from ``θ`` (row ``DELTA``): ``q[idx_q] = θ``, or ``(cos θ, sin θ)`` for a continuous
     joint, whose θ is first brought back into ``[−π, π]`` (it would lose digits growing turn after turn)."""
@@ -180,7 +180,7 @@ def _configuration_from_angles(X: np.ndarray, sizes: np.ndarray) -> None:  # pra
         config[1, iq], config[1, iq + 1] = c, s
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _blocks(address: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """The ``sizes`` array at ``address`` and the state block ``X`` it points to (no reference counts)."""
     sizes = carray(as_int_pointer(address), (N_RK4_INTS,))
@@ -188,14 +188,14 @@ def _blocks(address: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover 
     return X, sizes
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rk4_stage_at(k: int, address: int) -> None:  # pragma: no cover - compiled
     """:func:`rk4_stage` ``(k, X, sizes)`` with ``sizes`` at ``address`` (two ints: the cheapest call from Python)."""
     X, sizes = _blocks(address)
     rk4_stage(k, X, sizes)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _hold(X: np.ndarray, sizes: np.ndarray, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
     """Hold ``tau`` (row ``TAU`` of ``X``) from time ``t`` and prepare RK4 stage 0 (:func:`rk4_stage` ``(−1, …)``)."""
     X[RK4Row.CONSTANTS, RK4Constant.T] = t
@@ -204,14 +204,14 @@ def _hold(X: np.ndarray, sizes: np.ndarray, tau: np.ndarray, t: float) -> None: 
     rk4_stage(-1, X, sizes)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rk4_begin_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
     """Hold ``tau`` from time ``t`` and prepare RK4 stage 0 (:func:`_hold`), with the blocks at ``address``."""
     X, sizes = _blocks(address)
     _hold(X, sizes, tau, t)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _compiled_substep(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no cover - compiled
     """Stage 0 prepared: four :func:`~robust_ts.kernels.aba.articulated_body_acceleration` passes into row
     ``ACC`` (where ``RK4Int.DDQ_ADDRESS`` points), each finished by :func:`rk4_stage`."""
@@ -227,7 +227,7 @@ def _compiled_substep(X: np.ndarray, sizes: np.ndarray) -> None:  # pragma: no c
         rk4_stage(k, X, sizes)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
     """One whole RK4 substep with the compiled articulated-body pass, stage 0 prepared (:func:`rk4_begin_at`
     or ``rk4_stage_at(−1, …)``)."""
@@ -235,7 +235,7 @@ def rk4_substep_at(address: int) -> None:  # pragma: no cover - compiled
     _compiled_substep(X, sizes)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rk4_advance_at(address: int, tau: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
     """:func:`rk4_begin_at` then :func:`rk4_substep_at`: hold ``tau`` from ``t`` and take one substep, in one call."""
     X, sizes = _blocks(address)

@@ -30,7 +30,7 @@ as_pointer: Any = _pointer_intrinsic(types.float64)
 as_int_pointer: Any = _pointer_intrinsic(types.int64)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def matrix_view(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarray:  # pragma: no cover - compiled
     """A C-ordered ``(rows, cols)`` view of the contiguous ``buf[offset : offset + rows·cols]``.
 
@@ -40,7 +40,7 @@ def matrix_view(buf: np.ndarray, offset: int, rows: int, cols: int) -> np.ndarra
     return carray(as_pointer(buf.ctypes.data + 8 * offset), (rows, cols))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def check_scratch(used: int, work: np.ndarray) -> None:  # pragma: no cover - compiled
     """Scratch sizes are computed where the scratch is carved: fail loudly if the caller's block is short."""
     if used > work.shape[0]:

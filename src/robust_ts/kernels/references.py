@@ -30,7 +30,7 @@ PW_DURATION, PW_POSITION, PW_DELTA, PW_PHI, PW_AXIS, PW_ANGLE, PW_ROTATION = 0, 
 PW_SEGMENT = PW_ROTATION + 9
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def evaluate_packed_position(kind: int, packed: np.ndarray, t: float, out: np.ndarray) -> None:  # pragma: no cover
     """A packed position reference at ``t`` into ``out`` = ``[x_d; ẋ_d; ẍ_d]`` (3, m); kind 1: :class:`Circle`,
     kind 3: :class:`MinimumJerk` (:func:`evaluate_minimum_jerk`)."""
@@ -64,10 +64,10 @@ def minimum_jerk(s: float) -> tuple[float, float, float]:
     return p, dp, ddp
 
 
-minimum_jerk_compiled = njit(cache=True, error_model="numpy")(minimum_jerk)
+minimum_jerk_compiled = njit(cache=True)(minimum_jerk)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def evaluate_minimum_jerk(packed: np.ndarray, t: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """A packed :class:`MinimumJerk` (layout at :data:`MJ_T0`) at ``t`` into ``out`` = ``[x_d; ẋ_d; ẍ_d]`` (3, m).
 
@@ -84,7 +84,7 @@ def evaluate_minimum_jerk(packed: np.ndarray, t: float, out: np.ndarray) -> None
         out[2, i] = ddp_T2 * delta
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def evaluate_packed_pose(
     kind: int, packed: np.ndarray, t: float, p: np.ndarray, R: np.ndarray, nu: np.ndarray, acc: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -132,7 +132,7 @@ def evaluate_packed_pose(
         R[2, j] = e20 * r0 + e21 * r1 + e22 * r2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def evaluate_pose_waypoints(
     packed: np.ndarray, t: float, p: np.ndarray, R: np.ndarray, nu: np.ndarray, acc: np.ndarray
 ) -> None:  # pragma: no cover - compiled

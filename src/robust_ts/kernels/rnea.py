@@ -41,7 +41,7 @@ from robust_ts.kernels.body_shares import (
 from robust_ts.kernels.pointers import as_pointer, matrix_view
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rnea_work_size(nb: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`bias_forces` needs: each joint's world velocity and acceleration, and the wrenches
     summed tip to root."""
@@ -75,7 +75,7 @@ def body_constants(model: Any) -> np.ndarray:
     return inertia_constants([model.inertias[b] for b in range(1, model.njoints)])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def bias_forces(
     v: np.ndarray,
     Jw: np.ndarray,

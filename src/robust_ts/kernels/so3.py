@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def log3_into(R: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """``out = log3(R)``, the rotation vector, accurate near 0 and π (as ``pin.log3``)."""
     c = (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5
@@ -35,7 +35,7 @@ def log3_into(R: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - com
     out[0], out[1], out[2] = k * w0, k * w1, k * w2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def jlog3_coefficient(t2: float) -> float:  # pragma: no cover - compiled
     """``c(θ) = 1/θ² − (1 + cos θ)/(2θ sin θ)`` of ``J_log = I + ½[θ] + c [θ]²`` (series below 1e-4 rad)."""
     if t2 < 1e-8:
@@ -44,7 +44,7 @@ def jlog3_coefficient(t2: float) -> float:  # pragma: no cover - compiled
     return 1.0 / t2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def jlog3_apply(th: np.ndarray, c: float, x: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
     """``out = J_log(θ) x = x + ½ θ×x + c (θ(θ·x) − ‖θ‖² x)`` (``[θ]² = θθᵀ − ‖θ‖² I``)."""
     t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
@@ -57,7 +57,7 @@ def jlog3_apply(th: np.ndarray, c: float, x: np.ndarray, out: np.ndarray) -> Non
     out[2] = x[2] + c2 + c * (th[2] * tx - t2 * x[2])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def jlog3_coefficients(t2: float) -> tuple[float, float, float]:  # pragma: no cover - compiled
     r"""The coefficients of ``J_log(θ)`` and of its time derivative, from one sine and cosine.
 
@@ -80,7 +80,7 @@ def jlog3_coefficients(t2: float) -> tuple[float, float, float]:  # pragma: no c
     return c, c, dc / t
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def jlog3_matrix(th: np.ndarray, c: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """``out = J_log(θ) = I + ½[θ]× + c(θθᵀ − ‖θ‖² I)`` (3 × 3), the matrix :func:`jlog3_apply` applies."""
     t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
@@ -96,7 +96,7 @@ def jlog3_matrix(th: np.ndarray, c: float, out: np.ndarray) -> None:  # pragma: 
     out[2, 1] += 0.5 * th[0]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def hlog3_apply(th: np.ndarray, dth: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
     r"""``out = (d/dt J_log(θ(t))) x``, with ``[a][b] = b aᵀ − (a·b) I``:
 
@@ -108,7 +108,7 @@ def hlog3_apply(th: np.ndarray, dth: np.ndarray, x: np.ndarray, out: np.ndarray)
     hlog3_apply_with(th, dth, x, c, k, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def hlog3_apply_with(
     th: np.ndarray, dth: np.ndarray, x: np.ndarray, c: float, k: float, out: np.ndarray
 ) -> None:  # pragma: no cover - compiled

@@ -62,7 +62,7 @@ from robust_ts.kernels.rnea import bias_forces, rnea_work_size
 from robust_ts.kernels.tasks import apply_metric, pose_coordinates, pose_error, position_error
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def bias_offsets(n: int) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
     """Where :func:`task_step` keeps the compiled bias forces at the head of its scratch: the joints' state
     (n × :data:`~robust_ts.kernels.abi.JOINT_STATE_WIDTH`, at 0), ``h_k`` (n), the pass's scratch (before the pass,
@@ -90,7 +90,7 @@ def work_size(n: int, m: int) -> int:
     )
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def frame_task_error(
     t: float,
     v: np.ndarray,
@@ -139,7 +139,7 @@ def frame_task_error(
             task[1, a] = ref[0, a]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def posture_torque(
     q: np.ndarray, v: np.ndarray, M: np.ndarray, fc: np.ndarray, ic: np.ndarray, tmp: np.ndarray, tau0: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -168,7 +168,7 @@ def posture_torque(
             tau0[k] = tmp[k]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def task_step(
     t: float,
     q: np.ndarray,
@@ -306,7 +306,7 @@ def task_step(
     return step_status(t, q, v, tau, spec, params)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def step_status(
     t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, spec: np.ndarray, params: np.ndarray
 ) -> int:  # pragma: no cover
@@ -342,7 +342,7 @@ HEAD_BLOCK = len(BUFFERS) + 2 * len(RHO_ARRAYS)
 PACKED_HEAD = HEAD_BLOCK + 4
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def task_step_packed(
     t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, ints: np.ndarray
 ) -> int:  # pragma: no cover - compiled
@@ -361,7 +361,7 @@ def task_step_packed(
                                True, None)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _task_step_unpacked(
     t: float,
     q: np.ndarray,
@@ -402,7 +402,7 @@ def _task_step_unpacked(
     return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ic, out, work, None, pose, payload, None)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _task_step_at(
     t: float, q: np.ndarray, v: np.ndarray, address: int, pose: Any, derived: Any, payload: Any, general: Any = None
 ) -> int:  # pragma: no cover - compiled
@@ -491,4 +491,4 @@ def task_step_at(pose: bool = True, derived: bool = True, payload: bool = True, 
     can leave dtype and layout checks to it. The caller keeps ``ints`` and ``block`` alive.
     """
     key = bool(pose), bool(derived) or bool(general), bool(payload), bool(general)
-    return njit(AT_SIGNATURE, cache=True, error_model="numpy")(_ENTRIES[key])
+    return njit(AT_SIGNATURE, cache=True)(_ENTRIES[key])

@@ -9,7 +9,7 @@ from robust_ts.kernels.pointers import matrix_view
 from robust_ts.kernels.so3 import hlog3_apply_with, jlog3_coefficients, jlog3_matrix, log3_into
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def pose_error(
     J6: np.ndarray,
     a6: np.ndarray,
@@ -64,7 +64,7 @@ def pose_error(
                 J[a, k] = l0 * J6[3, k] + l1 * J6[4, k] + l2 * J6[5, k]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _rotation_error(
     J6: np.ndarray,
     a6: np.ndarray,
@@ -107,7 +107,7 @@ def _rotation_error(
         out[i] = Jl[i, 0] * dwf[0] + Jl[i, 1] * dwf[1] + Jl[i, 2] * dwf[2] + hw[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def pose_coordinates(
     p: np.ndarray,
     R: np.ndarray,
@@ -128,7 +128,7 @@ def pose_coordinates(
         x_des[a] = p_d[r] if r < 3 else L_rot * s[r]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def position_error(
     J6: np.ndarray,
     a6: np.ndarray,
@@ -154,7 +154,7 @@ def position_error(
         drift[a] = ref[2, a] - a6[r]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def apply_metric(
     S: np.ndarray,
     J0: np.ndarray,
@@ -187,7 +187,7 @@ def apply_metric(
         e[a], de[a], drift[a] = ea, da, fa
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def pose_state(
     J6: np.ndarray,
     a6: np.ndarray,

@@ -583,7 +583,7 @@ _MODE_COMPUTE, _MODE_CHECKED, _MODE_MEASURE = 0, 1, 2
 _R_OK, _R_HELD, _R_HELD_NEW, _R_NONFINITE, _R_SHAPE, _R_TIME, _R_INDEX = range(7)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always")
 def _block_at(address: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """The wrapper's block at ``address``, as floats and as int64 (its header says how long it is). An address,
     not the array: one array fewer for numba to unbox at each of the two calls a step makes."""
@@ -678,10 +678,10 @@ _MEASURE_SIGNATURE = types.int64(types.float64, _VECTOR, _VECTOR, types.int64, t
 def _measure_entry() -> Any:
     """:func:`_fault_measure` compiled for :data:`_MEASURE_SIGNATURE` only, on first use (not at import): anything
     else raises ``TypeError`` instead of compiling a specialisation, so that the step leaves its type checks to it."""
-    return njit(_MEASURE_SIGNATURE, cache=True, error_model="numpy")(_fault_measure)
+    return njit(_MEASURE_SIGNATURE, cache=True)(_fault_measure)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _fault_clip(tau: np.ndarray, address: int) -> int:
     """``clip(τ, −τ_max, τ_max)`` (as ``np.clip``: max, then min; NaN stays) into the torque slot of the block at
     ``address``, and into the last-torque slot when cycles can be missed; 1 if ``τ`` has the wrong length."""
