@@ -309,23 +309,23 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
              data=engine._data, world=pin.Convention.WORLD, kernel=engine.entry, no_op=_no_op,
              address=engine._ints.ctypes.data,
              block=engine._block, ints=engine._ints, t=T_CALL, q=q, v=v)  # fmt: skip
-    pinocchio, label = "pass", "pinocchio (none: crba and its bias forces compiled)"
-    if not engine.kinematics_compiled:
-        pinocchio, label = "crba(model, data, q, world)", "pinocchio crba"
-    if not engine.bias_compiled:
-        pinocchio, label = pinocchio + "; nle(model, data, q, v)", label + " + nonLinearEffects"
+    calls = [] if engine.kinematics_compiled else ["crba(model, data, q, world)"]  # what compute calls first
+    calls += [] if engine.bias_compiled else ["nle(model, data, q, v)"]
+    label = "pinocchio " + " + ".join(c.split("(")[0] for c in calls).replace("nle", "nonLinearEffects")
+    statements = {
+        "call": "ctrl(t, q, v)",
+        "compute": "compute(t, q, v)",
+        "pinocchio": "; ".join(calls) or "pass",
+        "kernel": "kernel(t, q, v, address)",
+        "dispatch": "no_op(t, q, v, address)",
+        "empty": "pass",
+    }
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        x = interleaved({
-            "globals": g,
-            "call": "ctrl(t, q, v)",
-            "compute": "compute(t, q, v)",
-            "pinocchio": pinocchio,
-            "kernel": "kernel(t, q, v, address)",
-            "dispatch": "no_op(t, q, v, address)",
-            "empty": "pass",
-        }, rounds=rounds)  # fmt: skip
+        x = interleaved({"globals": g, **statements}, rounds=rounds)
     med = {k: low_quantile(s) - low_quantile(x["empty"]) for k, s in x.items()}
+    if not calls:  # the step calls no Pinocchio function: nothing to measure there
+        med["pinocchio"], x["pinocchio"] = 0.0, [0.0]
     err = {k: quantile_error(s) for k, s in x.items()}
 
     def row(part: str, us: float, how: str, keys: str) -> dict[str, Any]:
@@ -333,8 +333,8 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
         return {"part": part, "us": us, "how": how, "noise": noise, "within_noise": abs(us) <= noise}
 
     python = med["compute"] - med["pinocchio"] - med["kernel"]
-    rows = [
-        row(label, med["pinocchio"], "measured", "pinocchio"),
+    rows = [row(label, med["pinocchio"], "measured", "pinocchio")] if calls else []
+    rows += [
         row("kernel work", med["kernel"] - med["dispatch"], "kernel - dispatch", "kernel dispatch"),
         row("kernel call (numba argument dispatch)", med["dispatch"], "measured", "dispatch"),
         row("engine step's Python (ctrl.compute)", python, "compute - pinocchio - kernel", "compute pinocchio kernel"),
