@@ -315,7 +315,7 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
     statements = {
         "call": "ctrl(t, q, v)",
         "compute": "compute(t, q, v)",
-        "pinocchio": "; ".join(calls) or "pass",
+        **({"pinocchio": "; ".join(calls)} if calls else {}),  # the step calls no Pinocchio function: nothing to time
         "kernel": "kernel(t, q, v, address)",
         "dispatch": "no_op(t, q, v, address)",
         "empty": "pass",
@@ -323,10 +323,8 @@ def step_breakdown(arm: Arm, *, rounds: int = 500) -> list[dict[str, Any]]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         x = interleaved({"globals": g, **statements}, rounds=rounds)
-    med = {k: low_quantile(s) - low_quantile(x["empty"]) for k, s in x.items()}
-    if not calls:  # the step calls no Pinocchio function: nothing to measure there
-        med["pinocchio"], x["pinocchio"] = 0.0, [0.0]
-    err = {k: quantile_error(s) for k, s in x.items()}
+    med = {"pinocchio": 0.0} | {k: low_quantile(s) - low_quantile(x["empty"]) for k, s in x.items()}
+    err = {"pinocchio": 0.0} | {k: quantile_error(s) for k, s in x.items()}
 
     def row(part: str, us: float, how: str, keys: str) -> dict[str, Any]:
         noise = float(np.sqrt(sum(err[k] ** 2 for k in keys.split())))

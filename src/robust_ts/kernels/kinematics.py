@@ -1,8 +1,7 @@
 r"""The known model's kinematics and joint-space inertia compiled, as ``pin.crba(model, data, q, WORLD)`` leaves them.
 
 For 1-DoF revolute (continuous too) and prismatic joints (:class:`~robust_ts.kernels.abi.JointKind`), every
-quantity in the world
-frame at its origin, spatial vectors (linear, angular) as in Pinocchio:
+quantity in the world frame at its origin, spatial vectors (linear, angular) as in Pinocchio:
 
 1. Root to tip: ``⁰M_i = ⁰M_λ · M_λi · exp(S q_i)`` (:func:`joint_placement`, :func:`world_placement`), the
    motion subspace ``S_i = (p_i × w_i, w_i)`` of a rotation about the world axis ``w_i`` through ``p_i`` (``(w_i,
@@ -14,7 +13,7 @@ frame at its origin, spatial vectors (linear, angular) as in Pinocchio:
 
 :func:`joint_space_inertia` writes ``data.oMi``, ``data.J`` and ``data.M`` (both triangles) where Pinocchio keeps
 them, so that the control step needs no ``pin.crba`` call from Python: that crossing costs more than the
-arithmetic (about 0.8 µs against 0.3 µs here for the Panda). The plant's articulated-body pass
+arithmetic (0.83–1.0 µs from Python against 0.35–0.5 µs here for the Panda). The plant's articulated-body pass
 (:mod:`~robust_ts.kernels.aba`) shares the placements, axes and inertias. ``tests/test_kinematics.py`` checks all
 three against ``pin.crba`` on every model of ``tests/dynamics_models.py``.
 """
@@ -190,9 +189,9 @@ def joint_space_inertia(
         j = joints[i, JointColumn.PARENT] - 1
         while j >= 0:
             kj = joints[j, JointColumn.VELOCITY]
-            x = J[0, kj] * f0 + J[1, kj] * f1 + J[2, kj] * f2 + J[3, kj] * f3 + J[4, kj] * f4 + J[5, kj] * f5
-            M[kj, k] = x
-            M[k, kj] = x
+            Mjk = J[0, kj] * f0 + J[1, kj] * f1 + J[2, kj] * f2 + J[3, kj] * f3 + J[4, kj] * f4 + J[5, kj] * f5
+            M[kj, k] = Mjk
+            M[k, kj] = Mjk
             j = joints[j, JointColumn.PARENT] - 1
         parent = joints[i, JointColumn.PARENT] - 1
         if parent >= 0:
