@@ -346,11 +346,13 @@ def test_the_compiled_step_runs_the_general_kernel(general_case):
         assert ctrl.last.rho == ctrl.rho_terms["rho"]
 
 
-def test_a_damped_step_bounds_with_the_undamped_phi():
-    """Near rank loss the law damps its ``Φ`` (``Φ + δλ_max I``); the general ρ's bound is of ``Φ`` itself, which
-    its payload gap reads when the law does not bound the same payload (``Λ_up`` by floored inverses): with every
-    step damped (σ₀ above any σ), the step's terms are still ``general_terms``."""
-    ctrl, q0 = GENERAL_CASES["panda_position_payload"]()
+@pytest.mark.parametrize("name", ["panda_position_payload", "panda_pose"])
+def test_a_damped_step_bounds_with_the_undamped_phi(name):
+    """Near rank loss the law damps its ``Φ`` (``Φ + δλ_max I``); the general ρ's bound is of ``Φ`` itself: its
+    payload gap reads it when the law does not bound the same payload (``Λ_up`` by floored inverses), and with one
+    joint to spare (the pose task) the rows of ``J̄_kᵀ`` are from its own factor of ``Φ``, not the law's damped
+    one. With every step damped (σ₀ above any σ), the step's terms are still ``general_terms``."""
+    ctrl, q0 = GENERAL_CASES[name]()
     damped = ctrl.replace(singular_threshold=0.99)
     calls = _recorded_calls(damped, _arm_state(0.3, 1.0), np.random.default_rng(7), np.asarray(q0, float), 2.0)
     for ctx, expected in calls[:10]:
@@ -358,7 +360,7 @@ def test_a_damped_step_bounds_with_the_undamped_phi():
             warnings.simplefilter("ignore", rts.control.SingularityWarning)
             damped(ctx.t, ctx.q, ctx.v)
         assert damped.last.damping > 0.0
-        _assert_terms(damped.rho_terms, expected, "panda_position_payload, damped")
+        _assert_terms(damped.rho_terms, expected, f"{name}, damped")
 
 
 def test_general_shares_include_the_payload(general_case):

@@ -4,8 +4,9 @@ r"""The general derived ρ (m ≤ n, the null-space posture's coupling, an unkno
 <robust_ts.uncertainty.rho.DerivedRho.general_terms>` from the buffers ``crba`` (WORLD) and ``nonLinearEffects``
 fill (:mod:`~robust_ts.kernels.body_shares`) and ``data.M``, ``data.nle``; in the control step it reads the law's
 factors (``L``, ``L⁻¹Jᵀ``, the payload bound's ``L⁻¹J_cᵀ`` and Woodbury ``Z``) and spectrum instead of forming them
-again. Its pieces: the factors, the rows of ``J̄_kᵀ`` and of the null-space map (Householder QR, or the floored
-``Λ_k`` at rank loss), the payload's inertia deviation, and the share, friction and null-space bounds.
+again. Its pieces: the factors, the rows of ``J̄_kᵀ`` and of the null-space map (from ``Φ``'s Cholesky factor with
+one joint to spare or none, by Householder QR with more, from the floored ``Λ_k`` at rank loss), the payload's inertia
+deviation, and the share, friction and null-space bounds.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from robust_ts.kernels.body_shares import (
     body_shares_into,
 )
 from robust_ts.kernels.linalg import (
+    backward_substitute,
     cholesky,
     cholesky_solve,
     extreme_eigvals,
@@ -302,8 +304,8 @@ def _general_scratch(
 def _factors(
     M: np.ndarray, J: np.ndarray, law: Any, factors: _Factors
 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
-    """``L`` (``L Lᵀ = M_k``) and ``X = L⁻¹Jᵀ``, the law's if it hands them over (``law``), and ``L⁻¹`` (in place)."""
-    L, Li, X = factors.L, factors.Li, factors.X
+    """``L`` (``L Lᵀ = M_k``) and ``X = L⁻¹Jᵀ``, the law's if it hands them over (``law``)."""
+    L, X = factors.L, factors.X
     n, m = M.shape[0], J.shape[0]
     if law is None:
         if not cholesky(M, L):
@@ -314,21 +316,112 @@ def _factors(
         forward_substitute(L, X)
     else:
         L, X = law[0], law[1]
-    for i in range(n):
-        for k in range(n):
-            Li[i, k] = 1.0 if i == k else 0.0
-    forward_substitute(L, Li)
     return L, X
 
 
 @njit(cache=True, inline="always")
-def _qr_rows(X: np.ndarray, factors: _Factors, small: _Blocks, payload: bool) -> None:  # pragma: no cover - compiled
-    r"""Away from rank loss: the rows of ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` (m) and of ``Q₂ᵀL⁻¹`` (n − m) from the Householder QR
-    ``X = Q R`` (:func:`_householder_rows`); with a ``payload`` also ``Λ_k = R⁻¹R⁻ᵀ`` (``R⁻¹``, upper triangular,
-    in ``T``)."""
+def _inverse(L: np.ndarray, Li: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``Li = L⁻¹`` for a factor of :func:`~robust_ts.kernels.linalg.cholesky` (lower triangular)."""
+    n = L.shape[0]
+    for i in range(n):
+        for k in range(n):
+            Li[i, k] = 1.0 if i == k else 0.0
+    forward_substitute(L, Li)
+
+
+@njit(cache=True, inline="always")
+def _phi_factor(
+    X: np.ndarray, law: Any, phi_ready: bool, small: _Blocks
+) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
+    """``(L_Φ, ok)`` with ``L_Φ L_Φᵀ = Φ``: the law's if it factored ``Φ`` undamped, else :func:`cholesky` of
+    ``Φ`` (formed here unless ``phi_ready``) into ``V``; ``ok`` is ``False`` if ``Φ`` is not positive definite
+    to round-off."""
+    if law is not None and law[4]:
+        return law[3], True
+    Phi, V = small.Phi, small.V
+    if not phi_ready:
+        gram(X, 0, Phi.shape[0], Phi)
+    return V, cholesky(Phi, V)
+
+
+@njit(cache=True, inline="always")
+def _cholesky_rows(
+    M: np.ndarray,
+    J: np.ndarray,
+    L: np.ndarray,
+    X: np.ndarray,
+    Lphi: np.ndarray,
+    factors: _Factors,
+    small: _Blocks,
+    payload: bool,
+) -> None:  # pragma: no cover - compiled
+    r"""Away from rank loss with at most one joint to spare (n ≤ m + 1): the rows of ``J̄_kᵀ = Φ⁻¹Cᵀ`` with
+    ``C = M_k⁻¹Jᵀ = L⁻ᵀX`` and ``Φ = L_Φ L_Φᵀ``, and for n = m + 1 the one row of ``Q₂ᵀL⁻¹ = zᵀ/√(zᵀM_k z)``.
+
+    ``z`` spans ``null(J)`` (then ``q₂ = Lᵀz/‖Lᵀz‖`` is the unit vector orthogonal to ``X``'s columns): it is
+    the column of ``N_k = I − J̄_k J`` (``J N_k = 0``) with the largest diagonal entry, which is at least
+    ``1/n`` (``tr N_k = n − m = 1``), so no cancellation makes it small. With a ``payload`` also
+    ``Λ_k = L_Φ⁻ᵀL_Φ⁻¹`` (``L_Φ⁻¹`` in ``T``).
+    """
+    C, Rows, z = factors.Xq, factors.rows, factors.y
+    Lam, T = small.Lam, small.T
+    n, m = C.shape[0], C.shape[1]
+    for i in range(n):
+        for a in range(m):
+            C[i, a] = X[i, a]
+    backward_substitute(L, C)
+    Jb = matrix_view(Rows, 0, m, n)
+    for a in range(m):
+        for k in range(n):
+            Jb[a, k] = C[k, a]
+    forward_substitute(Lphi, Jb)
+    backward_substitute(Lphi, Jb)
+    if n > m:
+        best, pivot = -np.inf, 0
+        for j in range(n):
+            acc = 1.0
+            for a in range(m):
+                acc -= Jb[a, j] * J[a, j]
+            if acc > best:
+                best, pivot = acc, j
+        for i in range(n):
+            acc = 1.0 if i == pivot else 0.0
+            for a in range(m):
+                acc -= Jb[a, i] * J[a, pivot]
+            z[i] = acc
+        s = 0.0
+        for i in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += M[i, k] * z[k]
+            s += z[i] * acc
+        inv = 1.0 / np.sqrt(s)
+        for k in range(n):
+            Rows[m, k] = z[k] * inv
+    if not payload:
+        return
+    _inverse(Lphi, T)
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for c in range(i, m):
+                acc += T[c, i] * T[c, j]
+            Lam[i, j] = acc
+            Lam[j, i] = acc
+
+
+@njit(cache=True, inline="always")
+def _qr_rows(
+    L: np.ndarray, X: np.ndarray, factors: _Factors, small: _Blocks, payload: bool
+) -> None:  # pragma: no cover - compiled
+    r"""Away from rank loss with two joints or more to spare (or where ``Φ``'s Cholesky factor fails): the rows
+    of ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` (m) and of ``Q₂ᵀL⁻¹`` (n − m) from the Householder QR ``X = Q R``
+    (:func:`_householder_rows`, ``L⁻¹`` formed first); with a ``payload`` also ``Λ_k = R⁻¹R⁻ᵀ`` (``R⁻¹``, upper
+    triangular, in ``T``)."""
     Li, Xq, Rows, rdiag, y = factors.Li, factors.Xq, factors.rows, factors.rdiag, factors.y
     Lam, T = small.Lam, small.T
     n, m = Xq.shape[0], Xq.shape[1]
+    _inverse(L, Li)
     for i in range(n):
         for a in range(m):
             Xq[i, a] = X[i, a]
@@ -365,13 +458,14 @@ def _qr_rows(X: np.ndarray, factors: _Factors, small: _Blocks, payload: bool) ->
 
 @njit(cache=True, inline="always")
 def _floored_rows(
-    X: np.ndarray, lam_min: float, lam_max: float, factors: _Factors, small: _Blocks
+    L: np.ndarray, X: np.ndarray, lam_min: float, lam_max: float, factors: _Factors, small: _Blocks
 ) -> float:  # pragma: no cover - compiled
     r"""At rank loss: the floored ``Λ_k`` (:func:`floored_inverse`), the rows of ``J̄_kᵀ = Λ_k XᵀL⁻¹`` (m) and of
     ``L⁻¹N_kᵀ = L⁻¹ − X J̄_kᵀ`` (n); returns the floored ``λ_min``."""
     Li, Rows, Mu = factors.Li, factors.rows, factors.Mu
     Phi, Lam, T, V, w = small.Phi, small.Lam, small.T, small.V, small.w
     n, m = Li.shape[0], Phi.shape[0]
+    _inverse(L, Li)
     lam_lo = floored_inverse(Phi, lam_min, lam_max, Lam, T, V, w)
     for a in range(m):
         for k in range(n):
@@ -644,10 +738,12 @@ def general_rho_kernel(
         \beta = \frac{c_{inv}\sqrt{\lambda_{max}(\Phi)}}{\lambda_{up}},\quad
         c_{inv} = \max(1/lo - 1,\ 1 - 1/hi_{eff}).
 
-    Both maps are formed once as the rows of one matrix: away from rank loss from the Householder QR
-    ``X = Q R`` (:func:`_householder_rows`), ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹`` and ``‖L⁻¹N_kᵀy‖ = ‖Q₂ᵀL⁻¹y‖``
-    (``L⁻¹N_kᵀ = (I − Q₁Q₁ᵀ)L⁻¹``: n − m rows, no cancellation); at rank loss from the floored
-    ``Λ_k`` itself (:func:`floored_inverse`, n rows). A unit vector's bounds are the column norms.
+    Both maps are formed once as the rows of one matrix. Away from rank loss ``‖L⁻¹N_kᵀy‖ = ‖Q₂ᵀL⁻¹y‖``
+    (``X = Q R``, ``L⁻¹N_kᵀ = (I − Q₁Q₁ᵀ)L⁻¹``: n − m rows, no cancellation): with at most one joint to spare
+    (n ≤ m + 1, the usual arm) from ``Φ``'s Cholesky factor, the law's (:func:`_cholesky_rows`: ``J̄_kᵀ = Φ⁻¹
+    M_k⁻¹Jᵀ``, ``Q₂ᵀL⁻¹ = zᵀ/√(zᵀM_k z)`` for ``z`` spanning ``null(J)``), with more from the Householder QR
+    (:func:`_householder_rows`, ``J̄_kᵀ = R⁻¹Q₁ᵀL⁻¹``). At rank loss from the floored ``Λ_k`` itself
+    (:func:`floored_inverse`, n rows). A unit vector's bounds are the column norms.
 
     ``λ_up = λ_min(Φ)/hi`` without a payload. With a payload of up to ``m_max`` (point Jacobian ``J_c``,
     ``X_c = L⁻¹J_cᵀ``): ``hi_eff = hi + m_max λ_max(X_cᵀX_c)``, ``Φ_up = J (hi M_k + m_max J_cᵀJ_c)⁻¹ Jᵀ
@@ -674,9 +770,10 @@ def general_rho_kernel(
         lam_min, lam_max: ``λ_min, λ_max`` of ``Φ`` if the caller has them (the law's spectrum), else
             ``lam_max ≤ 0`` (computed here).
         up_min: ``λ_min(Φ_up)`` if the caller has it (the law's payload bound, for the same payload), else < 0.
-        law: ``None``, or the law's factors of this step ``(L, X, Z)``
-            (:func:`~robust_ts.kernels.law.operational_space`'s ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]`` and, with
-            ``up_min`` given, its Woodbury ``Z`` for the same payload): then they are not formed again.
+        law: ``None``, or the law's factors of this step ``(L, X, Z, L_Φ, factored)``
+            (:func:`~robust_ts.kernels.law.operational_factors`: ``L``, ``X = L⁻¹[Jᵀ | h | τ₀ | J_cᵀ]``, with
+            ``up_min`` given its Woodbury ``Z`` for the same payload, and ``L_Φ``, read only if ``factored``: the law
+            factored ``Φ`` with no damping): then they are not formed again.
         fc, ic: :func:`~robust_ts.kernels.body_shares.derived_rho_constants`.
         work: Scratch of :func:`general_rho_work_size` floats (the shares first, as
             :func:`~robust_ts.kernels.body_shares.body_shares` reads them).
@@ -708,15 +805,23 @@ def general_rho_kernel(
     floor = 1e-12 * lam_max
     # the payload's gap by Woodbury: λ_up given, nothing floored (λ_max(Φ_up) ≤ λ_max(Φ)/hi)
     by_woodbury = lam_min >= floor and up_min >= floor / hi
-    if not formed and (lam_min < floor or (payload and not by_woodbury)):  # Φ itself: floored inverses read it
+    phi_ready = formed or lam_min < floor or (payload and not by_woodbury)  # Φ itself: floored inverses read it
+    if not formed and phi_ready:
         gram(X, 0, m, Phi)
 
     # ---- the rows of J̄_kᵀ and of the null-space map (and Λ_k), A_u and β
     if lam_min >= floor:
         nrow, lam_lo = n, lam_min
-        _qr_rows(X, factors, small, payload)
+        by_qr = n > m + 1
+        if not by_qr:
+            Lphi, ok = _phi_factor(X, law, phi_ready, small)
+            by_qr = not ok
+            if ok:
+                _cholesky_rows(M, J, L, X, Lphi, factors, small, payload)
+        if by_qr:
+            _qr_rows(L, X, factors, small, payload)
     else:
-        nrow, lam_lo = m + n, _floored_rows(X, lam_min, lam_max, factors, small)
+        nrow, lam_lo = m + n, _floored_rows(L, X, lam_min, lam_max, factors, small)
     R = matrix_view(factors.rows, 0, nrow, n)
     A_dev, hi_eff, lam_up = c_M / lam_lo, hi, lam_lo / hi
     if payload:

@@ -92,13 +92,16 @@ def scratch_offsets(n: int, m: int, woodbury: bool) -> tuple[int, int, int, int]
 @njit(cache=True)
 def operational_factors(
     work: np.ndarray, n: int, m: int, woodbury: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """Views of what :func:`operational_space` left in its scratch ``work``: ``L`` (the Cholesky factor of
-    ``M_k``, diagonal inverted), ``X = L⁻¹[Jᵀ | h | τ₀ (| J_cᵀ)]`` and, with its payload bound (``woodbury``),
-    ``Z = L_W⁻¹ X_cᵀ X_J`` of ``J M_up⁻¹ Jᵀ = (Φ − ZᵀZ)/hi`` (the general derived ρ reads them instead of
-    forming them again; ``tests/test_derived_rho_kernel.py`` checks them)."""
-    nc, _, _, o_woodbury = scratch_offsets(n, m, woodbury)
-    return matrix_view(work, 0, n, n), matrix_view(work, n * n, n, nc), matrix_view(work, o_woodbury + 9, 3, m)
+    ``M_k``, diagonal inverted), ``X = L⁻¹[Jᵀ | h | τ₀ (| J_cᵀ)]``, with its payload bound (``woodbury``)
+    ``Z = L_W⁻¹ X_cᵀ X_J`` of ``J M_up⁻¹ Jᵀ = (Φ − ZᵀZ)/hi``, and ``L_Φ``, the factor of ``Φ + δλ_max I`` (of
+    ``Φ`` itself when the damping ``δ`` is 0; none when the law neither knows the dynamics nor has a null
+    space). The general derived ρ reads them instead of forming them again; ``tests/test_derived_rho_kernel.py``
+    checks them."""
+    nc, o_phi, _, o_woodbury = scratch_offsets(n, m, woodbury)
+    L, X = matrix_view(work, 0, n, n), matrix_view(work, n * n, n, nc)
+    return L, X, matrix_view(work, o_woodbury + 9, 3, m), matrix_view(work, o_phi + 2 * m * m, m, m)
 
 
 @njit(cache=True)

@@ -45,6 +45,21 @@ def forward_substitute(L: np.ndarray, X: np.ndarray) -> None:  # pragma: no cove
 
 
 @njit(cache=True)
+def backward_substitute(L: np.ndarray, X: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``X ← L⁻ᵀ X`` in place for a factor of :func:`cholesky` (row by row from the last, all columns at once)."""
+    n = L.shape[0]
+    c = X.shape[1]
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            lki = L[k, i]
+            for j in range(c):
+                X[i, j] -= lki * X[k, j]
+        inv = L[i, i]
+        for j in range(c):
+            X[i, j] *= inv
+
+
+@njit(cache=True)
 def cholesky_solve(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """``out = (L Lᵀ)⁻¹ b`` for a vector ``b`` and a factor of :func:`cholesky` (``out`` may be ``b``)."""
     n = L.shape[0]

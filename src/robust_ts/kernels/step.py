@@ -42,6 +42,7 @@ from robust_ts.kernels.frames import frame_terms, point_jacobian
 from robust_ts.kernels.general_rho import general_rho_kernel
 from robust_ts.kernels.kinematics import WORK_WIDTH, joint_space_inertia
 from robust_ts.kernels.law import (
+    SPEC_DAMPING,
     SPEC_LAM_MAX,
     SPEC_LAM_MIN,
     SPEC_PAYLOAD_LOWER,
@@ -294,10 +295,13 @@ def task_step(
         if general is not None:
             if rho_kind == RhoKind.DERIVED_GENERAL:
                 up_min = spec[SPEC_PAYLOAD_LOWER] if derived[1][I_REUSE_PAYLOAD] != 0 else -1.0
+                # the law factored Φ itself (not damped), so the bound may read L_Φ
+                factored = (ic[Flag.KNOWN_DYNAMICS] != 0 or ic[Flag.NULL_SPACE] != 0) and spec[SPEC_DAMPING] == 0.0
+                L_law, X_law, Z_law, L_phi = operational_factors(rest, n, m, mu > 0.0)
                 rho = general_rho_kernel(Jw, derived[2], J, M, h, tau0, e, de, drift, r, v, params[Param.K],
                                          params[Param.ALPHA], spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX], up_min,
                                          derived[0], derived[1], derived[3], derived[4],
-                                         operational_factors(rest, n, m, mu > 0.0))  # fmt: skip
+                                         (L_law, X_law, Z_law, L_phi, factored))  # fmt: skip
         elif rho_kind == RhoKind.DERIVED:
             rho = derived_rho_kernel(Jw, derived[2], J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
                                      spec[SPEC_LAM_MIN], derived[0], derived[1], derived[3], derived[4])  # fmt: skip
