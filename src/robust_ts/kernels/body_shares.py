@@ -211,7 +211,7 @@ def body_shares(work: np.ndarray, nv: int, nb: int) -> tuple[np.ndarray, np.ndar
 
 
 # ------------------------------------------------------------------------------------------------ the kernel
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _body_torques(
     Jw: np.ndarray,
     mask: np.ndarray,

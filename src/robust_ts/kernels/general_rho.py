@@ -360,8 +360,9 @@ def _cholesky_rows(
 
     ``z`` spans ``null(J)`` (then ``q₂ = Lᵀz/‖Lᵀz‖`` is the unit vector orthogonal to ``X``'s columns): it is
     the column of ``N_k = I − J̄_k J`` (``J N_k = 0``) with the largest diagonal entry, which is at least
-    ``1/n`` (``tr N_k = n − m = 1``), so no cancellation makes it small. With a ``payload`` also
-    ``Λ_k = L_Φ⁻ᵀL_Φ⁻¹`` (``L_Φ⁻¹`` in ``T``).
+    ``1/n`` (``tr N_k = n − m = 1``), so no cancellation makes it small. With a ``payload`` ``Λ_k = L_Φ⁻ᵀL_Φ⁻¹``
+    is formed first (``L_Φ⁻¹`` in ``T``; the payload's gap reads it) and ``J̄_kᵀ = Λ_kCᵀ`` is one product; without,
+    two triangular sweeps with ``L_Φ``.
     """
     C, Rows, z = factors.Xq, factors.rows, factors.y
     Lam, T = small.Lam, small.T
@@ -371,11 +372,27 @@ def _cholesky_rows(
             C[i, a] = X[i, a]
     backward_substitute(L, C)
     Jb = matrix_view(Rows, 0, m, n)
-    for a in range(m):
-        for k in range(n):
-            Jb[a, k] = C[k, a]
-    forward_substitute(Lphi, Jb)
-    backward_substitute(Lphi, Jb)
+    if payload:  # Λ_k itself, for the payload's gap; then J̄_kᵀ = Λ_k Cᵀ
+        _inverse(Lphi, T)
+        for i in range(m):
+            for j in range(i + 1):
+                acc = 0.0
+                for c in range(i, m):
+                    acc += T[c, i] * T[c, j]
+                Lam[i, j] = acc
+                Lam[j, i] = acc
+        for a in range(m):
+            for k in range(n):
+                acc = 0.0
+                for b in range(m):
+                    acc += Lam[a, b] * C[k, b]
+                Jb[a, k] = acc
+    else:
+        for a in range(m):
+            for k in range(n):
+                Jb[a, k] = C[k, a]
+        forward_substitute(Lphi, Jb)
+        backward_substitute(Lphi, Jb)
     if n > m:
         best, pivot = -np.inf, 0
         for j in range(n):
@@ -398,16 +415,6 @@ def _cholesky_rows(
         inv = 1.0 / np.sqrt(s)
         for k in range(n):
             Rows[m, k] = z[k] * inv
-    if not payload:
-        return
-    _inverse(Lphi, T)
-    for i in range(m):
-        for j in range(i + 1):
-            acc = 0.0
-            for c in range(i, m):
-                acc += T[c, i] * T[c, j]
-            Lam[i, j] = acc
-            Lam[j, i] = acc
 
 
 @njit(cache=True, inline="always")
