@@ -149,7 +149,7 @@ def floored_inverse(
 @njit(cache=True)
 def general_rho_work_size(nv: int, m: int, ns: int) -> int:  # pragma: no cover - compiled
     """Floats of scratch :func:`general_rho_kernel` needs for a task of dimension ``m`` and ``ns`` shares."""
-    return 2 * ns * nv + 4 * nv * nv + 2 * nv * m + (m + nv) * nv + 6 * m * m + 10 * m + 7 * nv + 24
+    return 2 * ns * nv + 3 * nv * nv + 2 * nv * m + (m + nv) * nv + 6 * m * m + 10 * m + 7 * nv + 24
 
 
 @njit(cache=True, inline="always")
@@ -222,8 +222,8 @@ def _column_bounds(Rows: np.ndarray, m: int, y: np.ndarray, extent: int) -> tupl
 
 class _Factors(NamedTuple):
     """:func:`general_rho_kernel`'s factors: ``L`` (``L Lᵀ = M_k``), ``L⁻¹`` (then ``QᵀL⁻¹``), ``X = L⁻¹Jᵀ``, ``X_q``
-    (its Householder vectors and ``R``), the rows of ``J̄_kᵀ`` and of the null-space map, ``R``'s diagonal, an
-    n-vector and the floored path's n × n scratch."""
+    (its Householder vectors and ``R``, or ``C = M_k⁻¹Jᵀ`` off the QR path), the rows of ``J̄_kᵀ`` and of the
+    null-space map, ``R``'s diagonal and an n-vector."""
 
     L: np.ndarray
     Li: np.ndarray
@@ -232,7 +232,6 @@ class _Factors(NamedTuple):
     rows: np.ndarray
     rdiag: np.ndarray
     y: np.ndarray
-    Mu: np.ndarray
 
 
 class _Blocks(NamedTuple):
@@ -276,13 +275,13 @@ def _general_scratch(
     o += 2 * ns * n
     L, Li = matrix_view(work, o, n, n), matrix_view(work, o + n * n, n, n)  # L⁻¹, then QᵀL⁻¹
     o += 2 * n * n
-    X, Xq = matrix_view(work, o, n, m), matrix_view(work, o + n * m, n, m)  # X, then its Householder vectors and R
+    X, Xq = matrix_view(work, o, n, m), matrix_view(work, o + n * m, n, m)  # X; Householder vectors and R, or C
     o += 2 * n * m
     rows = matrix_view(work, o, m + n, n)  # J̄_kᵀ, then the null-space rows
     o += (m + n) * n
-    rdiag, y, Mu = _vector(work, o, m), _vector(work, o + m, n), matrix_view(work, o + m + n, n, n)
-    o += m + n + n * n
-    factors = _Factors(L, Li, X, Xq, rows, rdiag, y, Mu)
+    rdiag, y = _vector(work, o, m), _vector(work, o + m, n)
+    o += m + n
+    factors = _Factors(L, Li, X, Xq, rows, rdiag, y)
     Phi, Lam, T = matrix_view(work, o, m, m), matrix_view(work, o + m * m, m, m), matrix_view(work, o + 2 * m * m, m, m)
     V, P = matrix_view(work, o + 3 * m * m, m, m), matrix_view(work, o + 4 * m * m, m, m)  # P: Φ_up, then Λ_up − Λ_k
     Lu = matrix_view(work, o + 5 * m * m, m, m)  # Λ_up
@@ -345,6 +344,27 @@ def _phi_factor(
 
 
 @njit(cache=True, inline="always")
+def _joint_space_jt(L: np.ndarray, X: np.ndarray, C: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``C = M_k⁻¹Jᵀ = L⁻ᵀX`` (n × m) from ``X = L⁻¹Jᵀ`` (its first m columns)."""
+    for i in range(C.shape[0]):
+        for a in range(C.shape[1]):
+            C[i, a] = X[i, a]
+    backward_substitute(L, C)
+
+
+@njit(cache=True, inline="always")
+def _times_transpose(Lam: np.ndarray, C: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out = Λ_k Cᵀ`` (m × n): ``J̄_kᵀ`` for ``C = M_k⁻¹Jᵀ``."""
+    m, n = Lam.shape[0], C.shape[0]
+    for a in range(m):
+        for k in range(n):
+            acc = 0.0
+            for b in range(m):
+                acc += Lam[a, b] * C[k, b]
+            out[a, k] = acc
+
+
+@njit(cache=True, inline="always")
 def _cholesky_rows(
     M: np.ndarray,
     J: np.ndarray,
@@ -367,10 +387,7 @@ def _cholesky_rows(
     C, Rows, z = factors.Xq, factors.rows, factors.y
     Lam, T = small.Lam, small.T
     n, m = C.shape[0], C.shape[1]
-    for i in range(n):
-        for a in range(m):
-            C[i, a] = X[i, a]
-    backward_substitute(L, C)
+    _joint_space_jt(L, X, C)
     Jb = matrix_view(Rows, 0, m, n)
     if payload:  # Λ_k itself, for the payload's gap; then J̄_kᵀ = Λ_k Cᵀ
         _inverse(Lphi, T)
@@ -381,12 +398,7 @@ def _cholesky_rows(
                     acc += T[c, i] * T[c, j]
                 Lam[i, j] = acc
                 Lam[j, i] = acc
-        for a in range(m):
-            for k in range(n):
-                acc = 0.0
-                for b in range(m):
-                    acc += Lam[a, b] * C[k, b]
-                Jb[a, k] = acc
+        _times_transpose(Lam, C, Jb)
     else:
         for a in range(m):
             for k in range(n):
@@ -467,25 +479,15 @@ def _qr_rows(
 def _floored_rows(
     L: np.ndarray, X: np.ndarray, lam_min: float, lam_max: float, factors: _Factors, small: _Blocks
 ) -> float:  # pragma: no cover - compiled
-    r"""At rank loss: the floored ``Λ_k`` (:func:`floored_inverse`), the rows of ``J̄_kᵀ = Λ_k XᵀL⁻¹`` (m) and of
+    r"""At rank loss: the floored ``Λ_k`` (:func:`floored_inverse`), the rows of ``J̄_kᵀ = Λ_k M_k⁻¹Jᵀ`` (m) and of
     ``L⁻¹N_kᵀ = L⁻¹ − X J̄_kᵀ`` (n); returns the floored ``λ_min``."""
-    Li, Rows, Mu = factors.Li, factors.rows, factors.Mu
+    Li, C, Rows = factors.Li, factors.Xq, factors.rows
     Phi, Lam, T, V, w = small.Phi, small.Lam, small.T, small.V, small.w
     n, m = Li.shape[0], Phi.shape[0]
     _inverse(L, Li)
     lam_lo = floored_inverse(Phi, lam_min, lam_max, Lam, T, V, w)
-    for a in range(m):
-        for k in range(n):
-            acc = 0.0
-            for i in range(k, n):  # L⁻¹ is lower triangular
-                acc += X[i, a] * Li[i, k]
-            Mu[a, k] = acc
-    for a in range(m):
-        for k in range(n):
-            acc = 0.0
-            for b in range(m):
-                acc += Lam[a, b] * Mu[b, k]
-            Rows[a, k] = acc
+    _joint_space_jt(L, X, C)
+    _times_transpose(Lam, C, Rows)
     for i in range(n):
         for k in range(n):
             acc = Li[i, k]
