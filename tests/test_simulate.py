@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 
 import robust_ts as rts
+from robust_ts.control.engine import PythonPathWarning
 
 
 def test_result_round_trips_through_npz(paper_run, tmp_path):
@@ -211,3 +212,70 @@ def test_the_paper_case_is_unchanged_by_our_radau(monkeypatch):
     theirs = sc.run(analyse=False)
     np.testing.assert_array_equal(ours.q, theirs.q)
     np.testing.assert_array_equal(ours.tau, theirs.tau)
+
+
+def _declining(controller):
+    """The same controller, declining the compiled loop (its class's ``compiled_step`` says ``None``, under the same
+    name): simulate then runs its Python loop around the same compiled step."""
+    cls = type(controller)
+    declining = type(cls.__name__, (cls,), {"compiled_step": lambda self, log: None})
+    object.__setattr__(controller, "__class__", declining)  # its settings are frozen, its class is not
+    return controller
+
+
+@pytest.mark.parametrize("case", ["panda_pose", "panda_osc", "tuned_two_link"])
+def test_the_compiled_loop_is_the_python_loop_to_the_bit(case):
+    """A 1 kHz run in compiled blocks (control step, log row, sample, RK4 substep) gives the samples, the log and
+    the summary of the Python loop, bit for bit: the same kernels in the same order."""
+    make = {
+        "panda_pose": lambda: rts.scenarios.panda_pose(duration=0.3),
+        "panda_osc": lambda: rts.scenarios.pose_scenario("panda", controller="osc", duration=0.3),
+        "tuned_two_link": lambda: rts.scenarios.tuned_two_link(duration=0.3),
+    }[case]
+    fast, slow = make(), make()
+    log = fast.controller.new_log(2)
+    assert isinstance(fast.controller, rts.contracts.CompiledLoopController)
+    assert fast.controller.compiled_step(log) is not None
+    stepper = fast.plant.substepper(fast.q0, fast.v0, 1e-3)
+    assert isinstance(stepper, rts.contracts.CompiledSubstepper) and stepper.advance_address() is not None
+    runs = [rts.simulate(sc.plant, ctrl, sc.q0, sc.v0, sc.duration, control_period=1e-3, sample_period=2e-3)
+            for sc, ctrl in ((fast, fast.controller), (slow, _declining(slow.controller)))]  # fmt: skip
+    a, b = runs
+    assert len(a) == len(b) == 151
+    for name in ("q", "v", "tau", "e", "x", "u_r", "rho", "sigma", "A_upper", "V", "dV", "delta_A"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None and y is None) or np.array_equal(x, y, equal_nan=True), name
+    same = [{k: x for k, x in rts.summary(r).items() if k != "wall_time"} for r in runs]  # but the wall time
+    assert json.dumps(same[0], sort_keys=True) == json.dumps(same[1], sort_keys=True)
+
+
+def test_the_compiled_loop_stops_where_the_python_loop_does():
+    """A run that diverges in compiled blocks fails at the same sample, with the same partial result, as the Python
+    loop (which checks every 50 samples) and a check at every sample."""
+    sc = rts.scenarios.paper_two_link()
+    plant = rts.Plant(sc.plant.robot, disturbance=[3e3, -3e3])  # far more than the law can hold
+
+    def run(controller):
+        with pytest.raises(rts.SimulationDiverged) as err:
+            rts.simulate(plant, controller, sc.q0, np.zeros(2), 2.0, control_period=1e-3, max_velocity=20.0)
+        return err.value
+
+    fast = run(rts.scenarios.paper_two_link().controller)
+    slow = run(_declining(rts.scenarios.paper_two_link().controller))
+    assert str(fast) == str(slow)
+    assert 0 < len(fast.result) == len(slow.result) < 2001
+    for name in ("q", "v", "tau"):
+        assert np.array_equal(getattr(fast.result, name), getattr(slow.result, name)), name
+
+
+def test_pieces_in_python_keep_the_python_loop(two_link):
+    """A reference with no compiled form, or a disturbance given as a Python function, keeps the loop in Python
+    (the step or the substep is not one compiled call)."""
+    sc = rts.scenarios.paper_two_link()
+    ref = sc.controller.reference
+    with pytest.warns(PythonPathWarning, match="reference"):
+        python_ref = sc.controller.replace(reference=lambda t: ref(t))
+    assert python_ref.compiled_step(python_ref.new_log(2)) is None
+    plant = rts.Plant(two_link, disturbance=lambda t: np.array([0.1 * t, 0.0]))
+    assert plant.substepper(np.zeros(2), np.zeros(2), 1e-3).advance_address() is None
+    assert rts.Plant(two_link).substepper(np.zeros(2), np.zeros(2), 1e-3).advance_address() is not None

@@ -17,16 +17,19 @@ see :mod:`robust_ts.control.robust`).
   ``A̲ ≤ λ(J M⁻¹ Jᵀ) ≤ Ā`` over the uncertainty set (paper Eq. 41–42).
 - :class:`Controller`: ``controller(t, q, v) -> τ``; :class:`SteppedController`,
   :class:`LoggingController`, :class:`TaskSpaceController` and :class:`RobustLaw` say
-  what more a simulator or the analysis can use.
+  what more a simulator or the analysis can use; a :class:`CompiledLoopController` hands the
+  simulator its compiled step (:class:`CompiledStep`) to run inside the compiled loop.
 - :class:`Plant`: the true robot the simulator integrates; a :class:`SteppingPlant` also
   integrates itself over a zero-order-hold substep (a :class:`Substepper`), which the
-  sampled-data loop then uses instead of RK4 over ``acceleration``.
+  sampled-data loop then uses instead of RK4 over ``acceleration``; a :class:`CompiledSubstepper`
+  also names the compiled block its substep advances, for the compiled loop.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -118,6 +121,39 @@ class LoggingController(SteppedController, Protocol):
     one diagnostics object per step."""
 
     def new_log(self, capacity: int) -> Any: ...
+
+
+class CompiledStep(NamedTuple):
+    """A controller's compiled step as :func:`~robust_ts.kernels.closed_loop.control_periods` runs it, logging
+    into one log (:meth:`CompiledLoopController.compiled_step`).
+
+    Attributes:
+        entry: The step's compiled entry, ``entry(t, q, v, address) -> status``
+            (:func:`~robust_ts.kernels.step.task_step_at`).
+        address: The step's integer block.
+        row: The step's out row (τ first), which the log copies after each step.
+        rows, times: The log's rows and times, to its capacity.
+        report: ``report(logged, t, status) -> stop_on`` after compiled steps: the log holds ``logged`` rows, the
+            last step was at ``t`` with ``status``; the controller records and warns as its ``compute`` would
+            and returns the status bits on which the loop must hand back to it next.
+    """
+
+    entry: Any
+    address: int
+    row: np.ndarray
+    rows: np.ndarray
+    times: np.ndarray
+    report: Callable[[int, float, int], int]
+
+
+@runtime_checkable
+class CompiledLoopController(LoggingController, Protocol):
+    """A logging controller whose whole step is compiled, so that a simulator may run it inside its compiled
+    loop (optional capability)."""
+
+    def compiled_step(self, log: Any) -> CompiledStep | None:
+        """Its step, logging into ``log`` (from :meth:`new_log`), or ``None`` if a piece of it runs in Python."""
+        ...
 
 
 @runtime_checkable
@@ -220,4 +256,14 @@ class SteppingPlant(Plant, Protocol):
 
     def substepper(self, q0: np.ndarray, v0: np.ndarray, h: float) -> Substepper | None:
         """The plant's integrator from ``(q0, v0)`` with substep ``h`` [s], or ``None``."""
+        ...
+
+
+@runtime_checkable
+class CompiledSubstepper(Substepper, Protocol):
+    """A :class:`Substepper` whose :meth:`~Substepper.advance` can be one compiled call (optional capability)."""
+
+    def advance_address(self) -> int | None:
+        """The integer block :func:`~robust_ts.kernels.plant.rk4_advance_at` advances (``advance(t, τ)`` is
+        ``rk4_advance_at(address, τ, t)``), or ``None`` if its substep is not one compiled call."""
         ...

@@ -25,7 +25,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, time, vector
-from robust_ts.contracts import Reference
+from robust_ts.contracts import CompiledStep, Reference
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture, task_posture
@@ -150,6 +150,11 @@ class OperationalSpaceController:
     def new_log(self, capacity: int) -> DiagnosticsLog:
         """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps."""
         return DiagnosticsLog(self._engine, capacity)
+
+    def compiled_step(self, log: DiagnosticsLog) -> CompiledStep | None:
+        """This controller's step for a simulator's compiled loop, logging into ``log`` (``None`` if a piece of it
+        runs in Python, :meth:`~robust_ts.control.engine.LawEngine.compiled_step`, or ``compute`` was replaced)."""
+        return self._engine.compiled_step(log) if self.compute is self._engine.compute else None
 
     @property
     def engine(self) -> LawEngine:

@@ -29,7 +29,7 @@ from typing import Any, NoReturn
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.contracts import InertiaBounds, PackedReference, Reference, RhoBound
+from robust_ts.contracts import CompiledStep, InertiaBounds, PackedReference, Reference, RhoBound
 from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
@@ -542,6 +542,25 @@ class LawEngine:
             f"{float(np.max(np.abs(v))):.3g}): {cause} in the law"
         ) from None
 
+    def compiled_step(self, log: DiagnosticsLog) -> CompiledStep | None:
+        """The step for the simulator's compiled loop (:class:`~robust_ts.contracts.CompiledStep`), logging into
+        ``log``; ``None`` unless every piece of it is compiled (the kernel's own kinematics and bias forces, no φ,
+        reference or posture difference in Python)."""
+        if not (self.fused and not self.python_pieces and not self._ic[Flag.POSTURE_GIVEN]
+                and self.kinematics_compiled and self.bias_compiled):  # fmt: skip
+            return None
+        singular, failed = int(Status.SINGULAR), int(Status.NONFINITE_INPUT | Status.NONFINITE_TORQUE)
+
+        def report(logged: int, t: float, status: int) -> int:
+            log.resize(logged)
+            if logged:
+                self._t, self.status = t, status
+            if status & singular:
+                self._warn_singular(t)
+            return failed if self._singular_warned else failed | singular
+
+        return CompiledStep(self.entry, self._ints.ctypes.data, log.row, *log.storage(), report)
+
     def _warn_singular(self, t: float) -> None:
         if self._singular_warned:
             return
@@ -616,6 +635,21 @@ class DiagnosticsLog:
         self._data[k] = self._row
         self._t[k] = t
         self._count = k + 1
+
+    @property
+    def row(self) -> np.ndarray:
+        """The engine's out row that :meth:`append` copies (τ first)."""
+        return self._row
+
+    def storage(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rows and times to the log's capacity, for a compiled writer (then :meth:`resize`)."""
+        return self._data, self._t
+
+    def resize(self, count: int) -> None:
+        """The log holds its first ``count`` rows (written through :meth:`storage`)."""
+        if not 0 <= count <= self._data.shape[0]:
+            raise ValueError(f"a log of capacity {self._data.shape[0]} cannot hold {count} rows")
+        self._count = int(count)
 
     def take(self, index: Any) -> DiagnosticsLog:
         """The rows ``index`` (an integer array or slice) as a new log."""

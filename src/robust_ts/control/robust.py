@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robust_ts._validate import positive
-from robust_ts.contracts import InertiaBounds, Reference, RhoBound
+from robust_ts.contracts import CompiledStep, InertiaBounds, Reference, RhoBound
 from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay
@@ -212,6 +212,11 @@ class RobustTaskSpaceController:
     def new_log(self, capacity: int) -> DiagnosticsLog:
         """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps."""
         return DiagnosticsLog(self._engine, capacity)
+
+    def compiled_step(self, log: DiagnosticsLog) -> CompiledStep | None:
+        """This controller's step for a simulator's compiled loop, logging into ``log`` (``None`` if a piece of it
+        runs in Python, :meth:`~robust_ts.control.engine.LawEngine.compiled_step`, or ``compute`` was replaced)."""
+        return self._engine.compiled_step(log) if self.compute is self._engine.compute else None
 
     def compiled(self) -> RobustTaskSpaceController:
         """The controller itself: every call already runs the compiled law (kept for older code)."""

@@ -407,7 +407,7 @@ def _task_step_unpacked(
 
 
 @njit(cache=True)
-def _task_step_at(
+def task_step_at_address(
     t: float, q: np.ndarray, v: np.ndarray, address: int, pose: Any, derived: Any, payload: Any, general: Any = None
 ) -> int:  # pragma: no cover - compiled
     """:func:`task_step_packed` with ``ints`` given by its address, ``block`` by the address ``ints`` holds."""
@@ -419,51 +419,51 @@ def _task_step_at(
 
 # One entry per (pose task, derived ρ, payload bound): each compiles only the pieces it uses.
 def _at_position(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, None, None, None)
+    return task_step_at_address(t, q, v, a, None, None, None)
 
 
 def _at_position_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, None, None, True)
+    return task_step_at_address(t, q, v, a, None, None, True)
 
 
 def _at_position_derived(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, None, True, None)
+    return task_step_at_address(t, q, v, a, None, True, None)
 
 
 def _at_position_derived_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return _task_step_at(t, q, v, a, None, True, True)
+    return task_step_at_address(t, q, v, a, None, True, True)
 
 
 def _at_pose(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, True, None, None)
+    return task_step_at_address(t, q, v, a, True, None, None)
 
 
 def _at_pose_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, True, None, True)
+    return task_step_at_address(t, q, v, a, True, None, True)
 
 
 def _at_pose_derived(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, True, True, None)
+    return task_step_at_address(t, q, v, a, True, True, None)
 
 
 def _at_pose_derived_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return _task_step_at(t, q, v, a, True, True, True)
+    return task_step_at_address(t, q, v, a, True, True, True)
 
 
 def _at_position_general(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, None, True, None, True)
+    return task_step_at_address(t, q, v, a, None, True, None, True)
 
 
 def _at_position_general_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return _task_step_at(t, q, v, a, None, True, True, True)
+    return task_step_at_address(t, q, v, a, None, True, True, True)
 
 
 def _at_pose_general(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return _task_step_at(t, q, v, a, True, True, None, True)
+    return task_step_at_address(t, q, v, a, True, True, None, True)
 
 
 def _at_pose_general_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return _task_step_at(t, q, v, a, True, True, True, True)
+    return task_step_at_address(t, q, v, a, True, True, True, True)
 
 
 #: Keyed by (pose task, derived ρ, payload bound, general derived ρ).

@@ -300,6 +300,11 @@ class PinocchioSubstepper:
         rk4_advance_at(self._address, tau, t)
         self._held_at = _NOT_HELD
 
+    def advance_address(self) -> int | None:
+        """The block :func:`~robust_ts.kernels.plant.rk4_advance_at` advances when :meth:`advance` is one compiled
+        call (the articulated-body pass compiled, ``T_d`` not a Python function), else ``None``."""
+        return self._address if self._fused else None
+
     def step(self, t: float) -> None:
         """One RK4 substep over ``[t, t + h]`` of ``(q̇, v̇) = (v, q̈)`` with the held τ (``q``, ``v`` in place)."""
         address, aba, model, data, q_stage, v_stage, net, world = self._views

@@ -35,10 +35,20 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive, vector
-from robust_ts.contracts import LoggingController, Plant, SteppedController, SteppingPlant, TaskSpaceController
+from robust_ts.contracts import (
+    CompiledLoopController,
+    CompiledStep,
+    CompiledSubstepper,
+    LoggingController,
+    Plant,
+    SteppedController,
+    SteppingPlant,
+    TaskSpaceController,
+)
 from robust_ts.control.sampling import ChatteringMonitor
 from robust_ts.errors import InvalidArgument, SimulationDiverged, SimulationStalled
-from robust_ts.kernels.plant import axpy, bad_state, first_bad_sample, rk4_combine
+from robust_ts.kernels.closed_loop import PROGRESS_LOGGED, PROGRESS_PERIOD, PROGRESS_SAMPLES, control_periods
+from robust_ts.kernels.plant import axpy, bad_state, first_bad_sample, rk4_advance_at, rk4_combine
 from robust_ts.simulation.health import warn_if_failed
 from robust_ts.simulation.result import Result
 
@@ -555,8 +565,8 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
     log = diags.start(controller, plant, n_steps // per_control + 1, per_sample % per_control == 0) if record else None
     if loop.stepper is not None and log is not None and per_sample % per_control == 0:
         try:
-            return _run_stepped(loop, compute, max_velocity, n_steps // per_control, per_sample // per_control, Q, V,
-                                TAU, diags, log, budget)  # fmt: skip
+            return _run_stepped(loop, compute, controller, max_velocity, n_steps // per_control,
+                                per_sample // per_control, Q, V, TAU, diags, log, budget)  # fmt: skip
         finally:
             if len(log):
                 monitor.check_columns(log.column("t"), log.column("A_upper"), log.column("gain"))
@@ -594,14 +604,19 @@ def _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_
 
 #: Samples between two divergence checks of :func:`_run_stepped` (one compiled call over the block).
 CHECK_EVERY = 50
+#: Samples per call of the compiled loop (:func:`_compiled_periods`; it stops at a bad state itself). Each call
+#: costs about 0.1 ms of argument handling (numba looks its two function arguments up).
+COMPILED_BLOCK = 1000
 
 
-def _run_stepped(loop: SampledLoop, compute: Controller, max_velocity: float, n_control: int, every: int,
-                 Q: np.ndarray, V: np.ndarray, TAU: np.ndarray, diags: _LoggedSamples, log: Any,
-                 budget: _Budget | None) -> int:  # fmt: skip
+def _run_stepped(loop: SampledLoop, compute: Controller, controller: Controller, max_velocity: float,
+                 n_control: int, every: int, Q: np.ndarray, V: np.ndarray, TAU: np.ndarray, diags: _LoggedSamples,
+                 log: Any, budget: _Budget | None) -> int:  # fmt: skip
     """:func:`_run_sampled`'s loop when the plant steps itself, the controller logs and every sample is a
     control instant (``every`` control periods apart): the same steps and clock, without its per-substep
-    bookkeeping (the 1 kHz hot loop).
+    bookkeeping (the 1 kHz hot loop). With one substep per period, a controller whose whole step is compiled
+    and a plant whose substep is (:func:`_compiled_loop`), the periods run in compiled blocks
+    (:func:`_compiled_periods`), to the bit as here.
 
     The state is checked for divergence over blocks of :data:`CHECK_EVERY` recorded samples (and when the
     controller raises): the run stops at the first bad sample, as a check at every sample would, only
@@ -612,28 +627,36 @@ def _run_stepped(loop: SampledLoop, compute: Controller, max_velocity: float, n_
     hold, step, append, sample = stepper.hold, stepper.step, log.append, diags.append
     q, v, tau = loop.delta, loop.v, loop.tau
     h, per_control = loop.h, loop.n_sub
-    k = checked = 0
 
-    def check(stop: int) -> None:
-        bad = first_bad_sample(Q, V, checked, stop, max_velocity)
+    def check(start: int, stop: int, t: float | None = None) -> None:
+        """Samples ``start … stop − 1`` checked for divergence; then the budget ticks at ``t`` (if given)."""
+        bad = first_bad_sample(Q, V, start, stop, max_velocity)
         if bad >= 0:
             raise _Diverged.bad_state(bad * every * per_control * h, bad)
+        if budget is not None and t is not None:
+            budget.tick(t, stop)
 
-    def diverged_first(t: float) -> None:
+    def diverged_first(t: float, start: int, k: int) -> None:
         """Before an exception of the controller or the plant goes up: a divergence it may come from."""
-        check(k)
+        check(start, k)
         if bad_state(q, v, max_velocity):
             raise _Diverged.bad_state(t, k) from None
 
+    fast = _compiled_loop(controller, compute, stepper, log) if per_control == 1 else None
+    c0 = k = 0
+    if fast is not None:
+        c0, k = _compiled_periods(fast, q, v, n_control, every, h, max_velocity, Q, V, TAU, diags, check,
+                                  diverged_first)  # fmt: skip
+    checked = k
     advance = stepper.advance if per_control == 1 else None  # hold and the one substep in one call
-    for c in range(n_control + 1):
+    for c in range(c0, n_control + 1):
         t = c * per_control * h  # the clock of _run_sampled: no drift over long runs
         try:
             u = compute(t, q, v)
             if advance is None or c == n_control:
                 hold(t, u)
         except Exception:
-            diverged_first(t)
+            diverged_first(t, checked, k)
             raise
         append(t)
         if c % every == 0:
@@ -641,24 +664,71 @@ def _run_stepped(loop: SampledLoop, compute: Controller, max_velocity: float, n_
             sample(c)
             k += 1
             if k - checked == CHECK_EVERY:
-                check(k)
+                check(checked, k, t)
                 checked = k
-                if budget is not None:
-                    budget.tick(t, k)
         if c == n_control:
             break
         if advance is not None:
             try:
                 advance(t, u)
             except Exception:  # e.g. a τ of the wrong shape, as hold() raises it above
-                diverged_first(t)
+                diverged_first(t, checked, k)
                 raise
             continue
         for _ in range(per_control):
             step(t)
             t = t + h
-    check(k)
+    check(checked, k)
     return k
+
+
+def _compiled_loop(
+    controller: Controller, compute: Controller, stepper: Any, log: Any
+) -> tuple[CompiledStep, int] | None:
+    """The controller's compiled step and the plant's compiled substep, when the loop may run both compiled: the
+    controller's own ``compute`` is what the loop calls (no clipping) and both are compiled whole."""
+    if not isinstance(controller, CompiledLoopController) or compute is not controller.compute:
+        return None
+    plant = stepper.advance_address() if isinstance(stepper, CompiledSubstepper) else None
+    if plant is None:
+        return None
+    step = controller.compiled_step(log)
+    return None if step is None else (step, plant)
+
+
+def _compiled_periods(fast: tuple[CompiledStep, int], q: np.ndarray, v: np.ndarray, n_control: int, every: int,
+                      h: float, max_velocity: float, Q: np.ndarray, V: np.ndarray, TAU: np.ndarray,
+                      diags: _LoggedSamples,
+                      check: Callable[[int, int, float | None], None],
+                      diverged_first: Callable[[float, int, int], None]) -> tuple[int, int]:  # fmt: skip
+    """Periods ``0 … n_control − 1`` of :func:`_run_stepped` in compiled blocks of :data:`COMPILED_BLOCK` samples
+    (:func:`~robust_ts.kernels.closed_loop.control_periods`), each checked for divergence when it returns. A block
+    ends early at a bad state or where a step's status needs the controller (a first near-singular step, a
+    non-finite state or τ). Returns the next period and the samples written (all checked)."""
+    step, plant = fast
+    progress = np.zeros(3, dtype=np.int64)
+    c = k = checked = 0
+    stop_on = -1  # every status bit, until the controller says which it still needs
+    while c < n_control:
+        first = -(-c // every) * every  # the next sampled period
+        stop = min(n_control, first + (COMPILED_BLOCK - 1) * every + 1)
+        progress[PROGRESS_PERIOD], progress[PROGRESS_SAMPLES], progress[PROGRESS_LOGGED] = c, k, c
+        try:
+            status = control_periods(c, stop, h, every, stop_on, step.entry, step.address, step.row, rk4_advance_at,
+                                     plant, q, v, step.rows, step.times, Q, V, TAU, progress, max_velocity)  # fmt: skip
+        except Exception:
+            at, done = int(progress[PROGRESS_PERIOD]), int(progress[PROGRESS_SAMPLES])
+            diags.items.extend(range(first, first + (done - k) * every, every))
+            step.report(int(progress[PROGRESS_LOGGED]), max(at - 1, 0) * h, 0)
+            diverged_first(at * h, checked, done)
+            raise
+        c_next, k_next = int(progress[PROGRESS_PERIOD]), int(progress[PROGRESS_SAMPLES])
+        diags.items.extend(range(first, first + (k_next - k) * every, every))
+        stop_on = step.report(c_next, (c_next - 1) * h, status)
+        c, k = c_next, k_next
+        check(checked, k, (c - 1) * h)
+        checked = k
+    return c, k
 
 
 class _LoggedSamples:

@@ -1,0 +1,106 @@
+r"""The sampled-data closed loop's control periods in one compiled call: the control step, its log row, the
+samples and the plant's RK4 substep, with no Python between them.
+
+With one substep per control period ``h``, period ``c`` is (as
+:func:`~robust_ts.simulation.simulate.simulate`'s Python loop runs it, to the bit):
+``τ = step(t, q, v)`` at ``t = c h`` (:func:`~robust_ts.kernels.step.task_step_at_address`), the step's out row
+and ``t`` into the log's row ``c``, ``(q, v, τ)`` into the samples every ``every`` periods, then ``τ`` held over
+``[t, t + h]`` and one RK4 substep of the plant (:func:`~robust_ts.kernels.plant.rk4_advance_at`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit, types
+
+from robust_ts.kernels.plant import bad_state
+from robust_ts.kernels.step import AT_SIGNATURE
+
+__all__ = ["PROGRESS_LOGGED", "PROGRESS_PERIOD", "PROGRESS_SAMPLES", "control_periods"]
+
+#: ``progress[PROGRESS_PERIOD]``: the period in progress (or the next one, once the call returns).
+PROGRESS_PERIOD = 0
+#: ``progress[PROGRESS_SAMPLES]``: the samples written.
+PROGRESS_SAMPLES = 1
+#: ``progress[PROGRESS_LOGGED]``: the log rows written.
+PROGRESS_LOGGED = 2
+
+
+def _control_periods(
+    first: int,
+    stop: int,
+    h: float,
+    every: int,
+    stop_on: int,
+    step: Any,
+    control: int,
+    row: np.ndarray,
+    advance: Any,
+    plant: int,
+    q: np.ndarray,
+    v: np.ndarray,
+    rows: np.ndarray,
+    times: np.ndarray,
+    Q: np.ndarray,
+    V: np.ndarray,
+    TAU: np.ndarray,
+    progress: np.ndarray,
+    max_velocity: float,
+) -> int:  # pragma: no cover - compiled
+    """Periods ``first ≤ c < stop``; returns the status of the last step taken. It stops after a period whose
+    status has a bit of ``stop_on``, or whose sample is a bad state (:func:`~robust_ts.kernels.plant.bad_state`:
+    not finite, or a speed over ``max_velocity``), so that the caller's divergence check finds it at once.
+
+    Args:
+        step, control: The control step ``step(t, q, v, control)`` (an entry of
+            :func:`~robust_ts.kernels.step.task_step_at`) and its integer block's address.
+        row: The step's out row (τ first), copied into ``rows[c]`` (and ``t`` into ``times[c]``).
+        advance, plant: The plant's substep ``advance(plant, τ, t)``
+            (:func:`~robust_ts.kernels.plant.rk4_advance_at`) and its integer block's address.
+        q, v: The plant's state, advanced in place.
+        Q, V, TAU: The samples, from row ``progress[PROGRESS_SAMPLES]`` on: ``(q, v)`` at ``t`` and the τ held
+            from ``t``, for each ``c`` that ``every`` divides.
+        progress: Kept current before each step and substep, so that a caller catching an exception of either
+            knows where the loop stood (:data:`PROGRESS_PERIOD`, :data:`PROGRESS_SAMPLES`,
+            :data:`PROGRESS_LOGGED`).
+    """
+    tau = row[: v.shape[0]]
+    k = progress[PROGRESS_SAMPLES]
+    status, bad = 0, False
+    for c in range(first, stop):
+        progress[PROGRESS_PERIOD] = c
+        t = c * h
+        status = step(t, q, v, control)
+        rows[c, :] = row
+        times[c] = t
+        progress[PROGRESS_LOGGED] = c + 1
+        if c % every == 0:
+            Q[k, :] = q
+            V[k, :] = v
+            TAU[k, :] = tau
+            k += 1
+            progress[PROGRESS_SAMPLES] = k
+            bad = bad_state(q, v, max_velocity)
+        advance(plant, tau, t)
+        if status & stop_on or bad:
+            progress[PROGRESS_PERIOD] = c + 1
+            return status
+    progress[PROGRESS_PERIOD] = stop
+    return status
+
+
+_INT, _FLOAT = types.int64, types.float64
+_ROW, _TABLE = types.Array(_FLOAT, 1, "C"), types.Array(_FLOAT, 2, "C")
+_VECTOR = AT_SIGNATURE.args[1]  # q, v as the step's entry takes them
+#: The substep's signature (:func:`~robust_ts.kernels.plant.rk4_advance_at`).
+ADVANCE_SIGNATURE = types.none(_INT, _ROW, _FLOAT)
+#: Compiled once for every configuration: the step and the substep are called through their addresses (numba's
+#: first-class functions), so neither is compiled again into the loop.
+control_periods = njit(
+    _INT(_INT, _INT, _FLOAT, _INT, _INT, types.FunctionType(AT_SIGNATURE), _INT, _ROW,
+         types.FunctionType(ADVANCE_SIGNATURE), _INT, _VECTOR, _VECTOR, _TABLE, _ROW, _TABLE, _TABLE, _TABLE,
+         types.Array(_INT, 1, "C"), _FLOAT),
+    cache=True,
+)(_control_periods)  # fmt: skip
