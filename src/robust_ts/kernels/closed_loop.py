@@ -10,6 +10,7 @@ and ``t`` into the log's row ``c``, ``(q, v, τ)`` into the samples every ``ever
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -96,11 +97,15 @@ _ROW, _TABLE = types.Array(_FLOAT, 1, "C"), types.Array(_FLOAT, 2, "C")
 _VECTOR = AT_SIGNATURE.args[1]  # q, v as the step's entry takes them
 #: The substep's signature (:func:`~robust_ts.kernels.plant.rk4_advance_at`).
 ADVANCE_SIGNATURE = types.none(_INT, _ROW, _FLOAT)
-#: Compiled once for every configuration: the step and the substep are called through their addresses (numba's
-#: first-class functions), so neither is compiled again into the loop.
-control_periods = njit(
-    _INT(_INT, _INT, _FLOAT, _INT, _INT, types.FunctionType(AT_SIGNATURE), _INT, _ROW,
-         types.FunctionType(ADVANCE_SIGNATURE), _INT, _VECTOR, _VECTOR, _TABLE, _ROW, _TABLE, _TABLE, _TABLE,
-         types.Array(_INT, 1, "C"), _FLOAT),
-    cache=True,
-)(_control_periods)  # fmt: skip
+
+
+@functools.cache
+def control_periods() -> Any:
+    """:func:`_control_periods`, compiled on first use (not at import: a run without the compiled loop never
+    compiles it) for its one signature. The step and the substep are called through their addresses (numba's
+    first-class functions), so neither is compiled again into the loop: it compiles once for every configuration.
+    """
+    signature = _INT(_INT, _INT, _FLOAT, _INT, _INT, types.FunctionType(AT_SIGNATURE), _INT, _ROW,
+                     types.FunctionType(ADVANCE_SIGNATURE), _INT, _VECTOR, _VECTOR, _TABLE, _ROW, _TABLE, _TABLE,
+                     _TABLE, types.Array(_INT, 1, "C"), _FLOAT)  # fmt: skip
+    return njit(signature, cache=True)(_control_periods)

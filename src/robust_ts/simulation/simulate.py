@@ -706,6 +706,7 @@ def _compiled_periods(fast: tuple[CompiledStep, int], q: np.ndarray, v: np.ndarr
     ends early at a bad state or where a step's status needs the controller (a first near-singular step, a
     non-finite state or τ). Returns the next period and the samples written (all checked)."""
     step, plant = fast
+    run = control_periods()
     progress = np.zeros(3, dtype=np.int64)
     c = k = checked = 0
     stop_on = -1  # every status bit, until the controller says which it still needs
@@ -714,8 +715,8 @@ def _compiled_periods(fast: tuple[CompiledStep, int], q: np.ndarray, v: np.ndarr
         stop = min(n_control, first + (COMPILED_BLOCK - 1) * every + 1)
         progress[PROGRESS_PERIOD], progress[PROGRESS_SAMPLES], progress[PROGRESS_LOGGED] = c, k, c
         try:
-            status = control_periods(c, stop, h, every, stop_on, step.entry, step.address, step.row, rk4_advance_at,
-                                     plant, q, v, step.rows, step.times, Q, V, TAU, progress, max_velocity)  # fmt: skip
+            status = run(c, stop, h, every, stop_on, step.entry, step.address, step.row, rk4_advance_at, plant, q, v,
+                         step.rows, step.times, Q, V, TAU, progress, max_velocity)  # fmt: skip
         except Exception:
             at, done = int(progress[PROGRESS_PERIOD]), int(progress[PROGRESS_SAMPLES])
             diags.items.extend(range(first, first + (done - k) * every, every))
