@@ -109,6 +109,11 @@ def simulate(
     leaves the arm's reach, the certified bound fails, a joint saturates most of the time; see
     :mod:`robust_ts.simulation.health`) issues a :class:`~robust_ts.errors.RunFailedWarning`.
 
+    Sampled data with one substep per control period, a controller compiled whole (a
+    :class:`~robust_ts.contracts.CompiledLoopController`: the library's laws and baselines with compiled
+    pieces) and the Pinocchio plant (a :class:`~robust_ts.contracts.CompiledSubstepper`) run in compiled
+    blocks (:mod:`robust_ts.kernels.closed_loop`), bit-identical to the Python loop any other pair takes.
+
     Returns:
         The :class:`~robust_ts.simulation.result.Result`.
 
