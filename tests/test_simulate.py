@@ -223,14 +223,17 @@ def _declining(controller):
     return controller
 
 
-@pytest.mark.parametrize("case", ["panda_pose", "panda_osc", "tuned_two_link"])
-def test_the_compiled_loop_is_the_python_loop_to_the_bit(case):
-    """A 1 kHz run in compiled blocks (control step, log row, sample, RK4 substep) gives the samples, the log and
-    the summary of the Python loop, bit for bit: the same kernels in the same order."""
+@pytest.mark.parametrize(("case", "period"), [("panda_pose", 1e-3), ("panda_osc", 1e-3), ("tuned_two_link", 1e-3),
+                                              ("paper_two_link", None), ("panda_pose", None)])  # fmt: skip
+def test_the_compiled_loop_is_the_python_loop_to_the_bit(case, period):
+    """A 1 kHz run in compiled blocks (control step, log row, sample, RK4 substep), or a continuous-time run whose
+    samples are recorded in compiled blocks (the step at each sampled state, log row, sample), gives the samples,
+    the log and the summary of the Python loop, bit for bit: the same kernels in the same order."""
     make = {
         "panda_pose": lambda: rts.scenarios.panda_pose(duration=0.3),
         "panda_osc": lambda: rts.scenarios.pose_scenario("panda", controller="osc", duration=0.3),
         "tuned_two_link": lambda: rts.scenarios.tuned_two_link(duration=0.3),
+        "paper_two_link": lambda: rts.scenarios.paper_two_link(duration=0.3),
     }[case]
     fast, slow = make(), make()
     log = fast.controller.new_log(2)
@@ -238,7 +241,7 @@ def test_the_compiled_loop_is_the_python_loop_to_the_bit(case):
     assert fast.controller.compiled_step(log) is not None
     stepper = fast.plant.substepper(fast.q0, fast.v0, 1e-3)
     assert isinstance(stepper, rts.contracts.CompiledSubstepper) and stepper.advance_address() is not None
-    runs = [rts.simulate(sc.plant, ctrl, sc.q0, sc.v0, sc.duration, control_period=1e-3, sample_period=2e-3)
+    runs = [rts.simulate(sc.plant, ctrl, sc.q0, sc.v0, sc.duration, control_period=period, sample_period=2e-3)
             for sc, ctrl in ((fast, fast.controller), (slow, _declining(slow.controller)))]  # fmt: skip
     a, b = runs
     assert len(a) == len(b) == 151
@@ -249,15 +252,17 @@ def test_the_compiled_loop_is_the_python_loop_to_the_bit(case):
     assert json.dumps(same[0], sort_keys=True) == json.dumps(same[1], sort_keys=True)
 
 
-def test_the_compiled_loop_stops_where_the_python_loop_does():
+@pytest.mark.parametrize("period", [1e-3, None])
+def test_the_compiled_loop_stops_where_the_python_loop_does(period):
     """A run that diverges in compiled blocks fails at the same sample, with the same partial result, as the Python
-    loop (which checks every 50 samples) and a check at every sample."""
+    loop (which checks every 50 samples at 1 kHz) and a check at every sample."""
     sc = rts.scenarios.paper_two_link()
-    plant = rts.Plant(sc.plant.robot, disturbance=[3e3, -3e3])  # far more than the law can hold
+    push = 3e3 if period else 3e4  # far more than the law can hold (in continuous time it holds 3e3)
+    plant = rts.Plant(sc.plant.robot, disturbance=[push, -push])
 
     def run(controller):
         with pytest.raises(rts.SimulationDiverged) as err:
-            rts.simulate(plant, controller, sc.q0, np.zeros(2), 2.0, control_period=1e-3, max_velocity=20.0)
+            rts.simulate(plant, controller, sc.q0, np.zeros(2), 2.0, control_period=period, max_velocity=20.0)
         return err.value
 
     fast = run(rts.scenarios.paper_two_link().controller)

@@ -14,7 +14,8 @@
 - :mod:`~robust_ts.kernels.step`: one control step and its packed entry point;
 - :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
 - :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant;
-- :mod:`~robust_ts.kernels.closed_loop`: the sampled-data loop's control periods (step, log, samples, substep).
+- :mod:`~robust_ts.kernels.closed_loop`: the sampled-data loop's control periods (step, log, samples, substep)
+  and a continuous-time run's samples (step, log, samples).
 
 What the step produces is checked: a τ that is not finite from a finite ``t, q, v`` (an overflow) sets
 :attr:`~robust_ts.kernels.abi.Status.NONFINITE_TORQUE`, and ``ctrl(t, q, v)`` raises

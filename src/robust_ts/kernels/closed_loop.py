@@ -1,5 +1,6 @@
-r"""The sampled-data closed loop's control periods in one compiled call: the control step, its log row, the
-samples and the plant's RK4 substep, with no Python between them.
+r"""The closed loop's hot loops in one compiled call each, with no Python between a step and the next: the
+sampled-data control periods (the control step, its log row, the samples and the plant's RK4 substep) and a
+continuous-time run's samples (the step at each sampled state, its log row and the samples).
 
 With one substep per control period ``h``, period ``c`` is (as
 :func:`~robust_ts.simulation.simulate.simulate`'s Python loop runs it, to the bit):
@@ -19,7 +20,7 @@ from numba import njit, types
 from robust_ts.kernels.plant import bad_state
 from robust_ts.kernels.step import AT_SIGNATURE
 
-__all__ = ["PROGRESS_LOGGED", "PROGRESS_PERIOD", "PROGRESS_SAMPLES", "control_periods"]
+__all__ = ["BAD_STATE", "PROGRESS_LOGGED", "PROGRESS_PERIOD", "PROGRESS_SAMPLES", "control_periods", "record_samples"]
 
 #: ``progress[PROGRESS_PERIOD]``: the period in progress (or the next one, once the call returns).
 PROGRESS_PERIOD = 0
@@ -27,6 +28,8 @@ PROGRESS_PERIOD = 0
 PROGRESS_SAMPLES = 1
 #: ``progress[PROGRESS_LOGGED]``: the log rows written.
 PROGRESS_LOGGED = 2
+#: What :func:`record_samples`'s loop returns at a bad state (a status is never negative).
+BAD_STATE = -1
 
 
 def _control_periods(
@@ -109,3 +112,63 @@ def control_periods() -> Any:
                      types.FunctionType(ADVANCE_SIGNATURE), _INT, _VECTOR, _VECTOR, _TABLE, _ROW, _TABLE, _TABLE,
                      _TABLE, types.Array(_INT, 1, "C"), _FLOAT)  # fmt: skip
     return njit(signature, cache=True)(_control_periods)
+
+
+def _record_samples(
+    first: int,
+    at: np.ndarray,
+    states: np.ndarray,
+    q0: np.ndarray,
+    stop_on: int,
+    step: Any,
+    control: int,
+    row: np.ndarray,
+    rows: np.ndarray,
+    times: np.ndarray,
+    Q: np.ndarray,
+    V: np.ndarray,
+    TAU: np.ndarray,
+    q: np.ndarray,
+    max_velocity: float,
+    progress: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    """Samples ``first + i`` of a continuous-time run at times ``at[i]`` and states ``states[:, i] = (δ, v)``
+    (as :func:`~robust_ts.simulation.simulate.simulate`'s Python loop records them, to the bit): ``q = q₀ + δ``
+    (into the scratch ``q``), the control step ``step(t, q, v, control)``, its out ``row`` into ``rows[k]`` and
+    ``t`` into ``times[k]``, and ``(q, v, τ)`` into row ``k`` of ``Q, V, TAU``.
+
+    Returns the status of the last step, after a step whose status has a bit of ``stop_on``, or
+    :data:`BAD_STATE` at a sample that is not finite or too fast (not recorded).
+    ``progress[PROGRESS_SAMPLES]``: the samples recorded.
+    """
+    nv = q0.shape[0]
+    tau = row[:nv]
+    status = 0
+    for i in range(at.shape[0]):
+        k = first + i
+        progress[PROGRESS_SAMPLES] = k
+        for j in range(nv):
+            q[j] = q0[j] + states[j, i]
+        v = states[nv:, i]
+        if bad_state(q, v, max_velocity):
+            return BAD_STATE
+        t = at[i]
+        status = step(t, q, v, control)
+        rows[k, :] = row
+        times[k] = t
+        Q[k, :] = q
+        V[k, :] = v
+        TAU[k, :] = tau
+        progress[PROGRESS_SAMPLES] = k + 1
+        if status & stop_on:
+            return status
+    return status
+
+
+@functools.cache
+def record_samples() -> Any:
+    """:func:`_record_samples`, compiled on first use for its one signature (the step through its address, as
+    in :func:`control_periods`)."""
+    signature = _INT(_INT, _ROW, types.Array(_FLOAT, 2, "A"), _ROW, _INT, types.FunctionType(AT_SIGNATURE), _INT,
+                     _ROW, _TABLE, _ROW, _TABLE, _TABLE, _TABLE, _ROW, _FLOAT, types.Array(_INT, 1, "C"))  # fmt: skip
+    return njit(signature, cache=True)(_record_samples)

@@ -47,7 +47,14 @@ from robust_ts.contracts import (
 )
 from robust_ts.control.sampling import ChatteringMonitor
 from robust_ts.errors import InvalidArgument, SimulationDiverged, SimulationStalled
-from robust_ts.kernels.closed_loop import PROGRESS_LOGGED, PROGRESS_PERIOD, PROGRESS_SAMPLES, control_periods
+from robust_ts.kernels.closed_loop import (
+    BAD_STATE,
+    PROGRESS_LOGGED,
+    PROGRESS_PERIOD,
+    PROGRESS_SAMPLES,
+    control_periods,
+    record_samples,
+)
 from robust_ts.kernels.plant import axpy, bad_state, first_bad_sample, rk4_advance_at, rk4_combine
 from robust_ts.simulation.health import warn_if_failed
 from robust_ts.simulation.result import Result
@@ -112,7 +119,8 @@ def simulate(
     Sampled data with one substep per control period, a controller compiled whole (a
     :class:`~robust_ts.contracts.CompiledLoopController`: the library's laws and baselines with compiled
     pieces) and the Pinocchio plant (a :class:`~robust_ts.contracts.CompiledSubstepper`) run in compiled
-    blocks (:mod:`robust_ts.kernels.closed_loop`), bit-identical to the Python loop any other pair takes.
+    blocks (:mod:`robust_ts.kernels.closed_loop`), bit-identical to the Python loop any other pair takes; in
+    continuous time, such a controller's samples are recorded in compiled blocks likewise.
 
     Returns:
         The :class:`~robust_ts.simulation.result.Result`.
@@ -157,7 +165,7 @@ def simulate(
     try:
         if dt is None:
             k_done = _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TAU, diags, method,
-                                     rtol, atol, max_step, diverged, budget)  # fmt: skip
+                                     rtol, atol, max_step, diverged, budget, max_velocity)  # fmt: skip
         else:
             k_done = _run_sampled(plant, compute, controller, config, nv, v0, dt, t_grid, sample_period, substep, Q,
                                   V, TAU, diags, diverged, budget=budget, max_velocity=max_velocity)  # fmt: skip
@@ -337,7 +345,7 @@ def _record(controller: Controller) -> object:
 
 
 def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TAU, diags,
-                    method, rtol, atol, max_step, diverged, budget) -> int:  # fmt: skip
+                    method, rtol, atol, max_step, diverged, budget, max_velocity) -> int:  # fmt: skip
     """Integrate in chunks of about 1 s, each one SciPy solver stepped here (as ``solve_ivp`` with ``t_eval``
     does), so that every step meets the budget, the stall check, the progress bar and the divergence check
     (a state gone NaN or too fast stops the run at that step, not at the end of its chunk: a stiff
@@ -356,7 +364,12 @@ def _run_continuous(plant, compute, controller, config, q0, v0, t_grid, Q, V, TA
 
     y = np.concatenate((np.zeros(nv), v0))
     log = diags.start(controller, plant, len(t_grid), every_sample_controlled=True)
-    store = partial(_store_continuous, compute, controller, config, nv, Q, V, TAU, diags, diverged, log)
+    step = _compiled_step(controller, compute, log) if plant.nq == nv else None
+    store: Callable[[np.ndarray, np.ndarray, int], None] = (
+        partial(_store_continuous, compute, controller, config, nv, Q, V, TAU, diags, diverged, log)
+        if step is None
+        else _CompiledSamples(step, q0, Q, V, TAU, diags, max_velocity)
+    )
     chunk = max(1, int(round(1.0 / (t_grid[1] - t_grid[0])))) if len(t_grid) > 1 else 1  # ~1 s per solve
 
     def keep(ts: list[np.ndarray], ys: list[np.ndarray], k0: int) -> None:
@@ -692,13 +705,58 @@ def _compiled_loop(
 ) -> tuple[CompiledStep, int] | None:
     """The controller's compiled step and the plant's compiled substep, when the loop may run both compiled: the
     controller's own ``compute`` is what the loop calls (no clipping) and both are compiled whole."""
-    if not isinstance(controller, CompiledLoopController) or compute is not controller.compute:
-        return None
     plant = stepper.advance_address() if isinstance(stepper, CompiledSubstepper) else None
     if plant is None:
         return None
-    step = controller.compiled_step(log)
+    step = _compiled_step(controller, compute, log)
     return None if step is None else (step, plant)
+
+
+def _compiled_step(controller: Controller, compute: Controller, log: Any) -> CompiledStep | None:
+    """The controller's compiled step logging into ``log``, when the loop calls the controller's own ``compute``
+    (no clipping) and the controller is compiled whole."""
+    if log is None or not isinstance(controller, CompiledLoopController) or compute is not controller.compute:
+        return None
+    return controller.compiled_step(log)
+
+
+class _CompiledSamples:
+    """:func:`_store_continuous` in compiled blocks (:func:`~robust_ts.kernels.closed_loop.record_samples`): the
+    control step at each sampled state, its log row and the sample, with no Python between two samples; it hands
+    back to the controller where its status needs it (a first near-singular step, a non-finite τ) and raises at a
+    bad state, as the Python loop does."""
+
+    def __init__(self, step: CompiledStep, q0: np.ndarray, Q: np.ndarray, V: np.ndarray, TAU: np.ndarray,
+                 diags: _LoggedSamples, max_velocity: float) -> None:  # fmt: skip
+        self.step, self.q0, self.Q, self.V, self.TAU = step, q0, Q, V, TAU
+        self.diags, self.max_velocity = diags, float(max_velocity)
+        self.run = record_samples()
+        self.q, self.progress = np.zeros(q0.shape[0]), np.zeros(3, dtype=np.int64)
+        self.stop_on = -1  # every status bit, until the controller says which it still needs
+
+    def __call__(self, ts: np.ndarray, ys: np.ndarray, k0: int) -> None:
+        step, progress = self.step, self.progress
+        i = 0
+        while i < len(ts):
+            try:
+                status = self.run(k0 + i, ts[i:], ys[:, i:], self.q0, self.stop_on, step.entry, step.address,
+                                  step.row, step.rows, step.times, self.Q, self.V, self.TAU, self.q, self.max_velocity,
+                                  progress)  # fmt: skip
+            except Exception:  # the samples so far stay recorded, as the Python loop's
+                self._recorded(k0 + i, ts, k0, 0)
+                raise
+            k = self._recorded(k0 + i, ts, k0, max(status, 0))
+            if status == BAD_STATE:
+                raise _Diverged.bad_state(float(ts[k - k0]), k)
+            i = k - k0
+
+    def _recorded(self, start: int, ts: np.ndarray, k0: int, status: int) -> int:
+        """Book the samples ``start …`` the last call recorded; returns how many the run has."""
+        k = int(self.progress[PROGRESS_SAMPLES])
+        self.diags.items.extend(range(start, k))
+        if k > start:
+            self.stop_on = self.step.report(k, float(ts[k - k0 - 1]), status)
+        return k
 
 
 def _compiled_periods(fast: tuple[CompiledStep, int], q: np.ndarray, v: np.ndarray, n_control: int, every: int,
