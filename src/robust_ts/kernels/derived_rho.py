@@ -29,7 +29,7 @@ Use::
 
 ``crba`` must use ``pin.Convention.WORLD``: in Pinocchio's default (local) convention it leaves
 ``data.J`` unset and ρ comes out wrong *without an error* (:meth:`DerivedRhoKernel.consistent`
-detects it). ``pin.computeAllTerms`` (the reference controller's ``RobotModel._terms``) also fills
+detects it). ``pin.computeAllTerms`` (the reference controller's ``RobotModel.terms_at``) also fills
 every buffer the kernel reads. :class:`DerivedRhoKernel` bundles those buffers. ``tests/test_derived_rho_kernel.py``
 checks every term against ``DerivedRho.at``, ``DerivedRho.general_terms`` and the oracle, and each share against
 the regressor.
@@ -118,6 +118,46 @@ def solve_transposed(J: np.ndarray, A: np.ndarray, X: np.ndarray) -> None:  # pr
             X[i, c] = s * inv
 
 
+@njit(cache=True, inline="always")
+def _gram_and_shares(J: np.ndarray, H: np.ndarray, G: np.ndarray, JJ: np.ndarray, X: np.ndarray) -> None:
+    """``JJ = J Jᵀ`` (for σ_min) and ``X = [h_i − g_i | g_i]``, the bodies' shares as columns."""
+    n, nb = J.shape[0], H.shape[0]
+    for a in range(n):
+        for c in range(a + 1):
+            s = 0.0
+            for k in range(n):
+                s += J[a, k] * J[c, k]
+            JJ[a, c] = s
+            JJ[c, a] = s
+    for k in range(n):
+        for b in range(nb):
+            X[k, b] = H[b, k] - G[b, k]
+            X[k, nb + b] = G[b, k]
+
+
+@njit(cache=True, inline="always")
+def _column_norm_sums(X: np.ndarray, nb: int) -> tuple[float, float]:
+    """Eq. 27's sums over the bodies: ``(Σ_i ‖X[:, i]‖, Σ_i ‖X[:, nb + i]‖)``, X = J⁻ᵀ[h_i − g_i | g_i]."""
+    sum_c, sum_g = 0.0, 0.0
+    for b in range(nb):
+        sc, sg = 0.0, 0.0
+        for k in range(X.shape[0]):
+            sc += X[k, b] * X[k, b]
+            sg += X[k, nb + b] * X[k, nb + b]
+        sum_c += np.sqrt(sc)
+        sum_g += np.sqrt(sg)
+    return sum_c, sum_g
+
+
+@njit(cache=True, inline="always")
+def _norm(x: np.ndarray) -> float:
+    """``‖x‖₂``, summed in index order (as the reference path's)."""
+    s = 0.0
+    for k in range(x.shape[0]):
+        s += x[k] * x[k]
+    return np.sqrt(s)
+
+
 @njit(cache=True)
 def derived_rho_kernel(
     Jw: np.ndarray,
@@ -203,29 +243,11 @@ def derived_rho_kernel(
     d, sub = work[o : o + n], work[o + n : o + 2 * n]
     check_scratch(o + 2 * n, work)
     body_shares_into(Jw, bodies, fc, ic, H, G)
-    # ---- J Jᵀ (for σ_min) and the right-hand sides [h_i − g_i | g_i]
-    for a in range(n):
-        for c in range(a + 1):
-            s = 0.0
-            for k in range(n):
-                s += J[a, k] * J[c, k]
-            JJ[a, c] = s
-            JJ[c, a] = s
-    for k in range(n):
-        for b in range(nb):
-            X[k, b] = H[b, k] - G[b, k]
-            X[k, nb + b] = G[b, k]
+    _gram_and_shares(J, H, G, JJ, X)
     solve_transposed(J, A, X)
 
     # ---- the terms
-    sum_c, sum_g = 0.0, 0.0
-    for b in range(nb):
-        sc, sg = 0.0, 0.0
-        for k in range(n):
-            sc += X[k, b] * X[k, b]
-            sg += X[k, nb + b] * X[k, nb + b]
-        sum_c += np.sqrt(sc)
-        sum_g += np.sqrt(sg)
+    sum_c, sum_g = _column_norm_sums(X, nb)
     xi_c = c_M * sum_c
     xi_g = c_M * sum_g
     of = F_HEAD + ic[I_NS] * BODY_SIZE
@@ -235,13 +257,7 @@ def derived_rho_kernel(
         bb += bk * bk
     lam_min = extreme_eigvals(JJ, T, d, sub, True, False)[0]
     xi_ft = np.sqrt(bb) / np.sqrt(lam_min)  # ‖J⁻ᵀ‖₂ ‖b‖, ‖J⁻ᵀ‖₂ = 1/σ_min(J)
-    s_drift, s_de, s_e, s_r = 0.0, 0.0, 0.0, 0.0
-    for k in range(n):
-        s_drift += drift[k] * drift[k]
-        s_de += de[k] * de[k]
-        s_e += e[k] * e[k]
-        s_r += r[k] * r[k]
-    kin = np.sqrt(s_drift) + alpha * np.sqrt(s_de) + K * np.sqrt(s_e) + alpha * np.sqrt(s_r)
+    kin = _norm(drift) + alpha * _norm(de) + K * _norm(e) + alpha * _norm(r)
     A_u = c_M / eig_min
     rho = margin * (A_u * kin + xi_c + xi_g + xi_ft)
     out[OUT_A_U] = A_u

@@ -709,6 +709,48 @@ def _friction_bound(
     return xi_ft
 
 
+@njit(cache=True, inline="always")
+def _task_rows(
+    M: np.ndarray,
+    J: np.ndarray,
+    L: np.ndarray,
+    X: np.ndarray,
+    law: Any,
+    phi_ready: bool,
+    lam_min: float,
+    lam_max: float,
+    floor: float,
+    factors: Any,
+    small: Any,
+    payload: bool,
+) -> tuple[int, float]:  # pragma: no cover - compiled
+    r"""The rows of ``J̄_kᵀ`` and of the null-space map (and ``Λ_k``) in ``factors.rows``, and the ``λ`` they are
+    bounded with: by Cholesky of ``Φ`` (m ≥ n − 1, unless it fails), by QR (m < n − 1), or, ``λ_min`` below the
+    floor, the floored inverse's ``m + n`` rows. Returns ``(rows, λ_lo)``."""
+    n, m = J.shape[1], J.shape[0]
+    if lam_min < floor:
+        return m + n, _floored_rows(L, X, lam_min, lam_max, factors, small)
+    by_qr = n > m + 1
+    if not by_qr:
+        Lphi, ok = _phi_factor(X, law, phi_ready, small)
+        by_qr = not ok
+        if ok:
+            _cholesky_rows(M, J, L, X, Lphi, factors, small, payload)
+    if by_qr:
+        _qr_rows(L, X, factors, small, payload)
+    return n, lam_min
+
+
+@njit(cache=True, inline="always")
+def _demand_norm(e: np.ndarray, de: np.ndarray, drift: np.ndarray, r: np.ndarray, K: float, alpha: float) -> float:
+    r"""``‖ẍ_d − J̇q̇ + α ė + K e + α r‖``: the task acceleration the inertia deviation multiplies."""
+    s = 0.0
+    for a in range(e.shape[0]):
+        x = drift[a] + alpha * de[a] + K * e[a] + alpha * r[a]
+        s += x * x
+    return np.sqrt(s)
+
+
 @njit(cache=True)
 def general_rho_kernel(
     Jw: np.ndarray,
@@ -819,18 +861,7 @@ def general_rho_kernel(
         gram(X, 0, m, Phi)
 
     # ---- the rows of J̄_kᵀ and of the null-space map (and Λ_k), A_u and β
-    if lam_min >= floor:
-        nrow, lam_lo = n, lam_min
-        by_qr = n > m + 1
-        if not by_qr:
-            Lphi, ok = _phi_factor(X, law, phi_ready, small)
-            by_qr = not ok
-            if ok:
-                _cholesky_rows(M, J, L, X, Lphi, factors, small, payload)
-        if by_qr:
-            _qr_rows(L, X, factors, small, payload)
-    else:
-        nrow, lam_lo = m + n, _floored_rows(L, X, lam_min, lam_max, factors, small)
+    nrow, lam_lo = _task_rows(M, J, L, X, law, phi_ready, lam_min, lam_max, floor, factors, small, payload)
     R = matrix_view(factors.rows, 0, nrow, n)
     A_dev, hi_eff, lam_up = c_M / lam_lo, hi, lam_lo / hi
     if payload:
@@ -848,11 +879,7 @@ def general_rho_kernel(
         y[k] = h[k] - tau0[k]
     xi_n = beta * _column_bounds(R, m, y, n)[1]
     xi_ft = _friction_bound(R, m, v, fc, F_HEAD + ns * BODY_SIZE, beta)
-    s_kin = 0.0
-    for a in range(m):
-        x = drift[a] + alpha * de[a] + K * e[a] + alpha * r[a]
-        s_kin += x * x
-    kin = np.sqrt(s_kin)
+    kin = _demand_norm(e, de, drift, r, K, alpha)
     rho = margin * (A_dev * kin + xi_c + xi_g + xi_ft + xi_n)
     out[OUT_A_U] = A_dev
     out[OUT_INERTIA] = A_dev * kin

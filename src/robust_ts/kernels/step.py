@@ -169,6 +169,92 @@ def posture_torque(
             tau0[k] = tmp[k]
 
 
+@njit(cache=True, inline="always")
+def own_dynamics(
+    q: np.ndarray,
+    v: np.ndarray,
+    M: np.ndarray,
+    h: np.ndarray,
+    Jw: np.ndarray,
+    vi: np.ndarray,
+    agf: np.ndarray,
+    fc: np.ndarray,
+    ic: np.ndarray,
+    work: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    r"""The step's own passes where Pinocchio's are not run.
+
+    With :attr:`Flag.KINEMATICS`: ``data.oMi``, ``data.J`` and ``M`` at ``q``
+    (:func:`~robust_ts.kernels.kinematics.joint_space_inertia`, instead of ``pin.crba``). With :attr:`Flag.BIAS`:
+    ``h = C q̇ + g`` and the frame joint's ``v``, ``a_gf`` (:func:`~robust_ts.kernels.rnea.bias_forces`, instead of
+    ``data.nle``). Returns ``(h, vi, agf)``: the step's own, else those passed in.
+    """
+    n, m = ic[Flag.N], ic[Flag.M]
+    _, _, c_g, _, _, _, _, c_bodies, c_model, _ = constants_offsets(n, m)
+    o_state, o_h, o_rnea, _ = bias_offsets(n)
+    _, _, i_joints, _ = flags_offsets(n, m)
+    joints = carray(as_int_pointer(ic[i_joints:].ctypes.data), (n, N_JOINT_COLUMNS))
+    if ic[Flag.KINEMATICS] != 0:  # data.oMi, data.J and data.M at q, instead of pin.crba (its scratch: the pass's)
+        last = joints[n - 1]  # the last joint's coordinates end q (Pinocchio orders them)
+        if q.shape[0] != last[JointColumn.CONFIG] + 1 + last[JointColumn.UNBOUNDED]:
+            raise ValueError("the step's `q` has the wrong size")
+        joint_space_inertia(q, matrix_view(fc, c_model, n, N_BODY_COLUMNS), joints,
+                            matrix_view(work, o_rnea, n, WORK_WIDTH), Jw, M)  # fmt: skip
+    if ic[Flag.BIAS] != 0:  # h_k and the joints' v, a_gf from crba's kinematics, instead of data.nle, data.v, data.a_gf
+        state, h = matrix_view(work, o_state, n, JOINT_STATE_WIDTH), work[o_h : o_h + n]
+        bias_forces(v, Jw, joints, fc[c_bodies:], fc[c_g : c_g + 3], state, work[o_rnea:], h)
+        joint = ic[Flag.FRAME_JOINT] - 1
+        vi = state[joint, JointState.VELOCITY : JointState.VELOCITY + 6]
+        agf = state[joint, JointState.ACCELERATION : JointState.ACCELERATION + 6]
+    return h, vi, agf
+
+
+@njit(cache=True, inline="always")
+def step_rho(
+    Jw: np.ndarray,
+    J: np.ndarray,
+    M: np.ndarray,
+    h: np.ndarray,
+    tau0: np.ndarray,
+    e: np.ndarray,
+    de: np.ndarray,
+    drift: np.ndarray,
+    r: np.ndarray,
+    v: np.ndarray,
+    params: np.ndarray,
+    ic: np.ndarray,
+    spec: np.ndarray,
+    rest: np.ndarray,
+    mu: float,
+    derived: Any,
+    general: Any,
+) -> float:  # pragma: no cover - compiled
+    r"""The step's ρ (:class:`~robust_ts.kernels.abi.RhoKind`): given (:attr:`Param.RHO`), the polynomial
+    ``ρ(‖e‖, ‖ė‖)``, Eq. 26–27 (:func:`~robust_ts.kernels.derived_rho.derived_rho_kernel`) or the general
+    derived ρ (:func:`~robust_ts.kernels.general_rho.general_rho_kernel`, which reuses the law's factors of ``Φ``).
+    """
+    n, m = ic[Flag.N], ic[Flag.M]
+    rho_kind = ic[Flag.RHO]
+    rho = params[Param.RHO]
+    if rho_kind == RhoKind.POLYNOMIAL:
+        rho = polynomial_rho(e, de, params)
+    if derived is not None:
+        if general is not None:
+            if rho_kind == RhoKind.DERIVED_GENERAL:
+                up_min = spec[SPEC_PAYLOAD_LOWER] if derived[1][I_REUSE_PAYLOAD] != 0 else -1.0
+                # the law factored Φ itself (not damped), so the bound may read L_Φ
+                factored = (ic[Flag.KNOWN_DYNAMICS] != 0 or ic[Flag.NULL_SPACE] != 0) and spec[SPEC_DAMPING] == 0.0
+                L_law, X_law, Z_law, L_phi = operational_factors(rest, n, m, mu > 0.0)
+                rho = general_rho_kernel(Jw, derived[2], J, M, h, tau0, e, de, drift, r, v, params[Param.K],
+                                         params[Param.ALPHA], spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX], up_min,
+                                         derived[0], derived[1], derived[3], derived[4],
+                                         (L_law, X_law, Z_law, L_phi, factored))  # fmt: skip
+        elif rho_kind == RhoKind.DERIVED:
+            rho = derived_rho_kernel(Jw, derived[2], J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
+                                     spec[SPEC_LAM_MIN], derived[0], derived[1], derived[3], derived[4])  # fmt: skip
+    return rho
+
+
 @njit(cache=True)
 def task_step(
     t: float,
@@ -226,23 +312,10 @@ def task_step(
     if v.shape[0] != n:
         raise ValueError("the step's `v` has the wrong size")
     params = fc[:N_PARAMS]
-    _, _, c_g, c_off, c_arm, _, c_metric, c_bodies, c_model, _ = constants_offsets(n, m)
+    _, _, _, c_off, c_arm, _, c_metric, _, _, _ = constants_offsets(n, m)
     o_vec, o_diag, o_task, o_task_J, _ = out_offsets(n, m)
-    o_state, o_h, o_rnea, w = bias_offsets(n)
-    _, _, i_joints, _ = flags_offsets(n, m)
-    joints = carray(as_int_pointer(ic[i_joints:].ctypes.data), (n, N_JOINT_COLUMNS))
-    if ic[Flag.KINEMATICS] != 0:  # data.oMi, data.J and data.M at q, instead of pin.crba (its scratch: the pass's)
-        last = joints[n - 1]  # the last joint's coordinates end q (Pinocchio orders them)
-        if q.shape[0] != last[JointColumn.CONFIG] + 1 + last[JointColumn.UNBOUNDED]:
-            raise ValueError("the step's `q` has the wrong size")
-        joint_space_inertia(q, matrix_view(fc, c_model, n, N_BODY_COLUMNS), joints,
-                            matrix_view(work, o_rnea, n, WORK_WIDTH), Jw, M)  # fmt: skip
-    if ic[Flag.BIAS] != 0:  # h_k and the joints' v, a_gf from crba's kinematics, instead of data.nle, data.v, data.a_gf
-        state, h = matrix_view(work, o_state, n, JOINT_STATE_WIDTH), work[o_h : o_h + n]
-        bias_forces(v, Jw, joints, fc[c_bodies:], fc[c_g : c_g + 3], state, work[o_rnea:], h)
-        joint = ic[Flag.FRAME_JOINT] - 1
-        vi = state[joint, JointState.VELOCITY : JointState.VELOCITY + 6]
-        agf = state[joint, JointState.ACCELERATION : JointState.ACCELERATION + 6]
+    w = bias_offsets(n)[3]
+    h, vi, agf = own_dynamics(q, v, M, h, Jw, vi, agf, fc, ic, work)
     J6 = matrix_view(work, w, 6, n)
     J = matrix_view(work, w + 6 * n, m, n)
     w += 6 * n + m * n
@@ -287,24 +360,7 @@ def task_step(
         operational_space(M, h, J, tau0, Jc, mu, params, ic, acc_w, acc_n, spec, rest)
     else:
         operational_space(M, h, J, tau0, None, 0.0, params, ic, acc_w, acc_n, spec, rest)
-    rho_kind = ic[Flag.RHO]
-    rho = params[Param.RHO]
-    if rho_kind == RhoKind.POLYNOMIAL:
-        rho = polynomial_rho(e, de, params)
-    if derived is not None:
-        if general is not None:
-            if rho_kind == RhoKind.DERIVED_GENERAL:
-                up_min = spec[SPEC_PAYLOAD_LOWER] if derived[1][I_REUSE_PAYLOAD] != 0 else -1.0
-                # the law factored Φ itself (not damped), so the bound may read L_Φ
-                factored = (ic[Flag.KNOWN_DYNAMICS] != 0 or ic[Flag.NULL_SPACE] != 0) and spec[SPEC_DAMPING] == 0.0
-                L_law, X_law, Z_law, L_phi = operational_factors(rest, n, m, mu > 0.0)
-                rho = general_rho_kernel(Jw, derived[2], J, M, h, tau0, e, de, drift, r, v, params[Param.K],
-                                         params[Param.ALPHA], spec[SPEC_LAM_MIN], spec[SPEC_LAM_MAX], up_min,
-                                         derived[0], derived[1], derived[3], derived[4],
-                                         (L_law, X_law, Z_law, L_phi, factored))  # fmt: skip
-        elif rho_kind == RhoKind.DERIVED:
-            rho = derived_rho_kernel(Jw, derived[2], J, e, de, drift, r, v, params[Param.K], params[Param.ALPHA],
-                                     spec[SPEC_LAM_MIN], derived[0], derived[1], derived[3], derived[4])  # fmt: skip
+    rho = step_rho(Jw, J, M, h, tau0, e, de, drift, r, v, params, ic, spec, rest, mu, derived, general)
     robust_term(e, r, rho, phi, spec, A_lower, params, ic, u_r, out[o_diag : o_diag + N_DIAG])
     joint_torque(J, acc_w, u_r, acc_n, tau0, ic, f, tau)
     return step_status(t, q, v, tau, spec, params)
