@@ -229,7 +229,7 @@ def test_local_convention_crba_is_caught_by_the_consistency_check(case):
     _fill(model, data, ctx.q, ctx.v)
     assert kernel.at(ctx) == pytest.approx(expected["rho"], rel=RTOL)
     assert kernel.consistent()
-    # computeAllTerms (the reference controller's RobotModel._terms) fills the same buffers
+    # computeAllTerms (the reference controller's RobotModel.terms_at) fills the same buffers
     pin.computeAllTerms(model, data, ctx.q, ctx.v)
     assert kernel.at(ctx) == pytest.approx(expected["rho"], rel=RTOL)
 

@@ -99,11 +99,11 @@ def test_task_noise_moves_the_measured_task_position_by_its_size(tuned):
     model, task = ctrl0.model, ctrl0.task
     q, v = tuned.q0, np.zeros(2)
     fid = model.frame_id(ctrl0.frame)
-    x_true = task.state(model._terms(q, v, fid), v, ctrl0.reference(0.0)).x
+    x_true = task.state(model.terms_at(q, v, fid), v, ctrl0.reference(0.0)).x
     dx = []
     for k in range(400):
         qm, _ = ctrl.measure(k * DT, q, v)
-        dx.append(task.state(model._terms(qm, v, fid), v, ctrl0.reference(0.0)).x - x_true)
+        dx.append(task.state(model.terms_at(qm, v, fid), v, ctrl0.reference(0.0)).x - x_true)
     dx = np.array(dx)
     assert dx.std() == pytest.approx(2e-3, rel=0.1)
     n = ctrl._x_noise[:400]
@@ -230,7 +230,7 @@ class _PreviousFaultyController:
 
     def _task_offset(self, q, v, k):
         model, task = self.controller.model, self.controller.task
-        terms = model._terms(q, v, self._fid)
+        terms = model.terms_at(q, v, self._fid)
         J = task.state(terms, v, self.controller.reference(k * self.period)).J
         return np.linalg.pinv(J) @ self._x_noise[min(k, len(self._x_noise) - 1)]
 

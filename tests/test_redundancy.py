@@ -102,7 +102,7 @@ def test_payload_bounds_hold_on_random_plants(panda, task):
         ).apply(panda)
         for _ in range(3):
             q = pin.randomConfiguration(panda.model)
-            tk, tt = panda._terms(q, np.zeros(panda.nv), fid), plant._terms(q, np.zeros(panda.nv), fid)
+            tk, tt = panda.terms_at(q, np.zeros(panda.nv), fid), plant.terms_at(q, np.zeros(panda.nv), fid)
             ref = (tk.pose, np.zeros(6), np.zeros(6)) if isinstance(task, rts.PoseTask) else (np.zeros(3),) * 3
             J = task.state(tk, np.zeros(panda.nv), ref).J
             lam_k = np.linalg.eigvalsh(J @ np.linalg.solve(tk.M, J.T))

@@ -21,7 +21,7 @@ import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 # Only the standard library and robust_ts.errors here: `robust-ts --help` must not import numpy, Pinocchio or
 # numba (tests/test_cli_run.py checks it); each command imports what it needs after parsing.
@@ -496,9 +496,19 @@ _DESCRIPTIONS = {
 }
 
 
+_Subcommands: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The ``robust-ts`` parser: one subcommand per job (``paper``, ``bench``, ``run``, ``sweep``)."""
     parser = argparse.ArgumentParser(prog="robust-ts", description="Robust task-space tracking control on Pinocchio.")
     sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_paper, _add_bench, _add_run, _add_sweep):
+        add(sub)
+    return parser
+
+
+def _add_paper(sub: _Subcommands) -> None:
     p = sub.add_parser("paper", help="reproduce the paper's two-link case study", description=_DESCRIPTIONS["paper"])
     p.add_argument("--out", default="out/paper", help="output directory (default: out/paper)")
     p.add_argument("--control-period", type=positive_float, default=None, metavar="DT",
@@ -512,12 +522,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", action="store_true",
                    help="replay the main run in a live Meshcat viewer on 127.0.0.1 (needs meshcat)")  # fmt: skip
     p.set_defaults(func=cmd_paper)
-    b = sub.add_parser("bench", help="time the control loop against the Pinocchio floor",
+
+
+def _add_bench(sub: _Subcommands) -> None:
+    p = sub.add_parser("bench", help="time the control loop against the Pinocchio floor",
                        description=_DESCRIPTIONS["bench"])  # fmt: skip
-    b.add_argument("--arms", default="two_link,ur5,panda", help="comma-separated arms (default: two_link,ur5,panda)")
-    b.add_argument("--quick", action="store_true", help="skip the 10 s runs")
-    b.add_argument("--json", default=None, metavar="FILE", help="also write the rows as JSON")
-    b.set_defaults(func=cmd_bench)
+    p.add_argument("--arms", default="two_link,ur5,panda", help="comma-separated arms (default: two_link,ur5,panda)")
+    p.add_argument("--quick", action="store_true", help="skip the 10 s runs")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the rows as JSON")
+    p.set_defaults(func=cmd_bench)
+
+
+def _add_run(sub: _Subcommands) -> None:
     p = sub.add_parser("run", help="robust vs computed torque, OSC and joint PD on an example_robot_data arm or a URDF",
                        description=_DESCRIPTIONS["run"])  # fmt: skip
     src = p.add_mutually_exclusive_group(required=True)
@@ -558,6 +574,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_run)  # fmt: skip
 
+
+def _add_sweep(sub: _Subcommands) -> None:
     p = sub.add_parser("sweep", help="Monte-Carlo sweep over sampled true plants (and faults)",
                        description=_DESCRIPTIONS["sweep"])  # fmt: skip
     p.add_argument("--scenario", default="paper", choices=("paper", "tuned"), help="scenario (default: paper)")
@@ -576,7 +594,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", choices=("pinocchio", "mujoco"), default="pinocchio",
                    help="physics engine of every sample (mujoco: pip install 'robust_ts[mujoco]')")  # fmt: skip
     p.set_defaults(func=cmd_sweep)
-    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from robust_ts.control.baselines import IKJointTrajectory, JointPDGravity, OperationalSpaceController
 from robust_ts.control.design import GainDesign, design_gains
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.robust import RobustTaskSpaceController
@@ -273,8 +274,6 @@ def joint_pd_baseline(
     joint ``i`` feels when the others move freely: each joint is a critically
     damped loop at ``ω`` (at most) and the sampled loop stays stable.
     """
-    from robust_ts.control.baselines import IKJointTrajectory, JointPDGravity
-
     m_diag = 1.0 / np.diag(np.linalg.inv(known.terms(q0, np.zeros(known.nv)).M))
     traj = IKJointTrajectory(known, reference, duration, q0, task)
     w = float(np.sqrt(bandwidth_sq))
@@ -336,8 +335,6 @@ def _uncertainty(
 
 def path_configurations(robot: RobotModel, reference: Any, task: Task, q0: np.ndarray, times: Any) -> np.ndarray:
     """IK solutions of the known model along a reference (seeded one from the next), ``(len(times), nq)``."""
-    from robust_ts.control.baselines import IKJointTrajectory
-
     times = np.asarray(times, float)
     traj = IKJointTrajectory(robot, reference, float(times[-1]), q0, task, knots_per_second=len(times) / times[-1])
     return np.array([traj(float(t))[0] for t in times])
@@ -432,8 +429,6 @@ def _make_controller(
     kind: str, design: GainDesign, q0: np.ndarray, duration: float, control_period: float | None
 ) -> Controller:
     """The robust law of ``design`` or one of its baselines, all with the same K, α (see :func:`pose_scenario`)."""
-    from robust_ts.control.baselines import OperationalSpaceController
-
     known, task, reference, K, alpha = design.model, design.task, design.reference, design.K, design.alpha
     posture = design.posture
     if kind == "robust":

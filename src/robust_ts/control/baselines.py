@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from robust_ts._validate import positive, time, vector
+from robust_ts._validate import per_joint, positive, time, vector
 from robust_ts.contracts import CompiledStep, Reference
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay
@@ -261,8 +261,6 @@ class JointPDGravity:
         Kp: float | npt.ArrayLike = 400.0,
         Kd: float | npt.ArrayLike = 40.0,
     ) -> None:
-        from robust_ts._validate import per_joint
-
         if not isinstance(model, RobotModel):
             raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
         if not callable(joint_reference):

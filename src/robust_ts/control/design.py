@@ -51,6 +51,7 @@ import numpy.typing as npt
 
 from robust_ts._validate import positive
 from robust_ts.contracts import InertiaBounds, Reference
+from robust_ts.control.baselines import IKJointTrajectory
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
 from robust_ts.control.robust import RobustTaskSpaceController
@@ -263,12 +264,9 @@ def design_gains(
         raise InvalidArgument(f"`uncertainty` must be an UncertaintySet, got {type(uncertainty).__name__}")
     alpha = float(alpha) if alpha is not None else positive(bandwidth, "bandwidth") / dt
     K = float(K) if K is not None else alpha**2
-    lo, hi = uncertainty.mass_lo, uncertainty.mass_hi
-    bounds: InertiaBounds
-    if uncertainty.payload_max > 0:
-        bounds = PayloadBounds(known, lo, hi, Payload(uncertainty.payload_max, uncertainty.payload_offset))
-    else:
-        bounds = MassIntervalBounds(lo, hi)
+    if layer not in ("floor", "path"):
+        raise InvalidArgument(f"`layer` must be 'floor' or 'path', got {layer!r}")
+    bounds = _inertia_bounds(known, uncertainty)
     if isinstance(posture, str):
         if posture != "auto":
             raise InvalidArgument(f"`posture` must be 'auto', a Posture or None, got {posture!r}")
@@ -278,62 +276,104 @@ def design_gains(
     rho = DerivedRho(known, uncertainty)
     phi = ExponentialDecay(1.0, phi_rate, floor=phi_floor)
 
-    # ---- the path: IK of the known model along the reference, and the law's ρ, Ā, A̲ there
-    from robust_ts.control.baselines import IKJointTrajectory
-
     times = np.linspace(0.0, duration, path_samples)
     traj = IKJointTrajectory(known, reference, duration, q0, task, knots_per_second=max(20.0, path_samples / duration))
-    n = len(times)
-    path_rho, A_up, A_lo, sigma = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
-    torque = np.zeros((n, known.nv))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the probe's Python-path and singularity notes (the real controller's stay)
-        probe = RobustTaskSpaceController(known, task, reference, K=K, alpha=alpha, epsilon=1.0, phi=phi, rho=rho,
-                                          bounds=bounds, posture=posture, task_metric=S,
-                                          singular_threshold=singular_threshold)  # fmt: skip
-        for i, t in enumerate(times):
-            q, v, a = traj(float(t))
-            probe(float(t), q, v)
-            d = probe.last
-            assert d is not None  # a step has run
-            path_rho[i], A_up[i], A_lo[i], sigma[i] = d.rho, d.A_upper, d.A_lower, d.sigma
-            terms = known.terms(q, v)
-            torque[i] = terms.M @ a + terms.h
+    probe = _PathProbe(known, task, reference, K, alpha, phi, rho, bounds, posture, S, singular_threshold)
+    path_rho, A_up, A_lo, sigma, torque = probe.along(traj, times)
     worst = float(np.max(A_up**3 * path_rho**2 / A_lo))
     eps_path = worst * dt / (max_loop_gain * phi_floor)  # robust_gains_for's rule, ρ derived along the path
-    if layer not in ("floor", "path"):
-        raise InvalidArgument(f"`layer` must be 'floor' or 'path', got {layer!r}")
     epsilon = eps_path if layer == "path" else 1e-3 * eps_path
     # at the floor εφ = dt Ā³ρ²/(g A̲) whatever ε: the same Lemma bound for both rules
     index = float(np.max(dt * A_up**3 * path_rho**2 / (A_lo * max(epsilon * phi_floor, worst * dt / max_loop_gain))))
     bound = ultimate_error_bound(eps_path, phi_floor, alpha, K)
     scale = float(np.linalg.norm(np.linalg.inv(S), 2)) if S is not None else 1.0
-    effort = np.asarray(known.effort_limit, float)
-    limited = np.isfinite(effort) & (effort > 0)
-    effort_ratio = float(np.max(np.abs(torque[:, limited]) / effort[limited])) if limited.any() else 0.0
-
-    issues = []
-    if not np.all(np.isfinite(path_rho)):
-        issues.append("the derived rho is not finite along the path")
-    if singular_threshold > 0 and sigma.min() < singular_threshold:
-        issues.append(f"the path comes within sigma = {sigma.min():.3g} of a singularity (threshold "
-                      f"{singular_threshold:g}): the damped law is outside the bound")  # fmt: skip
-    c_M = uncertainty.mass_deviation
-    if effort_ratio * (1.0 + c_M) > 1.0:
-        j = int(np.argmax(np.max(np.abs(torque), axis=0) / np.where(limited, effort, np.inf)))
-        issues.append(f"joint {j + 1} needs {effort_ratio * (1 + c_M):.2f}× its effort limit along the path "
-                      f"(with the {c_M:.0%} mass uncertainty): saturation voids the bound")  # fmt: skip
+    effort_ratio = _effort_ratio(torque, known.effort_limit)
+    issues = _issues(path_rho, sigma, torque, known.effort_limit, effort_ratio, singular_threshold,
+                     uncertainty.mass_deviation)  # fmt: skip
     design = GainDesign(
         model=known, task=task, reference=reference, K=K, alpha=alpha, epsilon=float(epsilon), phi=phi, rho=rho,
         bounds=bounds, metric=S, posture=posture, control_period=dt, max_loop_gain=max_loop_gain,
         uncertainty=uncertainty, path_times=times, path_rho=path_rho, path_A_upper=A_up, path_A_lower=A_lo,
         path_torque=torque, chattering_index=index, ultimate_bound=bound, ultimate_bound_task=scale * bound,
         effort_ratio=effort_ratio, min_sigma=float(sigma.min()), singular_threshold=singular_threshold,
-        issues=tuple(issues),
+        issues=issues,
     )  # fmt: skip
     if warn and issues:
         warnings.warn("gain design cannot certify the run: " + "; ".join(issues), GainDesignWarning, stacklevel=2)
     return design
+
+
+def _inertia_bounds(known: RobotModel, uncertainty: UncertaintySet) -> InertiaBounds:
+    """(Ā, A̲) for the uncertainty set: the payload bound if it carries a payload, else the mass interval."""
+    lo, hi = uncertainty.mass_lo, uncertainty.mass_hi
+    if uncertainty.payload_max > 0:
+        return PayloadBounds(known, lo, hi, Payload(uncertainty.payload_max, uncertainty.payload_offset))
+    return MassIntervalBounds(lo, hi)
+
+
+def _effort_ratio(torque: np.ndarray, effort_limit: npt.ArrayLike) -> float:
+    """``max |τ_j| / τ̄_j`` over the path and the joints with a finite, positive effort limit (0 if none)."""
+    effort = np.asarray(effort_limit, float)
+    limited = np.isfinite(effort) & (effort > 0)
+    return float(np.max(np.abs(torque[:, limited]) / effort[limited])) if limited.any() else 0.0
+
+
+@dataclass(frozen=True)
+class _PathProbe:
+    """The law's ρ, Ā, A̲, σ and the known inverse-dynamics torque ``M̂ q̈ + ĥ`` along a joint path."""
+
+    known: RobotModel
+    task: Task
+    reference: Reference
+    K: float
+    alpha: float
+    phi: ExponentialDecay
+    rho: DerivedRho
+    bounds: InertiaBounds
+    posture: Posture | None
+    metric: np.ndarray | None
+    singular_threshold: float
+
+    def along(self, traj: IKJointTrajectory, times: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(ρ, Ā, A̲, σ, τ)`` at each of ``times`` on ``traj`` (the last four ``(n,)``, τ ``(n, nv)``)."""
+        n = len(times)
+        path_rho, A_up, A_lo, sigma = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        torque = np.zeros((n, self.known.nv))
+        with warnings.catch_warnings():
+            # the probe's Python-path and singularity notes (the real controller's stay)
+            warnings.simplefilter("ignore")
+            probe = RobustTaskSpaceController(
+                self.known, self.task, self.reference, K=self.K, alpha=self.alpha, epsilon=1.0, phi=self.phi,
+                rho=self.rho, bounds=self.bounds, posture=self.posture, task_metric=self.metric,
+                singular_threshold=self.singular_threshold,
+            )  # fmt: skip
+            for i, t in enumerate(times):
+                q, v, a = traj(float(t))
+                probe(float(t), q, v)
+                d = probe.last
+                assert d is not None  # a step has run
+                path_rho[i], A_up[i], A_lo[i], sigma[i] = d.rho, d.A_upper, d.A_lower, d.sigma
+                terms = self.known.terms(q, v)
+                torque[i] = terms.M @ a + terms.h
+        return path_rho, A_up, A_lo, sigma, torque
+
+
+def _issues(path_rho: np.ndarray, sigma: np.ndarray, torque: np.ndarray, effort_limit: npt.ArrayLike,
+            effort_ratio: float, singular_threshold: float, c_M: float) -> tuple[str, ...]:  # fmt: skip
+    """What keeps the design from certifying a run: a non-finite ρ, a near-singular path, saturation."""
+    effort = np.asarray(effort_limit, float)
+    limited = np.isfinite(effort) & (effort > 0)
+    issues = []
+    if not np.all(np.isfinite(path_rho)):
+        issues.append("the derived rho is not finite along the path")
+    if singular_threshold > 0 and sigma.min() < singular_threshold:
+        issues.append(f"the path comes within sigma = {sigma.min():.3g} of a singularity (threshold "
+                      f"{singular_threshold:g}): the damped law is outside the bound")  # fmt: skip
+    if effort_ratio * (1.0 + c_M) > 1.0:
+        j = int(np.argmax(np.max(np.abs(torque), axis=0) / np.where(limited, effort, np.inf)))
+        issues.append(f"joint {j + 1} needs {effort_ratio * (1 + c_M):.2f}× its effort limit along the path "
+                      f"(with the {c_M:.0%} mass uncertainty): saturation voids the bound")  # fmt: skip
+    return tuple(issues)
 
 
 __all__ = ["GainDesign", "GainDesignWarning", "design_gains", "robust_gains_for"]

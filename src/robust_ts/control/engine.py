@@ -29,6 +29,7 @@ from typing import Any, NoReturn
 import numpy as np
 import pinocchio as pin
 
+from robust_ts._validate import raise_not_finite, time, vector
 from robust_ts.contracts import CompiledStep, InertiaBounds, PackedReference, Reference, RhoBound
 from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
 from robust_ts.control.phi import ExponentialDecay
@@ -158,38 +159,13 @@ class LawEngine:
         self.pose = isinstance(task, PoseTask)
         self.layout = OutLayout(n, m, self.pose)
         self._rho_kind = _rho_kind(spec.rho, robot, m)
-        #: The joint table of the step's own bias forces (``None``: a joint of several velocities, so
-        #: ``pin.nonLinearEffects`` gives ``h_k``).
-        self._joints = joint_table(model, self._data)
-        #: Whether the kernel computes ``h_k`` itself (:mod:`~robust_ts.kernels.rnea`) instead of ``data.nle``.
-        self.bias_compiled = self._joints is not None
-        #: The joints' rows of the step's own kinematics and ``M`` (:mod:`~robust_ts.kernels.kinematics`), or
-        #: ``None``: ``pin.crba`` before the step (a joint the compiled passes do not know).
-        self._articulation = articulated_model(model) if self._joints is not None else None
-        #: Whether the kernel fills ``data.oMi``, ``data.J`` and ``data.M`` itself instead of ``pin.crba``.
-        self.kinematics_compiled = self._articulation is not None
-        if self._articulation is not None and self._joints is not None:
-            self._joints[:, JointColumn.KIND] = self._articulation[1][:, BodyInt.KIND]
+        self._joint_tables()
         kind, packed = self._packed_reference()
         self.python_pieces = self._python_pieces(kind)
         #: Whether the whole step is one compiled call (else: a task, ρ or bounds in Python, the law compiled).
         self.fused = fused = not any(p in self.python_pieces for p in ("task", "rho", "bounds"))
-        fc = self._constants(packed)
         ic = self._flags(kind)
-        nf, no = fc.size, self.layout.size
-        self._block = np.concatenate((fc, np.zeros(no + work_size(n, m))))
-        self._fc, self._params = self._block[:nf], self._block[:N_PARAMS]
-        self._out = self._block[nf : nf + no]
-        self._work = self._block[nf + no :]
-        self._tau = self._out[:n]
-        self._buffers = self._pinocchio_buffers()
-        addresses = [buf.ctypes.data for buf in self._buffers]
-        self._rho_arrays = self._derived_rho_arrays()
-        for a in self._rho_arrays:
-            addresses += [a.ctypes.data, a.shape[0]]
-        head = [*addresses, self._block.ctypes.data, self._block.size, nf, no]
-        self._ints = np.concatenate((np.array(head, dtype=np.int64), ic))
-        self._ic = self._ints[PACKED_HEAD:]
+        self._pack(self._constants(packed), ic)
         self.status = 0
         self._t: float | None = None
         self._singular_warned = False
@@ -204,13 +180,55 @@ class LawEngine:
         self.compute: Callable[[float, np.ndarray, np.ndarray], np.ndarray] = (
             self._fused_compute() if fused else self._python_compute
         )
-        from robust_ts._validate import raise_not_finite, time, vector
+        checked = self._checked()
+        #: ``compute`` with the input checks of a controller's ``__call__`` (which is this); the fused step's fast
+        #: path leaves to Pinocchio and to the kernel's signature what they check anyway (:meth:`_fused_compute`).
+        self.call: Callable[[Any, Any, Any], np.ndarray] = self._fused_compute(checked) if fused else checked
+        if self.python_pieces:
+            pieces = ", ".join(f"{k} {v}" for k, v in self.python_pieces.items())
+            warnings.warn(f"no compiled form for the {pieces}: evaluated in Python at every step (slower)",
+                          PythonPathWarning, stacklevel=3)  # fmt: skip
 
-        compute, nq, f64, nonfinite = self.compute, robot.nq, np.dtype(np.float64), int(Status.NONFINITE_INPUT)
-        breakdown = int(Status.NONFINITE_TORQUE)
+    # ------------------------------------------------------------------ packing
+    def _joint_tables(self) -> None:
+        """The compiled passes' tables of the model's joints (``None`` where a joint is not one they know)."""
+        #: The joint table of the step's own bias forces (``None``: a joint of several velocities, so
+        #: ``pin.nonLinearEffects`` gives ``h_k``).
+        self._joints = joint_table(self._model, self._data)
+        #: Whether the kernel computes ``h_k`` itself (:mod:`~robust_ts.kernels.rnea`) instead of ``data.nle``.
+        self.bias_compiled = self._joints is not None
+        #: The joints' rows of the step's own kinematics and ``M`` (:mod:`~robust_ts.kernels.kinematics`), or
+        #: ``None``: ``pin.crba`` before the step (a joint the compiled passes do not know).
+        self._articulation = articulated_model(self._model) if self._joints is not None else None
+        #: Whether the kernel fills ``data.oMi``, ``data.J`` and ``data.M`` itself instead of ``pin.crba``.
+        self.kinematics_compiled = self._articulation is not None
+        if self._articulation is not None and self._joints is not None:
+            self._joints[:, JointColumn.KIND] = self._articulation[1][:, BodyInt.KIND]
+
+    def _pack(self, fc: np.ndarray, ic: np.ndarray) -> None:
+        """One float block (constants, outputs, work) and one int block (addresses, sizes, flags) for the step."""
+        n, m = self.n, self.m
+        nf, no = fc.size, self.layout.size
+        self._block = np.concatenate((fc, np.zeros(no + work_size(n, m))))
+        self._fc, self._params = self._block[:nf], self._block[:N_PARAMS]
+        self._out = self._block[nf : nf + no]
+        self._work = self._block[nf + no :]
+        self._tau = self._out[:n]
+        self._buffers = self._pinocchio_buffers()
+        addresses = [buf.ctypes.data for buf in self._buffers]
+        self._rho_arrays = self._derived_rho_arrays()
+        for a in self._rho_arrays:
+            addresses += [a.ctypes.data, a.shape[0]]
+        head = [*addresses, self._block.ctypes.data, self._block.size, nf, no]
+        self._ints = np.concatenate((np.array(head, dtype=np.int64), ic))
+        self._ic = self._ints[PACKED_HEAD:]
+
+    def _checked(self) -> Callable[[Any, Any, Any], np.ndarray]:
+        """``compute`` behind the public call's input checks (``InvalidArgument`` for a wrong shape or value)."""
+        compute, n, nq, f64 = self.compute, self.n, self.spec.model.nq, np.dtype(np.float64)
+        nonfinite, breakdown = int(Status.NONFINITE_INPUT), int(Status.NONFINITE_TORQUE)
 
         def checked(t: Any, q: Any, v: Any) -> np.ndarray:
-            """``compute`` behind the public call's input checks (``InvalidArgument`` for a wrong shape or value)."""
             if type(q) is not np.ndarray or q.dtype is not f64 or q.shape != (nq,):
                 q = vector(q, nq, "q")
             if type(v) is not np.ndarray or v.dtype is not f64 or v.shape != (n,):
@@ -225,15 +243,8 @@ class LawEngine:
                 self._raise_breakdown(t, v)
             return tau
 
-        #: ``compute`` with the input checks of a controller's ``__call__`` (which is this); the fused step's fast
-        #: path leaves to Pinocchio and to the kernel's signature what they check anyway (:meth:`_fused_compute`).
-        self.call: Callable[[Any, Any, Any], np.ndarray] = self._fused_compute(checked) if fused else checked
-        if self.python_pieces:
-            pieces = ", ".join(f"{k} {v}" for k, v in self.python_pieces.items())
-            warnings.warn(f"no compiled form for the {pieces}: evaluated in Python at every step (slower)",
-                          PythonPathWarning, stacklevel=3)  # fmt: skip
+        return checked
 
-    # ------------------------------------------------------------------ packing
     def _packed_reference(self) -> tuple[int, np.ndarray]:
         reference = self.spec.reference
         kind, constants = reference.packed() if isinstance(reference, PackedReference) else (0, np.zeros(0))
@@ -393,8 +404,6 @@ class LawEngine:
         arguments to ``checked``, which raises the ``InvalidArgument`` that says what is wrong (or converts, e.g. a
         list, and steps).
         """
-        from robust_ts._validate import raise_not_finite
-
         crba, nle, at = pin.crba, pin.nonLinearEffects, self.entry
         model, data, world, tau, params = self._model, self._data, pin.Convention.WORLD, self._tau, self._params
         address = self._ints.ctypes.data  # the kernel finds every buffer from it (self keeps them alive)
@@ -487,7 +496,7 @@ class LawEngine:
         s, n, m, params, ic, L = self.spec, self.n, self.m, self._params, self._ic, self.layout
         self._t = t
         phi = float(s.phi(t))  # handed to robust_term directly (the fused step reads Param.PHI)
-        terms = s.model._terms(q, v, self._fid)
+        terms = s.model.terms_at(q, v, self._fid)
         ts = s.task.state(terms, v, s.reference(t))
         e, de, J, drift = ts.e, ts.de, ts.J, ts.drift
         if s.task_metric is not None:

@@ -145,7 +145,7 @@ def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
             mask[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = 1
         ic[I_HEAD + ns * nv + b] = int(np.flatnonzero(mask)[-1]) + 1 if np.any(mask) else 0
     o = friction_offset(ns)
-    fc[o : o + nv], fc[o + nv : o + 2 * nv], fc[o + 2 * nv : o + 3 * nv] = rho._b_fd, rho._b_fs, rho._b_td
+    fc[o : o + nv], fc[o + nv : o + 2 * nv], fc[o + 2 * nv : o + 3 * nv] = rho.uncertainty.limits(nv)
     return fc, ic
 
 

@@ -285,9 +285,10 @@ class RobotModel:
         placement, Jacobian and classical acceleration.
         """
         q, v = self.check_state(q, v)
-        return self._terms(q, v, self.ee_frame_id)
+        return self.terms_at(q, v, self.ee_frame_id)
 
-    def _terms(self, q: np.ndarray, v: np.ndarray, fid: int) -> Terms:
+    def terms_at(self, q: np.ndarray, v: np.ndarray, fid: int) -> Terms:
+        """:meth:`terms` for frame ``fid`` at a state already checked (no validation: the callers that loop)."""
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)

@@ -223,67 +223,22 @@ def mjcf_from_robot(robot: RobotModel, options: EngineOptions | None = None, *, 
     """
     opts = options or EngineOptions()
     model = robot.model
-    for i in range(1, model.njoints):
-        kind = model.joints[i].shortname()
-        if kind not in _JOINTS:
-            what = "a continuous joint (q = (cos θ, sin θ))" if kind.startswith("JointModelRUB") else kind
-            raise EngineMismatch(
-                f"joint {model.names[i]!r} is {what}: the MuJoCo plant takes fixed-base arms with revolute or "
-                f"prismatic joints (give a continuous joint limits in the URDF to make it revolute)"
-            )
-    inertias, _ = mujoco_inertias(model)
+    _check_joints(model)
+    ee = model.frames[robot.ee_frame_id]
+    if int(ee.parentJoint) == 0:
+        raise EngineMismatch(f"end-effector frame {robot.ee_frame!r} is fixed to the world: nothing to control")
     children: dict[int, list[int]] = {i: [] for i in range(model.njoints)}
     for i in range(1, model.njoints):
         children[int(model.parents[i])].append(i)
-    ee = model.frames[robot.ee_frame_id]
-    lower, upper = np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit)
-    effort = np.asarray(model.effortLimit)
+    tree = _BodyTree(robot, opts, mujoco_inertias(model)[0], children)
     lines: list[str] = []
-
-    def body(i: int, indent: str) -> None:
-        P, Y = model.jointPlacements[i], model.inertias[i]
-        mass, I = inertias[i - 1]
-        kind, axis = _JOINTS[model.joints[i].shortname()]
-        if axis is None:
-            axis = tuple(np.asarray(model.joints[i].extract().axis, dtype=float))
-        name = model.names[i]
-        lines.append(
-            f'{indent}<body name={_name(_link_name(model, i))} pos="{_nums(P.translation)}" quat="{_quat(P.rotation)}">'
-        )
-        lines.append(f'{indent}  <inertial pos="{_nums(Y.lever)}" mass="{_num(mass)}" '
-                     f'fullinertia="{_nums((I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}"/>')  # fmt: skip
-        j = i - 1
-        limits = ""
-        if opts.limited and np.isfinite(lower[j]) and np.isfinite(upper[j]) and lower[j] < upper[j]:
-            limits = f' limited="true" range="{_num(lower[j])} {_num(upper[j])}"'
-        lines.append(f'{indent}  <joint name={_name(name)} type="{kind}" axis="{_nums(axis)}" armature="0" damping="0" '
-                     f'frictionloss="0"{limits}/>')  # fmt: skip
-        if int(ee.parentJoint) == i:
-            F = ee.placement
-            where = f'pos="{_nums(F.translation)}" quat="{_quat(F.rotation)}"'
-            lines.append(f"{indent}  <site name={_name(robot.ee_frame)} {where}/>")
-            if opts.contact or opts.obstacles:
-                lines.append(f'{indent}  <geom name="tool" type="sphere" size="{_num(opts.tool_radius)}" '
-                             f'pos="{_nums(F.translation)}" rgba="0.2 0.6 0.9 1"/>')  # fmt: skip
-        for c in children[i]:
-            body(c, indent + "  ")
-        lines.append(f"{indent}</body>")
-
-    if int(ee.parentJoint) == 0:
-        raise EngineMismatch(f"end-effector frame {robot.ee_frame!r} is fixed to the world: nothing to control")
     for c in children[0]:
-        body(c, "    ")
+        tree.write(c, "    ", lines)
     world = [
         f'    <geom name="obstacle_{k}" type="box" pos="{_nums(b.center)}" size="{_nums(b.half_size)}" '
         f'rgba="{_nums(b.rgba)}"/>'
         for k, b in enumerate(opts.obstacles)
     ]
-    motors = []
-    for i in range(1, model.njoints):
-        lim = effort[i - 1]
-        clamp = (f' ctrllimited="true" ctrlrange="{_num(-lim)} {_num(lim)}"'
-                 if opts.torque_limits and np.isfinite(lim) and lim > 0 else ' ctrllimited="false"')  # fmt: skip
-        motors.append(f'    <motor name={_name(model.names[i])} joint={_name(model.names[i])} gear="1"{clamp}/>')
     contact = "enable" if (opts.contact or opts.obstacles) else "disable"
     limit = "enable" if opts.limited else "disable"
     return "\n".join([
@@ -298,10 +253,74 @@ def mjcf_from_robot(robot: RobotModel, options: EngineOptions | None = None, *, 
         *lines,
         "  </worldbody>",
         "  <actuator>",
-        *motors,
+        *_motors(model, opts),
         "  </actuator>",
         "</mujoco>",
     ])  # fmt: skip
+
+
+def _check_joints(model: pin.Model) -> None:
+    """Raise :class:`EngineMismatch` for a joint the MJCF here cannot take (a free flyer, spherical, continuous)."""
+    for i in range(1, model.njoints):
+        kind = model.joints[i].shortname()
+        if kind not in _JOINTS:
+            what = "a continuous joint (q = (cos θ, sin θ))" if kind.startswith("JointModelRUB") else kind
+            raise EngineMismatch(
+                f"joint {model.names[i]!r} is {what}: the MuJoCo plant takes fixed-base arms with revolute or "
+                f"prismatic joints (give a continuous joint limits in the URDF to make it revolute)"
+            )
+
+
+@dataclass(frozen=True)
+class _BodyTree:
+    """Writes the ``<body>`` of each joint, its inertial, joint, the end-effector site and its children."""
+
+    robot: RobotModel
+    opts: EngineOptions
+    inertias: list[tuple[float, np.ndarray]]
+    children: dict[int, list[int]]
+
+    def write(self, i: int, indent: str, lines: list[str]) -> None:
+        """Append body ``i`` (and, nested, its subtree) to ``lines``."""
+        model, opts = self.robot.model, self.opts
+        P, Y = model.jointPlacements[i], model.inertias[i]
+        mass, I = self.inertias[i - 1]
+        kind, axis = _JOINTS[model.joints[i].shortname()]
+        if axis is None:
+            axis = tuple(np.asarray(model.joints[i].extract().axis, dtype=float))
+        lines.append(
+            f'{indent}<body name={_name(_link_name(model, i))} pos="{_nums(P.translation)}" quat="{_quat(P.rotation)}">'
+        )
+        lines.append(f'{indent}  <inertial pos="{_nums(Y.lever)}" mass="{_num(mass)}" '
+                     f'fullinertia="{_nums((I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}"/>')  # fmt: skip
+        lo, hi = float(model.lowerPositionLimit[i - 1]), float(model.upperPositionLimit[i - 1])
+        limits = ""
+        if opts.limited and np.isfinite(lo) and np.isfinite(hi) and lo < hi:
+            limits = f' limited="true" range="{_num(lo)} {_num(hi)}"'
+        lines.append(f'{indent}  <joint name={_name(model.names[i])} type="{kind}" axis="{_nums(axis)}" armature="0" '
+                     f'damping="0" frictionloss="0"{limits}/>')  # fmt: skip
+        ee = model.frames[self.robot.ee_frame_id]
+        if int(ee.parentJoint) == i:
+            F = ee.placement
+            where = f'pos="{_nums(F.translation)}" quat="{_quat(F.rotation)}"'
+            lines.append(f"{indent}  <site name={_name(self.robot.ee_frame)} {where}/>")
+            if opts.contact or opts.obstacles:
+                lines.append(f'{indent}  <geom name="tool" type="sphere" size="{_num(opts.tool_radius)}" '
+                             f'pos="{_nums(F.translation)}" rgba="0.2 0.6 0.9 1"/>')  # fmt: skip
+        for c in self.children[i]:
+            self.write(c, indent + "  ", lines)
+        lines.append(f"{indent}</body>")
+
+
+def _motors(model: pin.Model, opts: EngineOptions) -> list[str]:
+    """One motor per joint (gear 1), clamped to the URDF effort limit when ``opts.torque_limits``."""
+    motors = []
+    for i in range(1, model.njoints):
+        lim = float(model.effortLimit[i - 1])
+        clamp = (f' ctrllimited="true" ctrlrange="{_num(-lim)} {_num(lim)}"'
+                 if opts.torque_limits and np.isfinite(lim) and lim > 0 else ' ctrllimited="false"')  # fmt: skip
+        motors.append(f'    <motor name={_name(model.names[i])} joint={_name(model.names[i])} gear="1"{clamp}/>')
+    return motors
 
 
 def _compile(xml: str, where: str) -> mujoco.MjModel:

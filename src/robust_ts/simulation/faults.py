@@ -518,7 +518,7 @@ class FaultyController:
     def _add_task_offset(self, qm: np.ndarray, vm: np.ndarray, k: int) -> None:
         """``q̃ += J⁺ n_x`` in place (``J`` of the known model at the measured ``q̃``)."""
         model, task = self.controller.model, self.controller.task
-        terms = model._terms(qm, vm, self._fid)
+        terms = model.terms_at(qm, vm, self._fid)
         J = task.state(terms, vm, self.controller.reference(k * self.period)).J  # type: ignore[operator]  # clocked
         noise: np.ndarray = self._x_noise  # type: ignore[assignment]  # only called with task noise on
         qm += np.linalg.pinv(J) @ noise[min(k, len(noise) - 1)]

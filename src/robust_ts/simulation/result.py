@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.contracts import RobustLaw, TaskSpaceController
+from robust_ts.contracts import Controller, Plant, RobustLaw, TaskSpaceController
 from robust_ts.control.baselines import BaselineDiagnostics
 from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.control.engine import DiagnosticsLog
 from robust_ts.control.robust import RobustTaskSpaceController
+from robust_ts.model.robot import RobotModel
 
 #: ``Φ = J M⁻¹ Jᵀ`` with ``λmin ≤ SINGULAR_RCOND · λmax`` is treated as singular by the analysis.
 SINGULAR_RCOND = 1e-12
@@ -143,87 +144,103 @@ class Result:
         v: np.ndarray,
         tau: np.ndarray,
         diagnostics: Any,
-        plant: Any,
-        controller: Any,
+        plant: Plant,
+        controller: Controller,
         analyse: bool = True,
         meta: dict[str, Any] | None = None,
         saturated: np.ndarray | None = None,
     ) -> Result:
-        """Build a result from raw samples, analysing each with the true plant."""
+        """Build a result from raw samples, analysing each with the true plant.
+
+        ``diagnostics`` is a :class:`~robust_ts.control.engine.DiagnosticsLog` (a logging controller's columns)
+        or a sequence with one diagnostics object (or ``None``) per sample.
+        """
         meta = dict(meta or {})
         n = len(t)
-        # A logging controller's run comes as a DiagnosticsLog: columns instead of one object per sample.
-        log: Any = diagnostics if isinstance(diagnostics, DiagnosticsLog) else None
-        sigma: np.ndarray | None
-        if log is not None:
-            sigma = np.array(log.column("sigma")[:n], float)
-        else:
-            sig = [
-                d.sigma if isinstance(d, ControllerDiagnostics | BaselineDiagnostics) else None for d in diagnostics[:n]
-            ]
-            has_sigma = any(s is not None for s in sig)
-            sigma = np.array([np.nan if s is None else s for s in sig], float) if has_sigma else None
+        log = diagnostics if isinstance(diagnostics, DiagnosticsLog) else None
+        sigma = _sigma(diagnostics, log, n)
         if not isinstance(controller, TaskSpaceController):
             empty = np.zeros((n, 0))
             return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta,
                        sigma=sigma, saturated=saturated)  # fmt: skip
-        task, reference = controller.task, controller.reference
+        task = controller.task
         meta.update(_controller_settings(controller))
         meta["task_labels"] = list(task.labels)
         meta["position_rows"] = [int(i) for i in task.position_rows]
         meta["rotation_rows"] = [int(i) for i in task.rotation_rows]
         meta["rotation_scale"] = float(task.rotation_scale)
-        robot = plant.robot
-        fid = robot.frame_id(controller.frame)
-        m = task.m
-        x, x_des, e, de = (np.zeros((n, m)) for _ in range(4))
         law = controller if isinstance(controller, RobustLaw) else None
         full = analyse and law is not None
-        K, alpha, epsilon, S = (law.K, law.alpha, law.epsilon, law.task_metric) if law is not None else (0, 0, 0, None)
-        nv = robot.nv
-        size = n if full else 0  # the analysis' per-sample terms
-        J, drift, M = np.zeros((size, m, nv)), np.zeros((size, m)), np.zeros((size, nv, nv))
-        if log is not None and log.has_task_coordinates and len(log) >= n:
-            # every sample is a control instant: the controller computed the task terms at this very state
-            # (with the plant's kinematics); only the true inertia is left to compute
-            x, x_des, e, de = (np.array(log.column(name)[:n]) for name in ("x", "x_des", "task_e", "task_de"))
-            if full:
-                J, drift = np.array(log.column("task_J")[:n]), np.array(log.column("task_drift")[:n])
-                model, data = robot.model, robot.model.createData()
-                for i in range(n):
-                    M[i] = pin.crba(model, data, q[i])
-        else:
-            state = task.state
-            for i in range(n):
-                terms = robot._terms(q[i], v[i], fid)
-                ts = state(terms, v[i], reference(float(t[i])))
-                x[i], e[i], de[i] = ts.x, ts.e, ts.de
-                x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
-                if full:
-                    J[i], drift[i], M[i] = ts.J, ts.drift, terms.M
-        if full:
-            qdd = np.array([plant.acceleration(float(t[i]), q[i], v[i], tau[i]) for i in range(n)]).reshape(n, nv)
-            used = {name: np.full(n, np.nan) for name in _LOGGED}
-            u_r = np.zeros((n, m))
-            if log is not None:
-                u_r[:] = log.column("u_r")[:n]
-                for name in _LOGGED:
-                    used[name][:] = log.column(name)[:n]
-            else:
-                for i, d in enumerate(diagnostics[:n]):
-                    if isinstance(d, ControllerDiagnostics):
-                        u_r[i] = d.u_r
-                        for name in _LOGGED:
-                            used[name][i] = getattr(d, name)
-            opt = _analyse(e, de, J, drift, M, qdd, u_r, used, S, K, alpha, epsilon)
+        x, x_des, e, de, J, drift, M = _task_samples(t, q, v, log, plant.robot, controller, full)
         result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta, sigma=sigma,
                      saturated=saturated)  # fmt: skip
-        if full:
-            for name, arr in opt.items():
-                setattr(result, name, arr)
-            lam = opt["eig_min"] / np.maximum(opt["eig_max"], 1e-300)
-            result.meta["singular_samples"] = int(np.count_nonzero(lam <= SINGULAR_RCOND))
+        if law is None or not full:
+            return result
+        nv = plant.robot.nv
+        qdd = np.array([plant.acceleration(float(t[i]), q[i], v[i], tau[i]) for i in range(n)]).reshape(n, nv)
+        u_r, used = _logged_terms(diagnostics, log, n, task.m)
+        opt = _analyse(e, de, J, drift, M, qdd, u_r, used, law.task_metric, law.K, law.alpha, law.epsilon)
+        for name, arr in opt.items():
+            setattr(result, name, arr)
+        lam = opt["eig_min"] / np.maximum(opt["eig_max"], 1e-300)
+        result.meta["singular_samples"] = int(np.count_nonzero(lam <= SINGULAR_RCOND))
         return result
+
+
+def _sigma(diagnostics: Any, log: DiagnosticsLog | None, n: int) -> np.ndarray | None:
+    """σ per sample (NaN where a sample has none), or ``None`` if no sample reports one."""
+    if log is not None:
+        return np.array(log.column("sigma")[:n], float)
+    sig = [d.sigma if isinstance(d, ControllerDiagnostics | BaselineDiagnostics) else None for d in diagnostics[:n]]
+    if all(s is None for s in sig):
+        return None
+    return np.array([np.nan if s is None else s for s in sig], float)
+
+
+def _task_samples(t: np.ndarray, q: np.ndarray, v: np.ndarray, log: DiagnosticsLog | None, robot: RobotModel,
+                  controller: TaskSpaceController, full: bool) -> tuple[np.ndarray, ...]:  # fmt: skip
+    """``x, x_des, e, de`` per sample ``(n, m)``, and for the analysis (``full``) ``J, J̇q̇`` and the true ``M``
+    (else empty): from the log when every sample is a control instant, else from the plant's kinematics."""
+    n, m, nv = len(t), controller.task.m, robot.nv
+    size = n if full else 0
+    J, drift, M = np.zeros((size, m, nv)), np.zeros((size, m)), np.zeros((size, nv, nv))
+    if log is not None and log.has_task_coordinates and len(log) >= n:
+        # every sample is a control instant: the controller computed the task terms at this very state
+        # (with the plant's kinematics); only the true inertia is left to compute
+        x, x_des, e, de = (np.array(log.column(name)[:n]) for name in ("x", "x_des", "task_e", "task_de"))
+        if full:
+            J, drift = np.array(log.column("task_J")[:n]), np.array(log.column("task_drift")[:n])
+            model, data = robot.model, robot.model.createData()
+            for i in range(n):
+                M[i] = pin.crba(model, data, q[i])
+        return x, x_des, e, de, J, drift, M
+    x, x_des, e, de = (np.zeros((n, m)) for _ in range(4))
+    state, reference, fid = controller.task.state, controller.reference, robot.frame_id(controller.frame)
+    for i in range(n):
+        terms = robot.terms_at(q[i], v[i], fid)
+        ts = state(terms, v[i], reference(float(t[i])))
+        x[i], e[i], de[i] = ts.x, ts.e, ts.de
+        x_des[i] = ts.x + ts.e if ts.x_des is None else ts.x_des
+        if full:
+            J[i], drift[i], M[i] = ts.J, ts.drift, terms.M
+    return x, x_des, e, de, J, drift, M
+
+
+def _logged_terms(diagnostics: Any, log: DiagnosticsLog | None, n: int, m: int) -> tuple[np.ndarray, dict]:
+    """The robust term ``u_r`` ``(n, m)`` and the logged ρ, Ā, A̲, ... the law used at each sample."""
+    used = {name: np.full(n, np.nan) for name in _LOGGED}
+    u_r = np.zeros((n, m))
+    if log is not None:
+        u_r[:] = log.column("u_r")[:n]
+        for name in _LOGGED:
+            used[name][:] = log.column(name)[:n]
+        return u_r, used
+    for i, d in enumerate(diagnostics[:n]):
+        if isinstance(d, ControllerDiagnostics):
+            u_r[i] = d.u_r
+            for name in _LOGGED:
+                used[name][i] = getattr(d, name)
+    return u_r, used
 
 
 def _analyse(e: np.ndarray, de: np.ndarray, J: np.ndarray, drift: np.ndarray, M: np.ndarray, qdd: np.ndarray,

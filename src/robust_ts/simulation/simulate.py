@@ -39,6 +39,7 @@ from robust_ts.contracts import (
     CompiledLoopController,
     CompiledStep,
     CompiledSubstepper,
+    Controller,
     LoggingController,
     Plant,
     SteppedController,
@@ -58,8 +59,6 @@ from robust_ts.kernels.closed_loop import (
 from robust_ts.kernels.plant import axpy, bad_state, first_bad_sample, rk4_advance_at, rk4_combine
 from robust_ts.simulation.health import warn_if_failed
 from robust_ts.simulation.result import Result
-
-Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
 
 def simulate(
@@ -148,12 +147,7 @@ def simulate(
     def diverged(q: np.ndarray, v: np.ndarray) -> bool:
         return bool(bad_state(q, v, max_velocity))
 
-    if max_steps is None:
-        max_steps = max(100_000, int(np.ceil(50_000 * duration)))
-    elif not isinstance(max_steps, int | np.integer) or max_steps < 1:
-        raise InvalidArgument(f"`max_steps` must be a positive integer, got {max_steps!r}")
-    if max_wall_time is not None:
-        max_wall_time = positive(max_wall_time, "max_wall_time")
+    max_steps, max_wall_time = _budgets(duration, max_steps, max_wall_time)
     n_samples = int(np.floor(duration / sample_period + 1e-9)) + 1
     t_grid = np.arange(n_samples) * sample_period
     Q, V, TAU = np.full((n_samples, nq), np.nan), np.full((n_samples, nv), np.nan), np.full((n_samples, nv), np.nan)
@@ -179,21 +173,8 @@ def simulate(
         message += _blame(Q, V, TAU, min(k_done, len(diags)), controller, max_velocity, lim)
 
     n = min(k_done, len(diags))
-    meta = {
-        "mode": "continuous" if control_period is None else "sampled",
-        "control_period": control_period,
-        "sample_period": sample_period,
-        "duration": duration,
-        "method": method if control_period is None else "rk4-zoh",
-        "wall_time": time.perf_counter() - wall,
-        "status": "diverged" if message else "ok",
-        "message": message,
-        "stalled": stalled,
-        "steps": budget.steps,
-        "saturate": bool(saturate),
-        **_limits(plant.robot),
-        **_reach(plant.robot, controller),
-    }
+    meta = _meta(plant, controller, dt, sample_period, duration, method, time.perf_counter() - wall, message,
+                 stalled, budget.steps, saturate)  # fmt: skip
     result = Result.from_samples(
         t=t_grid[:n], q=Q[:n], v=V[:n], tau=TAU[:n], diagnostics=diags[:n], plant=plant, controller=controller,
         analyse=analyse, meta=meta, saturated=(np.abs(TAU[:n]) >= lim * (1 - 1e-12)) if saturate else None,
@@ -204,6 +185,37 @@ def simulate(
         raise cls(f"simulation {what} at t = {result.t[-1] if n else 0.0:.4f} s: {message}", result)
     warn_if_failed(result)
     return result
+
+
+def _meta(plant: Plant, controller: Controller, dt: float | None, sample_period: float, duration: float, method: str,
+          wall_time: float, message: str, stalled: bool, steps: int, saturate: bool) -> dict[str, Any]:  # fmt: skip
+    """The run's record in :attr:`Result.meta`: its mode, settings, outcome, the plant's limits, the reach check."""
+    return {
+        "mode": "continuous" if dt is None else "sampled",
+        "control_period": dt,
+        "sample_period": sample_period,
+        "duration": duration,
+        "method": method if dt is None else "rk4-zoh",
+        "wall_time": wall_time,
+        "status": "diverged" if message else "ok",
+        "message": message,
+        "stalled": stalled,
+        "steps": steps,
+        "saturate": bool(saturate),
+        **_limits(plant.robot),
+        **_reach(plant.robot, controller),
+    }
+
+
+def _budgets(duration: float, max_steps: int | None, max_wall_time: float | None) -> tuple[int, float | None]:
+    """The integrator's step budget (default 50 000 per simulated second, at least 100 000) and the wall budget."""
+    if max_steps is None:
+        max_steps = max(100_000, int(np.ceil(50_000 * duration)))
+    elif not isinstance(max_steps, int | np.integer) or max_steps < 1:
+        raise InvalidArgument(f"`max_steps` must be a positive integer, got {max_steps!r}")
+    if max_wall_time is not None:
+        max_wall_time = positive(max_wall_time, "max_wall_time")
+    return int(max_steps), max_wall_time
 
 
 def _blame(Q: np.ndarray, V: np.ndarray, TAU: np.ndarray, n: int, controller: Controller, max_velocity: float,

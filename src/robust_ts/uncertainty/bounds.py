@@ -14,10 +14,10 @@ import pinocchio as pin
 
 from robust_ts._validate import positive
 from robust_ts.errors import InvalidArgument
+from robust_ts.uncertainty.perturbation import Payload, Perturbation
 
 if TYPE_CHECKING:
     from robust_ts.model.robot import RobotModel
-    from robust_ts.uncertainty.perturbation import Payload
 
 
 @dataclass(frozen=True)
@@ -84,8 +84,6 @@ class PayloadBounds:
     state_dependent = True
 
     def __init__(self, known: RobotModel, lo: float, hi: float, payload: Payload) -> None:
-        from robust_ts.uncertainty.perturbation import Perturbation
-
         self.lo = positive(lo, "lo")
         self.hi = positive(hi, "hi")
         if self.hi < self.lo:

@@ -23,7 +23,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 
-def _axes(ax: Axes | None, figsize: tuple[float, float] = (7.0, 3.2)) -> Axes:
+def target_axes(ax: Axes | None, figsize: tuple[float, float] = (7.0, 3.2)) -> Axes:
+    """``ax`` if given, else the axes of a new figure of ``figsize`` inches (constrained layout)."""
     if ax is not None:
         return ax
     import matplotlib.pyplot as plt
@@ -70,7 +71,7 @@ def plot_tracking(
     rotation_scale: float | None = None,
 ) -> Axes:
     """Desired and actual task coordinate ``X_i`` over time (paper Figs 2–3); orientation rows in [rad]."""
-    ax = _axes(ax)
+    ax = target_axes(ax)
     name = _label(i, labels)
     k, unit = (1.0, "m") if name not in _ROTATION_ROWS else (1.0 / (rotation_scale or 1.0), "rad")
     ax.plot(result.t, result.x_des[:, i] * k, "k--", lw=1.2, label=f"desired {name}")
@@ -100,7 +101,7 @@ def plot_error(
 
     Position rows in [mm], orientation rows in [mrad] (see :func:`row_scale`).
     """
-    ax = _axes(ax)
+    ax = target_axes(ax)
     name = _label(i, labels)
     k, unit = row_scale(name, rotation_scale)
     y = np.abs(result.e[:, i]) if log else result.e[:, i]
@@ -125,7 +126,7 @@ def plot_error_comparison(results: dict[str, Result], ax: Axes | None = None, *,
     Later runs are drawn over earlier ones with styles that leave gaps (dashed, dotted),
     so two runs that nearly coincide (computed torque and OSC) both stay visible.
     """
-    ax = _axes(ax)
+    ax = target_axes(ax)
     for k, (name, res) in enumerate(results.items()):
         ls, lw = RUN_STYLES[k % len(RUN_STYLES)]
         ax.semilogy(res.t, np.maximum(res.error_norm, 1e-6) * 1e3, color=f"C{k}", ls=ls, lw=lw, label=name)
@@ -151,7 +152,7 @@ def plot_torques(result: Result, ax: Axes | None = None, *, run: str | None = No
     The limits come from :func:`steady_limits`; if the run's peak ``|τ|`` lies outside
     them it is annotated (value, joint and time) at the edge it leaves by.
     """
-    ax = _axes(ax)
+    ax = target_axes(ax)
     n = result.tau.shape[1]
     for j in range(n):
         ls, lw = RUN_STYLES[j % len(RUN_STYLES)]
@@ -185,7 +186,7 @@ def plot_lyapunov(result: Result, ax: Axes | None = None, *, run: str | None = N
     """
     if result.dV is None or result.V is None or result.dV_bound is None:
         raise ValueError("result has no Lyapunov analysis")
-    ax = _axes(ax)
+    ax = target_axes(ax)
     gap = result.dV_bound - result.dV
     ax.semilogy(result.t, np.maximum(gap, 1e-12), "C0", lw=1.3, label=f"bound − dV/dt (min {gap.min():.3g})")
     bad = gap < 0
@@ -203,7 +204,7 @@ def plot_uncertainty(result: Result, ax: Axes | None = None, *, run: str | None 
     """True ‖ΔA‖ (Eq. 23) against the bound ρ(Z, t) the controller used."""
     if result.delta_A is None:
         raise ValueError("result has no ΔA analysis")
-    ax = _axes(ax)
+    ax = target_axes(ax)
     ax.semilogy(result.t, np.maximum(result.delta_A, 1e-12), "C0", lw=1.2, label="‖ΔA‖ (true)")
     if result.rho is not None and np.any(result.rho > 0):
         ax.semilogy(result.t, result.rho, "C3--", lw=1.2, label="ρ(Z, t)")
@@ -226,7 +227,7 @@ def plot_path(
     run: str | None = None,
 ) -> Axes:
     """The path in the task plane: desired vs actual (and a baseline)."""
-    ax = _axes(ax, (4.5, 4.5))
+    ax = target_axes(ax, (4.5, 4.5))
     a, b = axes
     ax.plot(result.x_des[:, a], result.x_des[:, b], "k--", lw=1.2, label="desired")
     ax.plot(result.x[:, a], result.x[:, b], "C0", lw=1.5, label="robust")

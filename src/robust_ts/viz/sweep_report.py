@@ -29,8 +29,8 @@ _METRICS = {
 }
 
 
-def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 3.2)) -> Axes:
-    return plots._axes(ax, figsize)
+def target_axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 3.2)) -> Axes:
+    return plots.target_axes(ax, figsize)
 
 
 def _tables(df: pd.DataFrame | Mapping[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
@@ -62,7 +62,7 @@ def plot_distribution(
         bins: Number of bins.
         log: Log-spaced bins and a log x axis (for positive metrics).
     """
-    ax = _axes(ax)
+    ax = target_axes(ax)
     tables = _tables(df)
     label, scale = _METRICS.get(column, (column, 1.0))
     values = {k: _column(t, column) * scale for k, t in tables.items()}
@@ -94,7 +94,7 @@ def plot_distribution(
 
 def plot_error_vs_torque(df: pd.DataFrame | Mapping[str, pd.DataFrame], ax: Axes | None = None) -> Axes:
     """RMS error against peak torque, one dot per sample; diverged samples as crosses."""
-    ax = _axes(ax)
+    ax = target_axes(ax)
     for i, (name, t) in enumerate(_tables(df).items()):
         div = t["diverged"].to_numpy(dtype=bool)
         x, y = _column(t, "max_torque"), _column(t, "rms_error") * 1e3
@@ -112,7 +112,7 @@ def plot_error_vs_torque(df: pd.DataFrame | Mapping[str, pd.DataFrame], ax: Axes
 
 def plot_coverage(df: pd.DataFrame | Mapping[str, pd.DataFrame], ax: Axes | None = None) -> Axes:
     """Sorted ``max ‖ΔA‖/ρ`` per sample with the bound at 1: the share of samples the bound covers."""
-    ax = _axes(ax)
+    ax = target_axes(ax)
     for i, (name, t) in enumerate(_tables(df).items()):
         r = np.sort(_column(t, "max_delta_A_over_rho"))
         share = np.arange(1, r.size + 1) / max(r.size, 1)
@@ -146,7 +146,7 @@ def plot_worst(
         ax: Axes to draw in.
         params: Parameter columns to print on each bar (default the mass factors).
     """
-    ax = _axes(ax)
+    ax = target_axes(ax)
     worst = worst_samples(df, column, k)
     label, scale = _METRICS.get(column, (column, 1.0))
     params = params or tuple(c for c in df.columns if c.startswith("mass_scale_"))
