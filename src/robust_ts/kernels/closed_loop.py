@@ -32,6 +32,23 @@ PROGRESS_LOGGED = 2
 BAD_STATE = -1
 
 
+@njit(cache=True, inline="always")
+def _set_row(table: np.ndarray, k: int, x: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``table[k, :] = x`` as a loop (a slice assignment compiles numba's shape-mismatch message: seconds)."""
+    for j in range(x.shape[0]):
+        table[k, j] = x[j]
+
+
+@njit(cache=True, inline="always")
+def _check_tables(row: np.ndarray, rows: np.ndarray, nq: int, nv: int, Q: np.ndarray, V: np.ndarray,
+                  TAU: np.ndarray) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """The tables' widths against what is copied into them (the loops copy without bounds checks)."""
+    if rows.shape[1] != row.shape[0] or Q.shape[1] != nq or V.shape[1] != nv:
+        raise ValueError("the loop's tables do not match the step's row or the state")
+    if TAU.shape[1] != nv or row.shape[0] < nv:
+        raise ValueError("the loop's torque table does not match the state")
+
+
 def _control_periods(
     first: int,
     stop: int,
@@ -70,6 +87,7 @@ def _control_periods(
             knows where the loop stood (:data:`PROGRESS_PERIOD`, :data:`PROGRESS_SAMPLES`,
             :data:`PROGRESS_LOGGED`).
     """
+    _check_tables(row, rows, q.shape[0], v.shape[0], Q, V, TAU)
     tau = row[: v.shape[0]]
     k = progress[PROGRESS_SAMPLES]
     status, bad = 0, False
@@ -77,13 +95,13 @@ def _control_periods(
         progress[PROGRESS_PERIOD] = c
         t = c * h
         status = step(t, q, v, control)
-        rows[c, :] = row
+        _set_row(rows, c, row)
         times[c] = t
         progress[PROGRESS_LOGGED] = c + 1
         if c % every == 0:
-            Q[k, :] = q
-            V[k, :] = v
-            TAU[k, :] = tau
+            _set_row(Q, k, q)
+            _set_row(V, k, v)
+            _set_row(TAU, k, tau)
             k += 1
             progress[PROGRESS_SAMPLES] = k
             bad = bad_state(q, v, max_velocity)
@@ -142,6 +160,9 @@ def _record_samples(
     ``progress[PROGRESS_SAMPLES]``: the samples recorded.
     """
     nv = q0.shape[0]
+    if states.shape[0] != q.shape[0] + nv or q0.shape[0] != q.shape[0]:
+        raise ValueError("record_samples: `states` must hold (delta, v) rows for `q0`'s size")
+    _check_tables(row, rows, nv, nv, Q, V, TAU)
     tau = row[:nv]
     status = 0
     for i in range(at.shape[0]):
@@ -154,11 +175,11 @@ def _record_samples(
             return BAD_STATE
         t = at[i]
         status = step(t, q, v, control)
-        rows[k, :] = row
+        _set_row(rows, k, row)
         times[k] = t
-        Q[k, :] = q
-        V[k, :] = v
-        TAU[k, :] = tau
+        _set_row(Q, k, q)
+        _set_row(V, k, v)
+        _set_row(TAU, k, tau)
         progress[PROGRESS_SAMPLES] = k + 1
         if status & stop_on:
             return status
