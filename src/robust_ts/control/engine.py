@@ -7,7 +7,7 @@ arrays (named in :mod:`robust_ts.kernels.abi`) and then runs a step as
 1. what ``pin.crba`` computes in the world convention: ``M_k``, every joint placement and the
    world joint Jacobians ``data.J``, compiled into ``data``'s own buffers for 1-DoF revolute and
    prismatic joints (:mod:`~robust_ts.kernels.kinematics`; any other model calls ``pin.crba`` first);
-2. :func:`~robust_ts.kernels.step.task_step_packed` on those buffers: ``h_k`` and each
+2. :func:`~robust_ts.kernels.step.task_step_at_address` on those buffers: ``h_k`` and each
    joint's velocity and bias acceleration from those kinematics
    (:mod:`~robust_ts.kernels.rnea`), the frame's terms, the reference, φ(t), the task
    error and metric, the payload bound, the posture and the law, into preallocated

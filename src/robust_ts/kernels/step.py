@@ -4,7 +4,7 @@ where the model allows (:mod:`~robust_ts.kernels.kinematics`, :mod:`~robust_ts.k
 :func:`task_step` turns the Pinocchio buffers into the frame's terms
 (:mod:`~robust_ts.kernels.frames`), the task error (:mod:`~robust_ts.kernels.tasks`),
 the reference (:mod:`~robust_ts.kernels.references`) and the law
-(:mod:`~robust_ts.kernels.law`); :func:`task_step_packed` is its entry point with
+(:mod:`~robust_ts.kernels.law`); :func:`task_step_at_address` is its entry point with
 every array rebuilt from an address. Slots, flags and offsets are named in
 :mod:`~robust_ts.kernels.abi`.
 """
@@ -390,54 +390,35 @@ def step_status(
     return status
 
 
-#: Pinocchio buffers :func:`task_step_packed` reads through their addresses, in this order.
+#: Pinocchio buffers :func:`task_step_at_address` reads through their addresses, in this order.
 BUFFERS = ("M", "nle", "J", "oMi.rotation", "oMi.translation", "v", "a_gf")
 #: Then the derived ρ's arrays: the address and size of ``rho_fc``, ``rho_ic``, the body table (rows), ``rho_work``
 #: and ``rho_out`` (see :func:`task_step`).
 RHO_ARRAYS = ("rho_fc", "rho_ic", "bodies", "rho_work", "rho_out")
-#: Offset in the integer vector of ``block``'s address and size (read by :func:`task_step_at` only).
+#: Offset in the integer vector of ``block``'s address and size.
 HEAD_BLOCK = len(BUFFERS) + 2 * len(RHO_ARRAYS)
-#: Head of the integer vector of :func:`task_step_packed`: the buffer addresses, the derived ρ's arrays (address,
+#: Head of the integer vector of :func:`task_step_at_address`: the buffer addresses, the derived ρ's arrays (address,
 #: size), ``block``'s address and size, then the sizes of ``fc`` and ``out``.
 PACKED_HEAD = HEAD_BLOCK + 4
 
 
 @njit(cache=True)
-def task_step_packed(
-    t: float, q: np.ndarray, v: np.ndarray, block: np.ndarray, ints: np.ndarray
+def task_step_at_address(
+    t: float, q: np.ndarray, v: np.ndarray, address: int, pose: Any, derived: Any, payload: Any, general: Any = None
 ) -> int:  # pragma: no cover - compiled
-    """:func:`task_step` with its arguments packed into two arrays, so that a call unboxes 5 arguments, not 19
-    (every piece compiled but the general derived ρ: :func:`task_step_at` has an entry per configuration).
+    """:func:`task_step` with its arguments packed into one integer vector at ``address``, so that a call unboxes
+    four arguments, not 19 (:func:`task_step_at` has an entry per configuration).
 
-    ``ints`` = the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
+    The vector holds the addresses of the Pinocchio buffers :data:`BUFFERS` (column-major ``M``,
     ``J`` and ``R_i``; they live as long as the ``Data`` the caller holds and never move),
-    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), ``block``'s address and size
-    (:data:`HEAD_BLOCK`, for :func:`task_step_at`), ``len(fc)``, ``len(out)``, then ``ic``;
-    ``block`` = ``[fc | out | work]``. Every array is rebuilt from its address: views of
-    such arrays carry no reference count, so the kernel's many small views cost no atomic
-    increments (about 40 cycles each otherwise).
+    the derived ρ's arrays :data:`RHO_ARRAYS` (address, size), the float ``block``'s address and size
+    (:data:`HEAD_BLOCK`), ``len(fc)``, ``len(out)``, then ``ic``; ``block = [fc | out | work]``. Every array
+    is rebuilt from its address: views of such arrays carry no reference count, so the kernel's many small
+    views cost no atomic increments (about 40 cycles each otherwise).
     """
-    return _task_step_unpacked(t, q, v, block.ctypes.data, block.shape[0], ints.ctypes.data, ints.shape[0], True, True,
-                               True, None)  # fmt: skip
-
-
-@njit(cache=True)
-def _task_step_unpacked(
-    t: float,
-    q: np.ndarray,
-    v: np.ndarray,
-    block_address: int,
-    block_size: int,
-    address: int,
-    size: int,
-    pose: Any,
-    derived: Any,
-    payload: Any,
-    general: Any,
-) -> int:  # pragma: no cover - compiled
-    """:func:`task_step` on the arrays named by ``ints`` (at ``address``) and ``block`` (:func:`task_step_packed`)."""
-    ints = carray(as_int_pointer(address), (size,))
-    n = ints[PACKED_HEAD + Flag.N]
+    head = carray(as_int_pointer(address), (PACKED_HEAD + N_FLAGS,))
+    n = head[PACKED_HEAD + Flag.N]
+    ints = carray(as_int_pointer(address), (PACKED_HEAD + flags_offsets(n, head[PACKED_HEAD + Flag.M])[3],))
     M = carray(as_pointer(ints[0]), (n, n))  # symmetric (crba fills both triangles): its C view is itself
     h = carray(as_pointer(ints[1]), (n,))
     Jw = farray(as_pointer(ints[2]), (6, n))
@@ -446,7 +427,7 @@ def _task_step_unpacked(
     vi = carray(as_pointer(ints[5]), (6,))
     agf = carray(as_pointer(ints[6]), (6,))
     nf, no = ints[PACKED_HEAD - 2], ints[PACKED_HEAD - 1]
-    whole = carray(as_pointer(block_address), (block_size,))
+    whole = carray(as_pointer(ints[HEAD_BLOCK]), (ints[HEAD_BLOCK + 1],))
     fc, out, work = whole[:nf], whole[nf : nf + no], whole[nf + no :]
     ic = ints[PACKED_HEAD:]
     if derived is not None:
@@ -460,17 +441,6 @@ def _task_step_unpacked(
         )
         return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ic, out, work, arrays, pose, payload, general)
     return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ic, out, work, None, pose, payload, None)  # fmt: skip
-
-
-@njit(cache=True)
-def task_step_at_address(
-    t: float, q: np.ndarray, v: np.ndarray, address: int, pose: Any, derived: Any, payload: Any, general: Any = None
-) -> int:  # pragma: no cover - compiled
-    """:func:`task_step_packed` with ``ints`` given by its address, ``block`` by the address ``ints`` holds."""
-    head = carray(as_int_pointer(address), (PACKED_HEAD + N_FLAGS,))
-    size = PACKED_HEAD + flags_offsets(head[PACKED_HEAD + Flag.N], head[PACKED_HEAD + Flag.M])[3]
-    return _task_step_unpacked(t, q, v, head[HEAD_BLOCK], head[HEAD_BLOCK + 1], address, size, pose, derived,
-                               payload, general)  # fmt: skip
 
 
 # One entry per (pose task, derived ρ, payload bound): each compiles only the pieces it uses.
@@ -541,7 +511,7 @@ AT_SIGNATURE = types.int64(types.float64, _VECTOR, _VECTOR, types.int64)
 @functools.cache
 def task_step_at(pose: bool = True, derived: bool = True, payload: bool = True, general: bool = False) -> Any:
     """The hot path's entry for a configuration: ``task_step_at(pose, derived, payload, general)(t, q, v,
-    ints.ctypes.data)`` runs :func:`task_step_packed` with only the pieces that configuration uses compiled (a
+    ints.ctypes.data)`` runs :func:`task_step_at_address` with only the pieces that configuration uses compiled (a
     position task compiles no pose error, a polynomial ρ no derived ρ, no payload bound no Woodbury, Eq. 26–27's
     derived ρ not the general one and the other way round; ``general`` implies ``derived``).
 
