@@ -443,64 +443,15 @@ def task_step_at_address(
     return task_step(t, q, v, M, h, Jw, Ri, pi, vi, agf, fc, ic, out, work, None, pose, payload, None)  # fmt: skip
 
 
-# One entry per (pose task, derived ρ, payload bound): each compiles only the pieces it uses.
-def _at_position(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, None, None, None)
+def _configured(pose: bool, derived: bool, payload: bool, general: bool) -> Any:
+    """``entry(t, q, v, address)``: :func:`task_step_at_address` for one configuration, its pieces fixed as the
+    closure's constants (``None`` prunes a piece before typing, so each entry compiles only the pieces it uses)."""
+    is_pose, rho, bound, general_rho = (True if flag else None for flag in (pose, derived, payload, general))
 
+    def entry(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
+        return task_step_at_address(t, q, v, a, is_pose, rho, bound, general_rho)
 
-def _at_position_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, None, None, True)
-
-
-def _at_position_derived(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, None, True, None)
-
-
-def _at_position_derived_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return task_step_at_address(t, q, v, a, None, True, True)
-
-
-def _at_pose(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, True, None, None)
-
-
-def _at_pose_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, True, None, True)
-
-
-def _at_pose_derived(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, True, True, None)
-
-
-def _at_pose_derived_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return task_step_at_address(t, q, v, a, True, True, True)
-
-
-def _at_position_general(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, None, True, None, True)
-
-
-def _at_position_general_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return task_step_at_address(t, q, v, a, None, True, True, True)
-
-
-def _at_pose_general(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover - compiled
-    return task_step_at_address(t, q, v, a, True, True, None, True)
-
-
-def _at_pose_general_payload(t: float, q: np.ndarray, v: np.ndarray, a: int) -> int:  # pragma: no cover
-    return task_step_at_address(t, q, v, a, True, True, True, True)
-
-
-#: Keyed by (pose task, derived ρ, payload bound, general derived ρ).
-_ENTRIES = {
-    (False, False, False, False): _at_position, (False, False, True, False): _at_position_payload,
-    (False, True, False, False): _at_position_derived, (False, True, True, False): _at_position_derived_payload,
-    (True, False, False, False): _at_pose, (True, False, True, False): _at_pose_payload,
-    (True, True, False, False): _at_pose_derived, (True, True, True, False): _at_pose_derived_payload,
-    (False, True, False, True): _at_position_general, (False, True, True, True): _at_position_general_payload,
-    (True, True, False, True): _at_pose_general, (True, True, True, True): _at_pose_general_payload,
-}  # fmt: skip
+    return entry
 
 
 #: :func:`task_step_at`'s one signature: ``q`` and ``v`` any 1-D float64 arrays (strided or read-only too).
@@ -520,5 +471,5 @@ def task_step_at(pose: bool = True, derived: bool = True, payload: bool = True, 
     2-D ``q``) raises ``TypeError`` instead of compiling a new specialisation, so that a caller
     can leave dtype and layout checks to it. The caller keeps ``ints`` and ``block`` alive.
     """
-    key = bool(pose), bool(derived) or bool(general), bool(payload), bool(general)
-    return njit(AT_SIGNATURE, cache=True)(_ENTRIES[key])
+    entry = _configured(bool(pose), bool(derived) or bool(general), bool(payload), bool(general))
+    return njit(AT_SIGNATURE, cache=True)(entry)
