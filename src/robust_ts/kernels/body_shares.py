@@ -21,68 +21,74 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from robust_ts.kernels.abi import BODY_CONSTANTS, JOINT_STATE_WIDTH, JointState
+from robust_ts.kernels.abi import BODY_ROW, JOINT_STATE_WIDTH, JointState
+from robust_ts.kernels.layout import Layout
 from robust_ts.kernels.pointers import matrix_view
 
 __all__ = [
-    "BODY_INERTIA", "BODY_LEVER", "BODY_MASS", "BODY_SIZE", "F_C_M", "F_GRAVITY", "F_HEAD", "F_MARGIN", "F_MASS_HI",
-    "F_MASS_LO", "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS", "I_HEAD", "I_NB", "I_NS", "I_NV",
-    "I_PAYLOAD_BODY", "I_REUSE_PAYLOAD", "I_WRENCH", "OUT_A_U", "OUT_BETA", "OUT_INERTIA", "OUT_RHO", "OUT_SIZE",
-    "OUT_XI_C", "OUT_XI_F_T", "OUT_XI_G", "OUT_XI_N", "TERMS", "body_shares", "body_shares_into",
-    "derived_rho_constants", "friction_offset", "inertia_constants", "inertia_times", "load_joint_state",
-    "world_wrench",
+    "BODY_INERTIA", "BODY_LAYOUT", "BODY_LEVER", "BODY_MASS", "BODY_SIZE", "F_C_M", "F_GRAVITY", "F_HEAD",
+    "F_MARGIN", "F_MASS_HI", "F_MASS_LO", "F_PAYLOAD", "F_PAYLOAD_POINT", "GENERAL_SLOTS", "GENERAL_TERMS",
+    "I_HEAD", "I_NB", "I_NS", "I_NV", "I_PAYLOAD_BODY", "I_REUSE_PAYLOAD", "I_WRENCH", "OUT_A_U", "OUT_BETA",
+    "OUT_INERTIA", "OUT_LAYOUT", "OUT_RHO", "OUT_SIZE", "OUT_XI_C", "OUT_XI_F_T", "OUT_XI_G", "OUT_XI_N", "TERMS",
+    "body_shares", "body_shares_into", "derived_rho_constants", "float_layout", "friction_offset",
+    "inertia_constants", "inertia_times", "int_layout", "load_joint_state", "world_wrench",
 ]  # fmt: skip
 
 # ------------------------------------------------------------------------------------------------ layouts
-#: The kernel's output ``out``, in the order (and with the names) of :attr:`DerivedRho.last`.
+#: The kernel's output ``out``, in the order (and with the names) of :attr:`DerivedRho.last`; :func:`general_rho_kernel`
+#: also writes ``ξ_n`` and ``β`` after them.
 TERMS = ("A_u", "inertia", "xi_c", "xi_g", "xi_f_t", "rho")
-OUT_A_U, OUT_INERTIA, OUT_XI_C, OUT_XI_G, OUT_XI_F_T, OUT_RHO = range(6)
-#: :func:`general_rho_kernel` also writes ``ξ_n`` and ``β`` (after :data:`TERMS`) ...
-OUT_XI_N, OUT_BETA = 6, 7
-OUT_SIZE = 8
-#: ... and its terms are keyed as :meth:`DerivedRho.general_terms` returns them, in this order.
+OUT_LAYOUT = Layout("derived rho terms", [(name, 1) for name in (*TERMS, "xi_n", "beta")])
+OUT_A_U, OUT_INERTIA, OUT_XI_C, OUT_XI_G, OUT_XI_F_T, OUT_RHO = (OUT_LAYOUT.offset(name) for name in TERMS)
+OUT_XI_N, OUT_BETA = OUT_LAYOUT.offset("xi_n"), OUT_LAYOUT.offset("beta")
+OUT_SIZE = OUT_LAYOUT.size
+#: ... and :func:`general_rho_kernel`'s terms are keyed as :meth:`DerivedRho.general_terms` returns them, in this order.
 GENERAL_TERMS = ("A_u", "inertia", "xi_c", "xi_g", "xi_f_t", "xi_n", "beta", "rho")
-GENERAL_SLOTS = (OUT_A_U, OUT_INERTIA, OUT_XI_C, OUT_XI_G, OUT_XI_F_T, OUT_XI_N, OUT_BETA, OUT_RHO)
+GENERAL_SLOTS = tuple(OUT_LAYOUT.offset(name) for name in GENERAL_TERMS)
 
-#: Float constants ``fc``: head ``[c_M, margin, g_x, g_y, g_z, lo, hi, m_max, o_x, o_y, o_z]`` (g: the model's
-#: gravity, world frame; ``[lo, hi]`` the mass interval, ``m_max`` the payload bound, ``o`` the payload point in
-#: its parent joint's frame) ...
-F_C_M = 0
-F_MARGIN = 1
-F_GRAVITY = 2
-F_MASS_LO = 5
-F_MASS_HI = 6
-F_PAYLOAD = 7
-F_PAYLOAD_POINT = 8
-F_HEAD = 11
-#: ... then one block of :data:`BODY_SIZE` floats per share (joints 1..nb, then the payload's unit point mass if
-#: ``m_max > 0``): mass, lever ``c`` (the COM in the joint frame) and the rotational inertia about the COM
-#: (3 × 3, row-major) ...
-BODY_MASS = 0
-BODY_LEVER = 1
-BODY_INERTIA = 4
-BODY_SIZE = BODY_CONSTANTS
-#: ... then, from :func:`friction_offset`, the per-joint bounds ``b_fd``, ``b_fs``, ``b_td`` (nv each).
+#: One body share's constants (also the control step's bias forces' bodies, :func:`inertia_constants`):
+#: :data:`~robust_ts.kernels.abi.BODY_ROW`.
+BODY_LAYOUT = BODY_ROW
+BODY_MASS, BODY_LEVER, BODY_INERTIA = (BODY_LAYOUT.offset(name) for name in ("mass", "lever", "inertia"))
+BODY_SIZE = BODY_LAYOUT.size
 
-#: Integer constants ``ic``: ``[nv, nb, ns, b_p, reuse, wrench]`` (``ns``: shares, nb + 1 with a payload; ``b_p``:
-#: the payload's body, its frame's parent joint − 1, or −1; ``reuse``: 1 if the caller's law bounds the same payload,
-#: so that the step hands the kernel its ``λ_min(Φ_up)``, set by the caller; ``wrench``: 1 if the joint state's rows
-#: hold each body's wrench, as the control step's bias forces leave them, set by the caller), then the support masks
-#: (ns × nv,
-#: row-major): ``mask[b, k] = 1`` if velocity ``k`` belongs to a joint supporting share ``b``'s body
-#: (``model.supports``), then each share's extent (ns: 1 + its last supporting velocity).
-I_NV = 0
-I_NB = 1
-I_NS = 2
-I_PAYLOAD_BODY = 3
-I_REUSE_PAYLOAD = 4
-I_WRENCH = 5
-I_HEAD = 6
+#: The head of the float constants ``fc`` (g: the model's gravity, world frame; ``[mass_lo, mass_hi]`` the mass
+#: interval, ``payload`` the payload bound ``m_max``, ``payload_point`` the payload point in its parent joint's frame).
+_FLOAT_HEAD = [("c_m", 1), ("margin", 1), ("gravity", 3), ("mass_lo", 1), ("mass_hi", 1), ("payload", 1),
+               ("payload_point", 3)]  # fmt: skip
+#: The head of the int constants ``ic`` (``ns``: shares, nb + 1 with a payload; ``payload_body``: the payload's body,
+#: its frame's parent joint − 1, or −1; ``reuse_payload``: 1 if the caller's law bounds the same payload, so that the
+#: step hands the kernel its ``λ_min(Φ_up)``, set by the caller; ``wrench``: 1 if the joint state's rows hold each
+#: body's wrench, as the control step's bias forces leave them, set by the caller).
+_INT_HEAD = [("nv", 1), ("nb", 1), ("ns", 1), ("payload_body", 1), ("reuse_payload", 1), ("wrench", 1)]
+
+
+def float_layout(ns: int, nv: int) -> Layout:
+    """``fc``: the head, one :data:`BODY_LAYOUT` block per share (joints 1..nb, then the payload's unit point mass if
+    ``m_max > 0``), then the per-joint bounds ``b_fd``, ``b_fs``, ``b_td`` (nv each)."""
+    return Layout("derived rho floats", [*_FLOAT_HEAD, ("bodies", (ns, BODY_SIZE)), ("friction", (3, nv))])
+
+
+def int_layout(ns: int, nv: int) -> Layout:
+    """``ic``: the head, the support masks ``mask[b, k] = 1`` if velocity ``k`` belongs to a joint supporting share
+    ``b``'s body (``model.supports``), then each share's extent (1 + its last supporting velocity)."""
+    return Layout("derived rho ints", [*_INT_HEAD, ("masks", (ns, nv)), ("extents", ns)], dtype=np.int64)
+
+
+#: Offsets of the heads' fields (the same for every ``ns`` and ``nv``: the heads come first), which compiled code reads
+#: as constants; the fields after the heads are found from ``ns`` and ``nv`` (:func:`friction_offset`).
+_FLOATS, _INTS = float_layout(0, 0), int_layout(0, 0)
+F_C_M, F_MARGIN, F_GRAVITY, F_MASS_LO, F_MASS_HI, F_PAYLOAD, F_PAYLOAD_POINT = (
+    _FLOATS.offset(name) for name, _ in _FLOAT_HEAD
+)
+F_HEAD = _FLOATS.offset("bodies")
+I_NV, I_NB, I_NS, I_PAYLOAD_BODY, I_REUSE_PAYLOAD, I_WRENCH = (_INTS.offset(name) for name, _ in _INT_HEAD)
+I_HEAD = _INTS.offset("masks")
 
 
 def friction_offset(ns: int) -> int:
     """Index in ``fc`` of ``b_fd`` (``b_fs`` and ``b_td`` follow, nv floats each), after ``ns`` share blocks."""
-    return F_HEAD + ns * BODY_SIZE
+    return float_layout(ns, 0).offset("friction")
 
 
 # --------------------------------------------------------------------------------------- constant inputs
@@ -120,24 +126,25 @@ def derived_rho_constants(rho: Any) -> tuple[np.ndarray, np.ndarray]:
         parents.append(frame.parentJoint - 1)
         point = np.asarray(unit.lever, float)
     ns = len(inertias)
-    fc = np.zeros(friction_offset(ns) + 3 * nv)
-    fc[F_C_M] = rho.uncertainty.mass_deviation
-    fc[F_MARGIN] = rho.margin
-    fc[F_GRAVITY : F_GRAVITY + 3] = model.gravity.linear
-    fc[F_MASS_LO], fc[F_MASS_HI], fc[F_PAYLOAD] = rho.uncertainty.mass_lo, rho.uncertainty.mass_hi, rho.payload_max
-    fc[F_PAYLOAD_POINT : F_PAYLOAD_POINT + 3] = point
     if np.any(model.gravity.angular != 0.0):
         raise ValueError("derived_rho_constants: the model's gravity has an angular part")
-    ic = np.zeros(I_HEAD + ns * nv + ns, dtype=np.int64)
-    ic[I_NV], ic[I_NB], ic[I_NS], ic[I_PAYLOAD_BODY] = nv, nb, ns, parents[-1] if ns > nb else -1
-    fc[F_HEAD : F_HEAD + ns * BODY_SIZE] = inertia_constants(inertias)
+    floats, ints = float_layout(ns, nv), int_layout(ns, nv)
+    fc, ic = floats.allocate(), ints.allocate()
+    f, i = floats.views(fc), ints.views(ic)
+    f["c_m"][:] = rho.uncertainty.mass_deviation
+    f["margin"][:] = rho.margin
+    f["gravity"][:] = model.gravity.linear
+    f["mass_lo"][:], f["mass_hi"][:] = rho.uncertainty.mass_lo, rho.uncertainty.mass_hi
+    f["payload"][:], f["payload_point"][:] = rho.payload_max, point
+    f["bodies"].ravel()[:] = inertia_constants(inertias)
+    f["friction"][:] = np.asarray(rho.uncertainty.limits(nv), dtype=float).reshape(3, nv)
+    i["nv"][:], i["nb"][:], i["ns"][:] = nv, nb, ns
+    i["payload_body"][:] = parents[-1] if ns > nb else -1
     for b, parent in enumerate(parents):
-        mask = ic[I_HEAD + b * nv : I_HEAD + (b + 1) * nv]
+        mask = i["masks"][b]
         for j in model.supports[parent + 1]:
             mask[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = 1
-        ic[I_HEAD + ns * nv + b] = int(np.flatnonzero(mask)[-1]) + 1 if np.any(mask) else 0
-    o = friction_offset(ns)
-    fc[o : o + nv], fc[o + nv : o + 2 * nv], fc[o + 2 * nv : o + 3 * nv] = rho.uncertainty.limits(nv)
+        i["extents"][b] = int(np.flatnonzero(mask)[-1]) + 1 if np.any(mask) else 0
     return fc, ic
 
 
@@ -145,12 +152,13 @@ def inertia_constants(inertias: Sequence[Any]) -> np.ndarray:
     """``[mass, lever (3), inertia about the COM (9, row-major)]`` of each ``pin.Inertia``, :data:`BODY_SIZE` floats
     apiece (:data:`BODY_MASS`, :data:`BODY_LEVER`, :data:`BODY_INERTIA`): the derived ρ's shares and the control
     step's bias forces (:func:`~robust_ts.kernels.rnea.bias_forces`) read this layout."""
-    out = np.zeros(len(inertias) * BODY_SIZE)
+    shares = np.zeros((len(inertias), BODY_SIZE))
     for b, inertia in enumerate(inertias):
-        o = b * BODY_SIZE
-        out[o + BODY_MASS] = inertia.mass
-        out[o + BODY_LEVER : o + BODY_LEVER + 3] = inertia.lever
-        out[o + BODY_INERTIA : o + BODY_INERTIA + 9] = np.asarray(inertia.inertia).ravel()
+        share = BODY_LAYOUT.views(shares[b])
+        share["mass"][:] = inertia.mass
+        share["lever"][:] = inertia.lever
+        share["inertia"][:] = np.asarray(inertia.inertia)
+    out = shares.ravel()
     return out
 
 

@@ -34,6 +34,7 @@ from numba import njit
 
 from robust_ts.kernels.abi import BoundsKind, Diag, Flag, Gains, Param
 from robust_ts.kernels.frames import point_jacobian
+from robust_ts.kernels.layout import Layout
 from robust_ts.kernels.linalg import (
     cholesky,
     cholesky_solve,
@@ -45,9 +46,15 @@ from robust_ts.kernels.linalg import (
 )
 from robust_ts.kernels.pointers import check_scratch, matrix_view
 
-#: Slots of the spectrum :func:`operational_space` writes.
-SPEC_LAM_MIN, SPEC_LAM_MAX, SPEC_SIGMA, SPEC_DAMPING, SPEC_PAYLOAD_LOWER = 0, 1, 2, 3, 4
-SPEC_SIZE = 5
+#: The spectrum :func:`operational_space` writes: ``λ_min``, ``λ_max`` of ``Λ⁻¹``, the smallest singular value σ of
+#: ``J``, the damping δ it chose, and the payload bound's lower eigenvalue (0 without one).
+SPEC_LAYOUT = Layout(
+    "law spectrum", [("lam_min", 1), ("lam_max", 1), ("sigma", 1), ("damping", 1), ("payload_lower", 1)]
+)
+SPEC_LAM_MIN, SPEC_LAM_MAX, SPEC_SIGMA, SPEC_DAMPING, SPEC_PAYLOAD_LOWER = (
+    SPEC_LAYOUT.offset(name) for name in SPEC_LAYOUT.fields
+)
+SPEC_SIZE = SPEC_LAYOUT.size
 
 
 @njit(cache=True)
