@@ -23,19 +23,16 @@ from robust_ts.errors import InvalidArgument
 from robust_ts.kernels.references import (
     CIRCLE,
     FIGURE_EIGHT,
+    FIGURE_EIGHT_LAYOUT,
     MINIMUM_JERK,
     POSE_WAYPOINTS,
-    PW_ANGLE,
-    PW_AXIS,
-    PW_DELTA,
-    PW_DURATION,
-    PW_PHI,
-    PW_POSITION,
-    PW_ROTATION,
-    PW_SEGMENT,
+    PW_SEGMENT_LAYOUT,
+    circle_layout,
     evaluate_packed_pose,
     evaluate_packed_position,
     minimum_jerk,
+    minimum_jerk_layout,
+    pose_waypoints_layout,
 )
 
 Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -102,7 +99,11 @@ class Circle:
     def packed(self) -> tuple[int, np.ndarray]:
         """``(kind, constants)`` for compiled code: :func:`evaluate_packed_position` evaluates it."""
         if getattr(self, "_packed", None) is None:
-            self._packed = np.concatenate(([self.radius, self.omega, self.phase], self.center, self.u, self.w))
+            layout = circle_layout(len(self.center))
+            self._packed = packed = layout.allocate()
+            for name, value in (("radius", self.radius), ("omega", self.omega), ("phase", self.phase),
+                                ("center", self.center), ("u", self.u), ("w", self.w)):  # fmt: skip
+                layout.view(packed, name)[:] = value
         return CIRCLE, self._packed
 
     def __repr__(self) -> str:
@@ -153,12 +154,16 @@ class MinimumJerk:
     def packed(self) -> tuple[int, np.ndarray]:
         """``(kind, constants)`` for compiled code: :func:`evaluate_packed_position` evaluates it.
 
-        Layout ``[t0, T, x_0 (m), x_1 − x_0 (m)]`` (:data:`MJ_T0`, :data:`MJ_DURATION`, :data:`MJ_START`).
+        Layout ``[t0, T, x_0 (m), x_1 − x_0 (m)]`` (:func:`~robust_ts.kernels.references.minimum_jerk_layout`).
         """
         if getattr(self, "_packed", None) is None:
             start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
-            head = [float(self.t0), float(self.duration)]
-            object.__setattr__(self, "_packed", np.concatenate((head, start, goal - start)))  # frozen dataclass
+            layout = minimum_jerk_layout(len(start))
+            packed = layout.allocate()
+            fields = layout.views(packed)
+            fields["t0"][:], fields["duration"][:] = float(self.t0), float(self.duration)
+            fields["start"][:], fields["delta"][:] = start, goal - start
+            object.__setattr__(self, "_packed", packed)  # frozen dataclass
         return MINIMUM_JERK, self._packed  # type: ignore[attr-defined]
 
 
@@ -254,23 +259,27 @@ class PoseWaypoints:
     def packed(self) -> tuple[int, np.ndarray]:
         """``(kind, constants)`` for compiled code: :func:`evaluate_packed_pose` evaluates it.
 
-        Layout ``[N, start times (N), N blocks of PW_SEGMENT]`` (see :data:`PW_COUNT`, :data:`PW_DURATION`).
+        Layout ``[N, start times (N), N segment blocks]``
+        (:func:`~robust_ts.kernels.references.pose_waypoints_layout`).
         """
         if getattr(self, "_packed", None) is None:
             nseg = len(self.durations)
-            blocks = np.zeros((nseg, PW_SEGMENT))
+            layout = pose_waypoints_layout(nseg)
+            self._packed = packed = layout.allocate()
+            layout.view(packed, "count")[:] = float(nseg)
+            layout.view(packed, "starts")[:] = self.starts
+            blocks = layout.view(packed, "segments")
             for i in range(nseg):
                 a, b, phi = self.poses[i], self.poses[i + 1], self._phi[i]
                 angle = float(np.linalg.norm(phi))
-                block = blocks[i]
-                block[PW_DURATION] = self.durations[i]
-                block[PW_POSITION : PW_POSITION + 3] = a.translation
-                block[PW_DELTA : PW_DELTA + 3] = b.translation - a.translation
-                block[PW_PHI : PW_PHI + 3] = phi
-                block[PW_AXIS : PW_AXIS + 3] = phi / angle if angle > 0.0 else 0.0
-                block[PW_ANGLE] = angle
-                block[PW_ROTATION : PW_ROTATION + 9] = a.rotation.ravel()
-            self._packed = np.concatenate(([float(nseg)], self.starts, blocks.ravel()))
+                block = PW_SEGMENT_LAYOUT.views(blocks[i])
+                block["duration"][:] = self.durations[i]
+                block["position"][:] = a.translation
+                block["delta"][:] = b.translation - a.translation
+                block["phi"][:] = phi
+                block["axis"][:] = phi / angle if angle > 0.0 else 0.0
+                block["angle"][:] = angle
+                block["rotation"][:] = a.rotation
         return POSE_WAYPOINTS, self._packed
 
     def __repr__(self) -> str:
@@ -354,9 +363,11 @@ class PoseFigureEight:
     def packed(self) -> tuple[int, np.ndarray]:
         """``(kind, constants)`` for compiled code: :func:`evaluate_packed_pose` evaluates it."""
         if getattr(self, "_packed", None) is None:
-            head = [self.ramp, self.omega, self.phase, self.amplitude, self.lobe, self.rotation_amplitude]
-            self._packed = np.concatenate((head, self.center.translation, self.center.rotation.ravel(), self.u,
-                                           self.w, self.axis))  # fmt: skip
+            self._packed = packed = FIGURE_EIGHT_LAYOUT.allocate()
+            fields = FIGURE_EIGHT_LAYOUT.views(packed)
+            for name in ("ramp", "omega", "phase", "amplitude", "lobe", "rotation_amplitude", "u", "w", "axis"):
+                fields[name][:] = getattr(self, name)
+            fields["center"][:], fields["rotation"][:] = self.center.translation, self.center.rotation
         return FIGURE_EIGHT, self._packed
 
     def __repr__(self) -> str:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from robust_ts.kernels.layout import Layout
+
 #: Kinds of packed references understood by compiled code (0: the caller fills the buffer).
 CIRCLE, FIGURE_EIGHT = 1, 2
 #: Compiled :class:`MinimumJerk` (a position kind) and :class:`PoseWaypoints` (a pose kind).
@@ -18,16 +20,52 @@ MINIMUM_JERK, POSE_WAYPOINTS = 3, 4
 #: The kinds :func:`evaluate_packed_position` and :func:`evaluate_packed_pose` evaluate.
 POSITION_KINDS, POSE_KINDS = (CIRCLE, MINIMUM_JERK), (FIGURE_EIGHT, POSE_WAYPOINTS)
 
-#: Packed :class:`MinimumJerk`: ``[t0, T, x_0 (m), x_1 − x_0 (m)]`` (offsets of ``t0``, ``T`` and ``x_0``).
-MJ_T0, MJ_DURATION, MJ_START = 0, 1, 2
 
-#: Packed :class:`PoseWaypoints`: ``[N, t_0 … t_{N−1} (segment start times), N segment blocks]``;
-#: ``PW_COUNT`` and ``PW_STARTS`` are offsets in the whole vector.
-PW_COUNT, PW_STARTS = 0, 1
-#: Offsets in a segment block of ``PW_SEGMENT`` floats: ``T_i``, ``p_i`` (3), ``p_{i+1} − p_i`` (3),
-#: ``φ_i`` (3), its unit axis ``φ_i/|φ_i|`` (3, zero if ``φ_i = 0``), the angle ``|φ_i|``, ``R_i`` (9, row-major).
-PW_DURATION, PW_POSITION, PW_DELTA, PW_PHI, PW_AXIS, PW_ANGLE, PW_ROTATION = 0, 1, 4, 7, 10, 13, 14
-PW_SEGMENT = PW_ROTATION + 9
+def circle_layout(m: int) -> Layout:
+    """Packed :class:`Circle`: radius, ω, phase, then the centre, and the plane's two unit vectors u, w (m each)."""
+    return Layout("packed circle", [("radius", 1), ("omega", 1), ("phase", 1), ("center", m), ("u", m), ("w", m)])
+
+
+def minimum_jerk_layout(m: int) -> Layout:
+    """Packed :class:`MinimumJerk`: ``[t0, T, x_0 (m), x_1 − x_0 (m)]``."""
+    return Layout("packed minimum jerk", [("t0", 1), ("duration", 1), ("start", m), ("delta", m)])
+
+
+#: One segment of a packed :class:`PoseWaypoints`: ``T_i``, ``p_i`` (3), ``p_{i+1} − p_i`` (3), ``φ_i`` (3), its unit
+#: axis ``φ_i/|φ_i|`` (3, zero if ``φ_i = 0``), the angle ``|φ_i|``, ``R_i`` (3 × 3, row-major).
+PW_SEGMENT_LAYOUT = Layout(
+    "pose waypoint segment",
+    [("duration", 1), ("position", 3), ("delta", 3), ("phi", 3), ("axis", 3), ("angle", 1), ("rotation", (3, 3))],
+)
+
+
+def pose_waypoints_layout(nseg: int) -> Layout:
+    """Packed :class:`PoseWaypoints`: ``[N, t_0 … t_{N−1} (segment start times), N segment blocks]``."""
+    return Layout(
+        "packed pose waypoints", [("count", 1), ("starts", nseg), ("segments", (nseg, PW_SEGMENT_LAYOUT.size))]
+    )
+
+
+#: Packed :class:`PoseFigureEight`: the start ramp, ω, phase, the lobes' amplitudes a and b, the rotation's amplitude,
+#: the centre's position and rotation R₀ (3 × 3, row-major), the path's unit vectors u, w and the rotation axis k.
+FIGURE_EIGHT_LAYOUT = Layout(
+    "packed pose figure eight",
+    [("ramp", 1), ("omega", 1), ("phase", 1), ("amplitude", 1), ("lobe", 1), ("rotation_amplitude", 1),
+     ("center", 3), ("rotation", (3, 3)), ("u", 3), ("w", 3), ("axis", 3)],
+)  # fmt: skip
+
+#: The offsets compiled code reads as constants, from the layouts above (the heads do not depend on m or N).
+_CIRCLE = circle_layout(0)
+C_RADIUS, C_OMEGA, C_PHASE, C_CENTER = (_CIRCLE.offset(k) for k in ("radius", "omega", "phase", "center"))
+MJ_T0, MJ_DURATION, MJ_START = (minimum_jerk_layout(0).offset(k) for k in ("t0", "duration", "start"))
+PW_COUNT, PW_STARTS = (pose_waypoints_layout(0).offset(k) for k in ("count", "starts"))
+PW_DURATION, PW_POSITION, PW_DELTA, PW_PHI, PW_AXIS, PW_ANGLE, PW_ROTATION = (
+    PW_SEGMENT_LAYOUT.offset(k) for k in PW_SEGMENT_LAYOUT.fields
+)
+PW_SEGMENT = PW_SEGMENT_LAYOUT.size
+F8_RAMP, F8_OMEGA, F8_PHASE, F8_A, F8_B, F8_BETA, F8_CENTER, F8_ROTATION, F8_U, F8_W, F8_AXIS = (
+    FIGURE_EIGHT_LAYOUT.offset(k) for k in FIGURE_EIGHT_LAYOUT.fields
+)
 
 
 @njit(cache=True)
@@ -40,13 +78,13 @@ def evaluate_packed_position(kind: int, packed: np.ndarray, t: float, out: np.nd
     if kind != CIRCLE:
         return
     m = out.shape[1]
-    radius, omega, phase = packed[0], packed[1], packed[2]
+    radius, omega, phase = packed[C_RADIUS], packed[C_OMEGA], packed[C_PHASE]
     th = omega * t + phase
     cs, sn = np.cos(th), np.sin(th)
     for i in range(m):
-        u, w = packed[3 + m + i], packed[3 + 2 * m + i]
+        u, w = packed[C_CENTER + m + i], packed[C_CENTER + 2 * m + i]
         radial = radius * (cs * u + sn * w)
-        out[0, i] = packed[3 + i] + radial
+        out[0, i] = packed[C_CENTER + i] + radial
         out[1, i] = radius * omega * (-sn * u + cs * w)
         out[2, i] = -(omega**2) * radial
 
@@ -99,8 +137,10 @@ def evaluate_packed_pose(
         return
     if kind != FIGURE_EIGHT:
         return
-    ramp, omega, phase, a, b, bm = packed[0], packed[1], packed[2], packed[3], packed[4], packed[5]
-    c, u, w, k = packed[6:9], packed[18:21], packed[21:24], packed[24:27]
+    ramp, omega, phase = packed[F8_RAMP], packed[F8_OMEGA], packed[F8_PHASE]
+    a, b, bm = packed[F8_A], packed[F8_B], packed[F8_BETA]
+    c, u = packed[F8_CENTER : F8_CENTER + 3], packed[F8_U : F8_U + 3]
+    w, k = packed[F8_W : F8_W + 3], packed[F8_AXIS : F8_AXIS + 3]
     if ramp <= 0.0 or t >= ramp:
         s, ds, dds = t - 0.5 * ramp, 1.0, 0.0
     elif t <= 0.0:
@@ -119,14 +159,14 @@ def evaluate_packed_pose(
         acc[i] = a * (c1 * ddth - s1 * dth**2) * u[i] + 2.0 * b * (c2 * ddth - 2.0 * s2 * dth**2) * w[i]
         nu[3 + i] = dbeta * k[i]
         acc[3 + i] = ddbeta * k[i]
-    # E = exp3(β k) = I + sin β [k] + (1 − cos β)(k kᵀ − I), then R = E R0 (R0 row-major in packed[9:18])
+    # E = exp3(β k) = I + sin β [k] + (1 − cos β)(k kᵀ − I), then R = E R0 (R0 row-major from F8_ROTATION)
     sb, cb = np.sin(beta), 1.0 - np.cos(beta)
     k0, k1, k2 = k[0], k[1], k[2]
     e00, e01, e02 = 1.0 - cb + cb * k0 * k0, cb * k0 * k1 - sb * k2, cb * k0 * k2 + sb * k1
     e10, e11, e12 = cb * k1 * k0 + sb * k2, 1.0 - cb + cb * k1 * k1, cb * k1 * k2 - sb * k0
     e20, e21, e22 = cb * k2 * k0 - sb * k1, cb * k2 * k1 + sb * k0, 1.0 - cb + cb * k2 * k2
     for j in range(3):
-        r0, r1, r2 = packed[9 + j], packed[12 + j], packed[15 + j]
+        r0, r1, r2 = packed[F8_ROTATION + j], packed[F8_ROTATION + 3 + j], packed[F8_ROTATION + 6 + j]
         R[0, j] = e00 * r0 + e01 * r1 + e02 * r2
         R[1, j] = e10 * r0 + e11 * r1 + e12 * r2
         R[2, j] = e20 * r0 + e21 * r1 + e22 * r2
