@@ -53,16 +53,19 @@ from robust_ts.control.posture import Posture
 from robust_ts.errors import InvalidArgument, NumericalBreakdown, RobustTSWarning
 from robust_ts.kernels.abi import (
     DIAG_NAMES,
+    N_JOINT_VIEWS,
     POSE_REF_ACC,
     POSE_REF_NU,
     POSE_REF_P,
     POSE_REF_R,
     BodyInt,
     BoundsKind,
+    DataView,
     Diag,
     Flag,
     Gains,
     JointColumn,
+    JointView,
     OutLayout,
     Param,
     PayloadMode,
@@ -444,9 +447,13 @@ class LawEngine:
         They are arrays over ``data``'s own memory (checked here; Pinocchio updates it in place and never reallocates
         it while ``self._data`` lives): the step receives them as arrays, never as addresses."""
         data, nb = self._data, self._model.njoints - 1
-        buffers = [data.M, data.J, data.nle]
+        buffers: list[Any] = [None] * (DataView.JOINTS + N_JOINT_VIEWS * nb)
+        buffers[DataView.M], buffers[DataView.J], buffers[DataView.NLE] = data.M, data.J, data.nle
         for b in range(1, nb + 1):
-            buffers += [data.oMi[b].rotation, data.oMi[b].translation, data.v[b].vector, data.a_gf[b].vector]
+            o = DataView.JOINTS + N_JOINT_VIEWS * (b - 1)
+            buffers[o + JointView.ROTATION] = data.oMi[b].rotation
+            buffers[o + JointView.TRANSLATION] = data.oMi[b].translation
+            buffers[o + JointView.VELOCITY], buffers[o + JointView.ACCELERATION] = data.v[b].vector, data.a_gf[b].vector
         views = typed.List.empty_list(types.Array(types.float64, 1, "C"))
         for buf in buffers:
             flat = np.asarray(buf).T.reshape(-1)  # column-major buffers: their transposes are C-ordered

@@ -16,12 +16,12 @@ no literal index anywhere, no memory address, and no boolean travels as a float.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 
 from numba import njit
 
-from robust_ts.kernels.layout import Layout
+from robust_ts.kernels.layout import Layout, LayoutError
 
 
 class Param(IntEnum):
@@ -128,13 +128,20 @@ class JointState(IntEnum):
     WRENCH = 24  #: the body's own wrench (world frame, at its origin, force first): 6 floats
 
 
+def _check_offsets(enum: type[IntEnum], layout: Layout) -> None:
+    """An ``IntEnum`` that names a row's offsets for compiled code agrees with the row's declared layout."""
+    if [layout.offset(f.name.lower()) for f in enum] != [int(f) for f in enum]:  # pragma: no cover - import time
+        raise ImportError(f"robust_ts.kernels.abi: {enum.__name__} and the layout {layout.name!r} disagree")
+
+
+_check_offsets(JointState, JOINT_ROW)
 #: Floats per joint of the joint state.
 JOINT_STATE_WIDTH = JOINT_ROW.size
-if [JOINT_ROW.offset(f.name.lower()) for f in JointState] != [int(f) for f in JointState]:  # pragma: no cover
-    raise ImportError("robust_ts.kernels.abi: JointState and JOINT_ROW disagree")
-#: Floats per body of the bias forces' and the derived ρ's constants: mass, lever (3), rotational inertia about the
-#: COM (9, row-major), at :data:`~robust_ts.kernels.body_shares.BODY_MASS` … (``BODY_SIZE`` is this).
-BODY_CONSTANTS = 13
+#: One body's constants of the bias forces and the derived ρ: mass, lever ``c`` (the COM in the joint frame) and the
+#: rotational inertia about the COM (3 × 3, row-major); :data:`~robust_ts.kernels.body_shares.BODY_MASS` … read it.
+BODY_ROW = Layout("body constants", [("mass", 1), ("lever", 3), ("inertia", (3, 3))])
+#: Floats per body of those constants.
+BODY_CONSTANTS = BODY_ROW.size
 
 
 class PayloadMode(IntEnum):
@@ -214,9 +221,53 @@ def out_offsets(n: int, m: int) -> tuple[int, int, int, int, int]:  # pragma: no
     return n, diag, task, task_J, task_J + m * n
 
 
+class DataView(IntEnum):
+    """The list of views of Pinocchio's ``data`` a step takes on the ``dynamics="pinocchio"`` path
+    (:func:`~robust_ts.kernels.step.copy_data`): ``data.M``, ``data.J``, ``data.nle``, then :class:`JointView` for
+    each moving joint."""
+
+    M = 0
+    J = 1
+    NLE = 2
+    JOINTS = 3  #: the first joint's first view
+
+
+class JointView(IntEnum):
+    """A moving joint's views in a :class:`DataView` list: ``oMi``'s rotation and translation, ``v``, ``a_gf``."""
+
+    ROTATION = 0
+    TRANSLATION = 1
+    VELOCITY = 2
+    ACCELERATION = 3
+
+
+#: Views per moving joint.
+N_JOINT_VIEWS = len(JointView)
+
+#: The pose reference buffer: ``p_d`` (3), ``R_d`` (3 × 3, row-major), ``ν_d`` (6), ``a_d`` (6).
+POSE_REFERENCE_LAYOUT = Layout("pose reference", [("p", 3), ("rotation", (3, 3)), ("nu", 6), ("acc", 6)])
+POSE_REF_P, POSE_REF_R, POSE_REF_NU, POSE_REF_ACC = (
+    POSE_REFERENCE_LAYOUT.offset(k) for k in POSE_REFERENCE_LAYOUT.fields
+)
+#: The step's m-vectors after τ, ``e, ė, r, u_r, f`` (in :func:`out_offsets`' order), and the task's, before the metric.
+OUT_VECTORS = ("e", "e_dot", "r", "u_r", "f")
+OUT_TASK_VECTORS = ("x", "x_d", "task_e", "task_e_dot", "drift")
+
+
+def out_layout(n: int, m: int, pose: bool) -> Layout:
+    """The outputs ``out``: ``[τ (n) | e, ė, r, u_r, f (m each) | diagnostics | x, x_d, e, ė, drift (m each, before
+    the task metric) | J (m × n) | reference (the pose reference buffer, or ``[x_d; ẋ_d; ẍ_d]``, 3m)]``."""
+    return Layout(
+        "step outputs",
+        [("tau", n), *((k, m) for k in OUT_VECTORS), ("diag", N_DIAG), *((k, m) for k in OUT_TASK_VECTORS),
+         ("task_j", (m, n)), ("reference", POSE_REFERENCE_LAYOUT.size if pose else 3 * m)],
+    )  # fmt: skip
+
+
 @dataclass(frozen=True)
 class OutLayout:
-    """:func:`out_offsets` for the Python side; the reference buffer holds 24 floats for poses, 3m for positions.
+    """:func:`out_layout` for the Python side, checked against :func:`out_offsets` (which compiled code computes the
+    same offsets with) at construction: a disagreement is a :class:`~robust_ts.kernels.layout.LayoutError`.
 
     A step's *row* (what a :class:`~robust_ts.control.engine.DiagnosticsLog` keeps) is ``out[:row]``.
     """
@@ -225,25 +276,35 @@ class OutLayout:
     m: int
     pose: bool
 
+    def __post_init__(self) -> None:
+        layout = out_layout(self.n, self.m, self.pose)
+        declared = tuple(layout.offset(k) for k in ("e", "diag", "x", "task_j", "reference"))
+        if tuple(int(o) for o in out_offsets(self.n, self.m)) != declared:
+            raise LayoutError(f"out_offsets({self.n}, {self.m}) disagrees with out_layout: {declared}")
+        object.__setattr__(self, "fields", layout)
+
+    #: The declared layout (set at construction).
+    fields: Layout = field(init=False, repr=False, compare=False)
+
     def vector(self, k: int) -> int:
-        """Offset of the k-th m-vector ``e, ė, r, u_r, f`` (k = 0..4)."""
-        return int(out_offsets(self.n, self.m)[0]) + k * self.m
+        """Offset of the k-th m-vector ``e, ė, r, u_r, f`` (k = 0..4; 5: the end of the last), consecutive fields."""
+        return self.fields.offset(OUT_VECTORS[0]) + k * self.m
 
     @property
     def diag(self) -> int:
-        return int(out_offsets(self.n, self.m)[1])
+        return self.fields.offset("diag")
 
     def task(self, k: int) -> int:
-        """Offset of the task's k-th m-vector ``x, x_d, e, ė, drift`` (k = 0..4)."""
-        return int(out_offsets(self.n, self.m)[2]) + k * self.m
+        """Offset of the task's k-th m-vector ``x, x_d, e, ė, drift`` (k = 0..4; 5: the end of the last)."""
+        return self.fields.offset(OUT_TASK_VECTORS[0]) + k * self.m
 
     @property
     def task_J(self) -> int:
-        return int(out_offsets(self.n, self.m)[3])
+        return self.fields.offset("task_j")
 
     @property
     def reference(self) -> int:
-        return int(out_offsets(self.n, self.m)[4])
+        return self.fields.offset("reference")
 
     @property
     def row(self) -> int:
@@ -252,11 +313,7 @@ class OutLayout:
 
     @property
     def size(self) -> int:
-        return self.reference + (24 if self.pose else 3 * self.m)
-
-
-#: The pose reference buffer: p_d (3), R_d (9, row-major), ν_d (6), a_d (6).
-POSE_REF_P, POSE_REF_R, POSE_REF_NU, POSE_REF_ACC = 0, 3, 12, 18
+        return self.fields.size
 
 
 class RK4Row(IntEnum):
@@ -296,8 +353,11 @@ class RK4Constant(IntEnum):
     GRAVITY = 3  #: the model's gravity g (3 columns: 3, 4, 5) [m/s²], for the compiled articulated-body pass
 
 
-#: Columns the constants row needs (gravity takes three).
-N_RK4_CONSTANTS = RK4Constant.GRAVITY + 3
+#: The constants row, declared: :class:`RK4Constant` is checked against it (gravity takes three columns).
+RK4_CONSTANTS_ROW = Layout("rk4 constants row", [("t", 1), ("h", 1), ("width", 1), ("gravity", 3)])
+_check_offsets(RK4Constant, RK4_CONSTANTS_ROW)
+#: Columns the constants row needs.
+N_RK4_CONSTANTS = RK4_CONSTANTS_ROW.size
 
 
 class RK4Int(IntEnum):
@@ -368,8 +428,15 @@ class BodyColumn(IntEnum):
     ARMATURE = 46  #: rotor armature added to the joint's articulated inertia D [kg m²]
 
 
+#: A row of the articulated-body model block, declared: :class:`BodyColumn` is checked against it.
+BODY_COLUMNS_ROW = Layout(
+    "articulated-body model row",
+    [("b0", (3, 3)), ("b1", (3, 3)), ("b2", (3, 3)), ("p", 3), ("parent_axis", 3), ("mass", 1), ("lever", 3),
+     ("inertia", (3, 3)), ("armature", 1)],
+)  # fmt: skip
+_check_offsets(BodyColumn, BODY_COLUMNS_ROW)
 #: Columns of the articulated-body model block.
-N_BODY_COLUMNS = 47
+N_BODY_COLUMNS = BODY_COLUMNS_ROW.size
 
 
 class BodyInt(IntEnum):
@@ -401,5 +468,12 @@ class BodyWork(IntEnum):
     A = 80  #: the body's spatial acceleration ``a_i`` (6)
 
 
+#: A row of the articulated-body workspace, declared: :class:`BodyWork` is checked against it.
+BODY_WORK_ROW = Layout(
+    "articulated-body workspace row",
+    [("r", (3, 3)), ("p", 3), ("s", 6), ("v", 6), ("c", 6), ("ia", (6, 6)), ("pa", 6), ("u", 6), ("d_inv", 1),
+     ("u_bias", 1), ("a", 6)],
+)  # fmt: skip
+_check_offsets(BodyWork, BODY_WORK_ROW)
 #: Columns of the articulated-body workspace.
-N_BODY_WORK = 86
+N_BODY_WORK = BODY_WORK_ROW.size

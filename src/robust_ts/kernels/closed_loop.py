@@ -17,17 +17,16 @@ from typing import Any
 import numpy as np
 from numba import njit, types
 
+from robust_ts.kernels.layout import Layout
 from robust_ts.kernels.plant import bad_state
 from robust_ts.kernels.step import AT_SIGNATURE
 
 __all__ = ["BAD_STATE", "PROGRESS_LOGGED", "PROGRESS_PERIOD", "PROGRESS_SAMPLES", "control_periods", "record_samples"]
 
-#: ``progress[PROGRESS_PERIOD]``: the period in progress (or the next one, once the call returns).
-PROGRESS_PERIOD = 0
-#: ``progress[PROGRESS_SAMPLES]``: the samples written.
-PROGRESS_SAMPLES = 1
-#: ``progress[PROGRESS_LOGGED]``: the log rows written.
-PROGRESS_LOGGED = 2
+#: Where the compiled loop stands (int64, :func:`~robust_ts.kernels.layout.Layout.allocate`): the period in progress
+#: (or the next one, once the call returns), the samples written and the log rows written.
+PROGRESS_LAYOUT = Layout("closed-loop progress", [("period", 1), ("samples", 1), ("logged", 1)], dtype=np.int64)
+PROGRESS_PERIOD, PROGRESS_SAMPLES, PROGRESS_LOGGED = (PROGRESS_LAYOUT.offset(k) for k in PROGRESS_LAYOUT.fields)
 #: What :func:`record_samples`'s loop returns at a bad state (a status is never negative).
 BAD_STATE = -1
 

@@ -25,11 +25,15 @@ import numpy as np
 from numba import njit
 
 from robust_ts.kernels.abi import JOINT_STATE_WIDTH, BodyColumn, BodyWork, JointColumn, JointKind, JointState
+from robust_ts.kernels.layout import Layout
 
-#: Where a row of :func:`joint_space_inertia`'s scratch holds the composite inertia ``(m, m c, B)`` (10 floats),
-#: after the placement (``R`` row-major, ``p``, at :attr:`BodyWork.R` and :attr:`BodyWork.P`, as the
-#: articulated-body workspace holds them); the row's width.
-COMPOSITE, WORK_WIDTH = 12, 22
+#: A row of :func:`joint_space_inertia`'s scratch: the joint's placement (``R`` row-major, ``p``, where the
+#: articulated-body workspace holds them, :attr:`BodyWork.R` and :attr:`BodyWork.P`), then its composite inertia
+#: ``(m, m c, B)``; :data:`COMPOSITE` is where that starts and :data:`WORK_WIDTH` the row's width.
+KINEMATICS_ROW = Layout("kinematics scratch row", [("rotation", (3, 3)), ("translation", 3), ("composite", 10)])
+COMPOSITE, WORK_WIDTH = KINEMATICS_ROW.offset("composite"), KINEMATICS_ROW.size
+if (KINEMATICS_ROW.offset("rotation"), KINEMATICS_ROW.offset("translation")) != (BodyWork.R, BodyWork.P):
+    raise ImportError("robust_ts.kernels.kinematics: KINEMATICS_ROW and abi.BodyWork disagree")  # pragma: no cover
 
 
 @njit(cache=True, inline="always")

@@ -19,9 +19,16 @@ from numba import njit, types
 
 from robust_ts.kernels.abi import (
     N_DIAG,
+    N_JOINT_VIEWS,
+    POSE_REF_ACC,
+    POSE_REF_NU,
+    POSE_REF_P,
+    POSE_REF_R,
+    DataView,
     Flag,
     JointColumn,
     JointState,
+    JointView,
     Param,
     PayloadMode,
     PhiKind,
@@ -92,7 +99,8 @@ def frame_task_error(
                 field_vector(block, F, StepField.GRAVITY), R, p, J6, a6)  # fmt: skip
     if pose is not None:
         s = field_vector(block, F, StepField.TASK_SCRATCH)
-        p_d, R_d, nu_d, acc_d = refbuf[0:3], matrix_view(refbuf, 3, 3, 3), refbuf[12:18], refbuf[18:24]
+        p_d, R_d = refbuf[POSE_REF_P : POSE_REF_P + 3], matrix_view(refbuf, POSE_REF_R, 3, 3)
+        nu_d, acc_d = refbuf[POSE_REF_NU : POSE_REF_NU + 6], refbuf[POSE_REF_ACC : POSE_REF_ACC + 6]
         if kind > 0:
             evaluate_packed_pose(kind, packed, t, p_d, R_d, nu_d, acc_d)
         L_rot = params[Param.ROTATION_SCALE]
@@ -174,20 +182,20 @@ def copy_data(
     (:meth:`~robust_ts.control.engine.LawEngine.pinocchio_views`). Sizes checked.
     """
     nb = state.shape[0]
-    if len(views) != 3 + 4 * nb:
+    if len(views) != DataView.JOINTS + N_JOINT_VIEWS * nb:
         raise ValueError("the step's Pinocchio buffers do not match its joints")
-    _copy_columns(views[0], M)
-    _copy_columns(views[1], Jw)
+    _copy_columns(views[DataView.M], M)
+    _copy_columns(views[DataView.J], Jw)
     ROT, TR, V, A = JointState.ROTATION, JointState.TRANSLATION, JointState.VELOCITY, JointState.ACCELERATION
     for b in range(nb):
-        row = state[b]
-        _copy_columns(views[3 + 4 * b], matrix_view(row, ROT, 3, 3))
-        _copy_vector(views[4 + 4 * b], row[TR : TR + 3])
+        row, o = state[b], DataView.JOINTS + N_JOINT_VIEWS * b
+        _copy_columns(views[o + JointView.ROTATION], matrix_view(row, ROT, 3, 3))
+        _copy_vector(views[o + JointView.TRANSLATION], row[TR : TR + 3])
         if motions:
-            _copy_vector(views[5 + 4 * b], row[V : V + 6])
-            _copy_vector(views[6 + 4 * b], row[A : A + 6])
+            _copy_vector(views[o + JointView.VELOCITY], row[V : V + 6])
+            _copy_vector(views[o + JointView.ACCELERATION], row[A : A + 6])
     if motions:
-        _copy_vector(views[2], h)
+        _copy_vector(views[DataView.NLE], h)
 
 
 @njit(cache=True, inline="always")

@@ -38,7 +38,7 @@ from robust_ts.kernels.law import SPEC_SIZE, operational_space_work_size, payloa
 from robust_ts.kernels.layout import Layout, LayoutError
 from robust_ts.kernels.pointers import matrix_view
 from robust_ts.kernels.rnea import rnea_work_size
-from robust_ts.kernels.tasks import pose_scratch_size
+from robust_ts.kernels.tasks import POSE_SCRATCH_SIZE
 
 __all__ = ["StepBlocks", "StepField", "StepInt", "StepSizes", "float_layout", "float_table", "int_layout",
            "int_table"]  # fmt: skip
@@ -155,7 +155,7 @@ def float_layout(s: StepSizes) -> Layout:
         StepField.TASK_ERROR: (m,),
         StepField.TASK_RATE: (m,),
         StepField.TASK_DRIFT: (m,),
-        StepField.TASK_SCRATCH: (int(pose_scratch_size(n)),),
+        StepField.TASK_SCRATCH: (POSE_SCRATCH_SIZE,),
         StepField.PLACEMENT_ROTATION: (3, 3),
         StepField.PLACEMENT_TRANSLATION: (3,),
         StepField.FRAME_ACCELERATION: (6,),

@@ -5,15 +5,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from robust_ts.kernels.layout import Layout
 from robust_ts.kernels.pointers import matrix_view
 from robust_ts.kernels.so3 import hlog3_apply_with, jlog3_coefficients, jlog3_matrix, log3_into
 
-
-@njit(cache=True)
-def pose_scratch_size(n: int) -> int:  # pragma: no cover - compiled
-    """Floats of scratch :func:`pose_error` and :func:`pose_coordinates` use: ``J_log`` and the rotation error's
-    vectors (33), then three n-vectors."""
-    return 33 + 3 * n
+#: The scratch of :func:`pose_error` and :func:`pose_coordinates`: ``R_e`` (then ``J_log``, 3 × 3), ``θ``,
+#: ``J_log w_e``, ``drift_R / L``, ``R_eᵀω_d``, ``w_e``, ``R_eᵀω̇_d − (J̇q̇)_ω − w_e × R_eᵀω_d``, ``H_log`` applied,
+#: and the two ``log3`` of :func:`pose_coordinates`.
+POSE_SCRATCH = Layout(
+    "pose error scratch",
+    [("jlog", (3, 3)), ("theta", 3), ("theta_rate", 3), ("drift", 3), ("w_d", 3), ("w_e", 3), ("dw", 3), ("hw", 3),
+     ("log_r", 3), ("log_r_d", 3)],
+)  # fmt: skip
+PS_JLOG, PS_THETA, PS_THETA_RATE, PS_DRIFT, PS_W_D, PS_W_E, PS_DW, PS_HW, PS_LOG_R, PS_LOG_R_D = (
+    POSE_SCRATCH.offset(k) for k in POSE_SCRATCH.fields
+)
+POSE_SCRATCH_SIZE = POSE_SCRATCH.size
 
 
 @njit(cache=True)
@@ -35,7 +42,7 @@ def pose_error(
     drift: np.ndarray,
     s: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    r""":meth:`robust_ts.tasks.PoseTask.state` on ``rows`` into ``(e, ė, J, drift)`` (``s``: 33 + 3n floats scratch).
+    r""":meth:`robust_ts.tasks.PoseTask.state` on ``rows`` into ``(e, ė, J, drift)`` (``s``: :data:`POSE_SCRATCH`).
 
     ``R_e = R_d Rᵀ``, ``θ = log3(R_e)``, ``w_e = R_eᵀω_d − J_ω q̇``,
     ``e_R = Lθ``, ``ė_R = L J_log w_e``, ``J_R = L J_log J_ω``,
@@ -43,14 +50,16 @@ def pose_error(
     formed once (:func:`~robust_ts.kernels.so3.jlog3_matrix`).
     """
     n = v.shape[0]
-    th, dth, out = s[9:12], s[12:15], s[15:18]
+    if s.shape[0] < POSE_SCRATCH_SIZE:
+        raise IndexError("pose_error: the scratch is shorter than POSE_SCRATCH")
+    th, dth, out = s[PS_THETA : PS_THETA + 3], s[PS_THETA_RATE : PS_THETA_RATE + 3], s[PS_DRIFT : PS_DRIFT + 3]
     rot = False
     for a in range(rows.shape[0]):
         if rows[a] >= 3:
             rot = True
     if rot:
         _rotation_error(J6, a6, R, R_d, nu_d, acc_d, v, th, dth, out, s)
-    Jl = matrix_view(s, 0, 3, 3)  # L J_log, from _rotation_error
+    Jl = matrix_view(s, PS_JLOG, 3, 3)  # J_log, from _rotation_error
     for a in range(rows.shape[0]):
         r = rows[a]
         if r < 3:
@@ -85,10 +94,11 @@ def _rotation_error(
     out: np.ndarray,
     s: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """:func:`pose_error`'s rotation part: ``θ``, ``J_log w_e``, ``drift_R / L`` and ``J_log`` (in ``s[0:9]``)."""
+    """:func:`pose_error`'s rotation part: ``θ``, ``J_log w_e``, ``drift_R / L`` and ``J_log`` (in ``s``'s ``jlog``)."""
     n = v.shape[0]
-    Re = matrix_view(s, 0, 3, 3)
-    wd, we, dwf, hw = s[18:21], s[21:24], s[24:27], s[27:30]
+    Re = matrix_view(s, PS_JLOG, 3, 3)
+    wd, we = s[PS_W_D : PS_W_D + 3], s[PS_W_E : PS_W_E + 3]
+    dwf, hw = s[PS_DW : PS_DW + 3], s[PS_HW : PS_HW + 3]
     for i in range(3):
         for j in range(3):
             Re[i, j] = R_d[i, 0] * R[j, 0] + R_d[i, 1] * R[j, 1] + R_d[i, 2] * R[j, 2]
@@ -126,13 +136,15 @@ def pose_coordinates(
     x_des: np.ndarray,
     s: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """A pose task's coordinates on ``rows``: ``p`` and ``L log3(R)``, and those of the reference (``s``: 6 floats)."""
-    log3_into(R, s[0:3])
-    log3_into(R_d, s[3:6])
+    """A pose task's coordinates on ``rows``: ``p`` and ``L log3(R)``, and those of the reference (``s``:
+    :data:`POSE_SCRATCH`)."""
+    log_r, log_r_d = s[PS_LOG_R : PS_LOG_R + 3], s[PS_LOG_R_D : PS_LOG_R_D + 3]
+    log3_into(R, log_r)
+    log3_into(R_d, log_r_d)
     for a in range(rows.shape[0]):
         r = rows[a]
-        x[a] = p[r] if r < 3 else L_rot * s[r - 3]
-        x_des[a] = p_d[r] if r < 3 else L_rot * s[r]
+        x[a] = p[r] if r < 3 else L_rot * log_r[r - 3]
+        x_des[a] = p_d[r] if r < 3 else L_rot * log_r_d[r - 3]
 
 
 @njit(cache=True)
@@ -216,6 +228,7 @@ def pose_state(
     m = rows.shape[0]
     e, de, drift, x, x_des = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     J = np.empty((m, n))
-    pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, np.empty(pose_scratch_size(n)))
-    pose_coordinates(p, R, p_d, R_d, rows, L_rot, x, x_des, np.empty(6))
+    s = np.empty(POSE_SCRATCH_SIZE)
+    pose_error(J6, a6, p, R, rows, p_d, R_d, nu_d, acc_d, v, L_rot, e, de, J, drift, s)
+    pose_coordinates(p, R, p_d, R_d, rows, L_rot, x, x_des, s)
     return e, de, J, drift, x, x_des

@@ -50,6 +50,7 @@ from robust_ts.control.sampling import ChatteringMonitor
 from robust_ts.errors import InvalidArgument, SimulationDiverged, SimulationStalled
 from robust_ts.kernels.closed_loop import (
     BAD_STATE,
+    PROGRESS_LAYOUT,
     PROGRESS_LOGGED,
     PROGRESS_PERIOD,
     PROGRESS_SAMPLES,
@@ -743,7 +744,7 @@ class _CompiledSamples:
         self.step, self.q0, self.Q, self.V, self.TAU = step, q0, Q, V, TAU
         self.diags, self.max_velocity = diags, float(max_velocity)
         self.run = record_samples()
-        self.q, self.progress = np.zeros(q0.shape[0]), np.zeros(3, dtype=np.int64)
+        self.q, self.progress = np.zeros(q0.shape[0]), PROGRESS_LAYOUT.allocate(0)
         self.stop_on = -1  # every status bit, until the controller says which it still needs
 
     def __call__(self, ts: np.ndarray, ys: np.ndarray, k0: int) -> None:
@@ -782,7 +783,7 @@ def _compiled_periods(fast: tuple[CompiledStep, np.ndarray], q: np.ndarray, v: n
     non-finite state or τ). Returns the next period and the samples written (all checked)."""
     step, plant = fast
     run = control_periods()
-    progress = np.zeros(3, dtype=np.int64)
+    progress = PROGRESS_LAYOUT.allocate(0)
     c = k = checked = 0
     stop_on = -1  # every status bit, until the controller says which it still needs
     while c < n_control:
