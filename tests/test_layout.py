@@ -147,3 +147,134 @@ def test_a_view_of_an_int_buffer_is_int() -> None:
 
     view = read(ints, table)
     assert view.dtype == np.int64 and view.tolist() == [[2, 3, 4], [5, 6, 7]]
+
+
+# ------------------------------------------------------------------ no bare slot constants
+#: Module-level int constants in the compiled side that are not offsets into a buffer, with why.
+_NOT_SLOTS = {
+    "kernels/abi.py": set(),
+    "kernels/closed_loop.py": {"BAD_STATE"},  # a status the loop returns
+    "kernels/layout.py": {"OFFSET", "ROWS", "COLS"},  # the columns of Layout.table itself
+    "kernels/references.py": {"CIRCLE", "FIGURE_EIGHT", "MINIMUM_JERK", "POSE_WAYPOINTS"},  # kinds: codes
+    "simulation/faults.py": {"_MODE_COMPUTE", "_MODE_CHECKED", "_MODE_MEASURE"},  # modes: codes
+}
+
+
+def _int_literal(node: object) -> bool:
+    import ast
+
+    if isinstance(node, ast.Constant):
+        return type(node.value) is int
+    if isinstance(node, ast.UnaryOp):
+        return _int_literal(node.operand)
+    if isinstance(node, ast.Tuple):
+        return all(_int_literal(e) for e in node.elts)
+    if isinstance(node, ast.BinOp):
+        return _int_literal(node.left) or _int_literal(node.right)
+    return False
+
+
+def _literal_constants(path: str) -> set[str]:
+    import ast
+    from pathlib import Path
+
+    import robust_ts
+
+    tree = ast.parse((Path(robust_ts.__file__).parent / path).read_text())
+    names: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and _int_literal(node.value):
+            for target in node.targets:
+                for name in target.elts if isinstance(target, ast.Tuple) else [target]:
+                    if isinstance(name, ast.Name):
+                        names.add(name.id)
+    return names
+
+
+def _compiled_side() -> list[str]:
+    from pathlib import Path
+
+    import robust_ts
+
+    root = Path(robust_ts.__file__).parent
+    paths = sorted(str(p.relative_to(root)) for p in (root / "kernels").glob("*.py"))
+    return [*paths, "simulation/faults.py", "plants/pinocchio.py", "plants/mujoco.py"]
+
+
+@pytest.mark.parametrize("path", _compiled_side())
+def test_every_slot_is_an_offset_of_a_declared_layout(path: str) -> None:
+    """No module of the compiled side sets an index by a literal (``F_HEAD = 11``, ``A, B = 0, 1``) or a size by a
+    literal sum: offsets and sizes come from a :class:`Layout` (or an ``IntEnum`` checked against one at import)."""
+    bare = _literal_constants(path) - _NOT_SLOTS.get(path, set())
+    assert not bare, f"{path}: literal slot constants {sorted(bare)}; declare them in a Layout"
+
+
+def test_the_scan_finds_a_literal_slot() -> None:
+    """The scan above is not blind: a module-level ``X = 3`` and ``A, B = 0, 1`` are found."""
+    import ast
+
+    tree = ast.parse("X = 3\nA, B = 0, 1\nY = Layout('l', [('a', 1)]).size\n")
+    found = {n.id for node in tree.body if isinstance(node, ast.Assign) and _int_literal(node.value)
+             for t in node.targets for n in (t.elts if isinstance(t, ast.Tuple) else [t])}  # fmt: skip
+    assert found == {"X", "A", "B"}
+
+
+def test_the_packed_references_fill_their_declared_layouts() -> None:
+    """Every packed reference is exactly its layout's size, and its fields read back what it was built from."""
+    import pinocchio as pin
+
+    from robust_ts.kernels.references import (
+        FIGURE_EIGHT_LAYOUT,
+        circle_layout,
+        minimum_jerk_layout,
+        pose_waypoints_layout,
+    )
+    from robust_ts.trajectories import Circle, MinimumJerk, PoseFigureEight, PoseWaypoints
+
+    circle = Circle(center=np.array([0.3, 0.1, 0.2]), radius=0.05, omega=2.0)
+    packed = circle.packed()[1]
+    assert packed.size == circle_layout(3).size
+    assert circle_layout(3).view(packed, "center").tolist() == [0.3, 0.1, 0.2]
+    jerk = MinimumJerk(start=np.array([0.1, 0.2]), goal=np.array([0.2, 0.4]), duration=1.5, t0=0.2)
+    packed = jerk.packed()[1]
+    assert packed.size == minimum_jerk_layout(2).size
+    assert np.allclose(minimum_jerk_layout(2).view(packed, "delta"), [0.1, 0.2])
+    R = pin.rpy.rpyToMatrix(0.1, 0.2, 0.3)
+    poses = [pin.SE3(R, np.array([0.3, 0.1, 0.4])), pin.SE3(np.eye(3), np.array([0.35, 0.1, 0.4]))]
+    packed = PoseWaypoints(poses, [1.0]).packed()[1]
+    assert packed.size == pose_waypoints_layout(1).size
+    eight = PoseFigureEight(center=pin.SE3(R, np.array([0.4, 0.0, 0.5])), amplitude=0.1)
+    packed = eight.packed()[1]
+    assert packed.size == FIGURE_EIGHT_LAYOUT.size
+    assert np.array_equal(FIGURE_EIGHT_LAYOUT.view(packed, "rotation"), R)
+
+
+def test_the_derived_rho_constants_fill_their_declared_layouts() -> None:
+    """``fc`` and ``ic`` of a derived ρ are their layouts' sizes, and their named fields hold the bound's values."""
+    from robust_ts.kernels.body_shares import derived_rho_constants, float_layout, int_layout
+    from robust_ts.scenarios import tuned_two_link
+
+    rho = tuned_two_link().controller.rho
+    fc, ic = derived_rho_constants(rho)
+    nv, ns = rho.model.nv, int(int_layout(0, 0).view(ic[:6], "ns")[0])
+    floats, ints = float_layout(ns, nv), int_layout(ns, nv)
+    floats.check(fc), ints.check(ic)
+    assert floats.view(fc, "c_m")[0] == rho.uncertainty.mass_deviation
+    assert ints.view(ic, "nv")[0] == nv and ints.view(ic, "masks").shape == (ns, nv)
+
+
+def test_the_outputs_layout_agrees_with_the_compiled_offsets() -> None:
+    """:class:`OutLayout` is built on the declared outputs layout and checked against ``out_offsets`` (which the
+    compiled step computes the same offsets with)."""
+    from robust_ts.kernels.abi import OutLayout, out_layout, out_offsets
+
+    for n, m, pose in ((2, 2, False), (7, 6, True), (6, 3, False)):
+        layout = OutLayout(n, m, pose)
+        assert layout.size == out_layout(n, m, pose).size
+        assert (layout.vector(0), layout.diag, layout.task(0), layout.task_J, layout.reference) == tuple(
+            int(o) for o in out_offsets(n, m)
+        )
+        for k in range(5):
+            assert layout.vector(k) == layout.fields.offset(("e", "e_dot", "r", "u_r", "f")[k])
+            assert layout.task(k) == layout.fields.offset(("x", "x_d", "task_e", "task_e_dot", "drift")[k])
+        assert layout.vector(5) == layout.diag and layout.task(5) == layout.task_J

@@ -207,3 +207,13 @@ def test_a_controller_with_compiled_pieces_pickles(two_link):
     copy = pickle.loads(pickle.dumps(user))
     assert copy.engine._rho_kind == RhoKind.USER and copy.engine._phi_kind == PhiKind.USER
     np.testing.assert_array_equal(copy(0.3, q, v), user(0.3, q, v).copy())
+
+
+def test_a_step_with_compiled_pieces_is_checked_against_the_reference_law(two_link):
+    """The entry over a user's function reaches the cached step through its code's address (``pieces.user_entry``):
+    the self-check at construction runs that entry against the reference law (which calls the user's functions from
+    Python), so a wrong step behind the address is refused, not run."""
+    ref = two_link.controller
+    user = _compiled(lambda: ref.replace(rho=paper_rho, phi=layer))
+    check = user.step_check
+    assert check.skipped is None and check.states == 3 and check.max_error < 1e-12, check
