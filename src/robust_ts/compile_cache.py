@@ -43,6 +43,10 @@ def _uses_numba(name: str) -> bool:
     return "from numba" in text or "import numba" in text
 
 
+#: The package's own folder (found from this file, so that this module imports nothing of the package above it).
+_PACKAGE = Path(__file__).resolve().parent
+
+
 def dispatchers() -> list[Any]:
     """Every cached numba dispatcher defined at module level in robust_ts (the modules that import numba).
 
@@ -50,10 +54,8 @@ def dispatchers() -> list[Any]:
     module's."""
     from numba.core.registry import CPUDispatcher
 
-    import robust_ts
-
     found = []
-    for info in pkgutil.walk_packages(robust_ts.__path__, "robust_ts."):
+    for info in pkgutil.walk_packages([str(_PACKAGE)], "robust_ts."):  # the package's folder: this file's
         if info.ispkg or not _uses_numba(info.name):
             continue
         module = importlib.import_module(info.name)
