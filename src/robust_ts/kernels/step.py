@@ -171,6 +171,13 @@ def _copy_vector(src: np.ndarray, dst: np.ndarray) -> None:  # pragma: no cover 
         dst[i] = src[i]
 
 
+#: :class:`~robust_ts.kernels.abi.DataView` and :class:`~robust_ts.kernels.abi.JointView` as plain ints: numba indexes
+#: a typed list by an integer, not by an ``IntEnum`` member.
+_VIEW_M, _VIEW_J, _VIEW_NLE, _VIEW_JOINTS = (int(k) for k in (DataView.M, DataView.J, DataView.NLE, DataView.JOINTS))
+_VIEW_ROTATION, _VIEW_TRANSLATION, _VIEW_VELOCITY, _VIEW_ACCELERATION = (int(k) for k in JointView)
+_VIEWS_PER_JOINT = int(N_JOINT_VIEWS)
+
+
 @njit(cache=True, inline="always")
 def copy_data(
     views: Any, M: np.ndarray, h: np.ndarray, Jw: np.ndarray, state: np.ndarray, motions: bool
@@ -182,20 +189,20 @@ def copy_data(
     (:meth:`~robust_ts.control.engine.LawEngine.pinocchio_views`). Sizes checked.
     """
     nb = state.shape[0]
-    if len(views) != DataView.JOINTS + N_JOINT_VIEWS * nb:
+    if len(views) != _VIEW_JOINTS + _VIEWS_PER_JOINT * nb:
         raise ValueError("the step's Pinocchio buffers do not match its joints")
-    _copy_columns(views[DataView.M], M)
-    _copy_columns(views[DataView.J], Jw)
+    _copy_columns(views[_VIEW_M], M)
+    _copy_columns(views[_VIEW_J], Jw)
     ROT, TR, V, A = JointState.ROTATION, JointState.TRANSLATION, JointState.VELOCITY, JointState.ACCELERATION
     for b in range(nb):
-        row, o = state[b], DataView.JOINTS + N_JOINT_VIEWS * b
-        _copy_columns(views[o + JointView.ROTATION], matrix_view(row, ROT, 3, 3))
-        _copy_vector(views[o + JointView.TRANSLATION], row[TR : TR + 3])
+        row, o = state[b], _VIEW_JOINTS + _VIEWS_PER_JOINT * b
+        _copy_columns(views[o + _VIEW_ROTATION], matrix_view(row, ROT, 3, 3))
+        _copy_vector(views[o + _VIEW_TRANSLATION], row[TR : TR + 3])
         if motions:
-            _copy_vector(views[o + JointView.VELOCITY], row[V : V + 6])
-            _copy_vector(views[o + JointView.ACCELERATION], row[A : A + 6])
+            _copy_vector(views[o + _VIEW_VELOCITY], row[V : V + 6])
+            _copy_vector(views[o + _VIEW_ACCELERATION], row[A : A + 6])
     if motions:
-        _copy_vector(views[DataView.NLE], h)
+        _copy_vector(views[_VIEW_NLE], h)
 
 
 @njit(cache=True, inline="always")
