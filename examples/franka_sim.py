@@ -15,22 +15,22 @@ from __future__ import annotations
 import os
 import sys
 
-import pylibfranka as pf
-
 from robust_ts.robots.franka import FrankaSim
-from robust_ts.robots.franka.command import run_case
+from robust_ts.robots.franka.command import connect, run_case
 
 out = sys.argv[1] if len(sys.argv) > 1 else "out/franka_example"
 duration = 3.0 if os.environ.get("ROBUST_TS_EXAMPLE_QUICK") else 10.0
 
 with FrankaSim() as sim:  # stopped (SIGINT to its PID) when the block ends, also on an error
-    robot = pf.Robot("127.0.0.1", pf.RealtimeConfig.kIgnore)
+    robot = connect("127.0.0.1")
     run, case = run_case(robot, duration=duration, controller="robust", clock="sim")
     print(case.design.report())
     s = run.summary()
-    print(f"status {s['status']}: RMS {s['rms_position_error_mm']:.3f} mm, {s['rms_orientation_error_mrad']:.3f} mrad "
-          f"after 1 s; period median {s['period_ms']['median']:.2f} ms, p99 {s['period_ms']['p99']:.2f} ms, "
-          f"max {s['period_ms']['max']:.2f} ms; {s['missed_cycles']} missed cycles; reflexes {s['reflexes'] or 0}; "
-          f"fallback {s['fallback']}")
+    print(
+        f"status {s['status']}: RMS {s['rms_position_error_mm']:.3f} mm, {s['rms_orientation_error_mrad']:.3f} mrad "
+        f"after 1 s; period median {s['period_ms']['median']:.2f} ms, p99 {s['period_ms']['p99']:.2f} ms, "
+        f"max {s['period_ms']['max']:.2f} ms; {s['missed_cycles']} missed cycles; reflexes {s['reflexes'] or 0}; "
+        f"fallback {s['fallback']}"
+    )
     run.save(out)
     print(f"wrote {out}/summary.json and result.npz")

@@ -19,6 +19,7 @@ import numpy as np
 from robust_ts.errors import RobustTSError
 from robust_ts.robots.franka.loop import LoopSettings, RobotLoopAborted, RobotRun, move_to, run
 from robust_ts.robots.franka.model import figure_eight
+from robust_ts.robots.franka.realtime import realtime
 from robust_ts.robots.franka.sim import HOST, FrankaSim, install, sim_home
 from robust_ts.scenarios import HOME
 
@@ -27,12 +28,20 @@ START = np.asarray(HOME["panda"], float)
 
 
 def connect(address: str) -> Any:
-    """A ``pylibfranka.Robot`` at ``address`` (``RealtimeConfig.kIgnore``: no PREEMPT_RT kernel needed)."""
+    """A ``pylibfranka.Robot`` at ``address`` (``RealtimeConfig.kIgnore``: no PREEMPT_RT kernel needed).
+
+    libfranka's constructor puts the calling thread under ``SCHED_FIFO`` 99 whenever it may (with ``kIgnore``
+    too: it ignores only a refusal) and leaves it there, so everything the process does afterwards (the
+    analysis, plotting, a test suite's other tests) would run ahead of every ordinary process on its core, the
+    simulated robot's included. ``connect`` restores the thread's scheduling; the loop asks for real-time
+    scheduling for the motions only (:mod:`~robust_ts.robots.franka.realtime`).
+    """
     try:
         import pylibfranka as pf
     except ImportError as exc:
         raise ImportError(f"the Franka loop needs pylibfranka ({exc}): pip install 'robust_ts[franka]'") from exc
-    return pf.Robot(address, pf.RealtimeConfig.kIgnore)
+    with realtime(None):  # restores the caller's scheduling after libfranka's constructor
+        return pf.Robot(address, pf.RealtimeConfig.kIgnore)
 
 
 def run_case(
@@ -47,12 +56,25 @@ def run_case(
 ) -> tuple[RobotRun, Any]:
     """Move ``robot`` to :data:`START`, run the figure-eight with ``controller`` for ``duration`` s and return the
     run and its case (:class:`~robust_ts.robots.franka.model.FrankaCase`). An aborted run is saved to ``out``
-    (when given) before :class:`RobotLoopAborted` goes up."""
+    (when given) before :class:`RobotLoopAborted` goes up.
+
+    The move to the start recovers and retries a reflex (:func:`~robust_ts.robots.franka.loop.move_to`; how it
+    went is the run's ``meta["move_to"]`` and the summary's ``move_to``); the run itself never does.
+    """
     case = figure_eight(START, duration=duration, controller=controller, warn=False)
+    moved = None
     if move:
-        move_to(robot, START)
-    ran = run(robot, case.controller, duration, design=case.design if controller == "robust" else None,
-              settings=settings, clock=clock, log_dir=out)  # fmt: skip
+        priority = (settings or LoopSettings()).realtime
+        moved = move_to(robot, START, realtime_priority=priority).as_dict()
+    try:
+        ran = run(robot, case.controller, duration, design=case.design if controller == "robust" else None,
+                  settings=settings, clock=clock, log_dir=out)  # fmt: skip
+    except RobotLoopAborted as exc:
+        exc.run.meta["move_to"] = moved
+        if out is not None:
+            exc.run.save(out)
+        raise
+    ran.meta["move_to"] = moved
     return ran, case
 
 

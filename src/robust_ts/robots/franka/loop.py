@@ -33,6 +33,14 @@ motion ends, one controller step per robot cycle:
 - **libfranka exceptions** (a reflex, the network): the loop stops, calls ``automatic_error_recovery()`` when it
   can, builds the run from every sample so far and raises :class:`RobotLoopAborted` carrying it (saved first to
   ``log_dir`` when given), so the log is never lost.
+- **Scheduling.** The motion runs under ``SCHED_FIFO`` (:data:`LoopSettings.realtime`) where the machine permits
+  it, else at a negative nice value, as libfranka's ``kEnforce`` would (:mod:`~robust_ts.robots.franka.realtime`);
+  the thread's scheduling is restored after. What it got is in the summary (``realtime``).
+
+:func:`move_to` gets the arm to a run's start with libfranka's joint position control. That move is not the
+certified motion: a reflex during it (a stall of the machine, typically) is recovered with
+``automatic_error_recovery()`` and the move retried, a bounded number of times, each logged and reported
+(:class:`MoveResult`); a reflex during :func:`run` is never retried.
 
 The result is the :class:`~robust_ts.simulation.result.Result` that ``simulate`` returns (its Lyapunov and ΔA
 analysis from the measured state, with ``q̈`` by central differences of the measured ``q̇``), inside a
@@ -43,8 +51,10 @@ from __future__ import annotations
 
 import gc
 import json
+import logging
 import math
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +67,7 @@ from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.errors import InvalidArgument, RobustTSError
 from robust_ts.model.robot import RobotModel
 from robust_ts.robots.franka.model import TORQUE_LIMIT, TORQUE_RATE_LIMIT
+from robust_ts.robots.franka.realtime import LOOP_PRIORITY, realtime, set_realtime
 from robust_ts.simulation.result import Result
 
 #: Phases of a motion, as recorded per cycle in :attr:`RobotRun.phase`.
@@ -64,6 +75,8 @@ RAMP_IN, CONTROL, FALLBACK, HOLD, RAMP_OUT = 0, 1, 2, 3, 4
 PHASES = ("ramp_in", "control", "fallback", "hold", "ramp_out")
 #: The nominal control period [s].
 DT = 1e-3
+
+log = logging.getLogger("robust_ts.robots.franka")
 
 
 @dataclass(frozen=True)
@@ -99,6 +112,9 @@ class LoopSettings:
         hold_rate: The hold's PD bandwidth [1/s] (``K_p = rate² diag M``, ``K_d = D``).
         stall: A test aid: ``(t, seconds)`` sleeps that long once, in the cycle where the robot's time reaches
             ``t``, between the read and the write (a stalled loop as the robot sees it).
+        realtime: The loop thread's ``SCHED_FIFO`` priority during the motion (``None``: leave its scheduling
+            alone); refused, a negative nice value, else nothing (:func:`~robust_ts.robots.franka.realtime.
+            set_realtime`); restored after.
     """
 
     ramp_in: float = 0.1
@@ -122,6 +138,7 @@ class LoopSettings:
     hold_time: float = 0.5
     hold_rate: float = 3.0
     stall: tuple[float, float] | None = None
+    realtime: int | None = LOOP_PRIORITY
 
     def __post_init__(self) -> None:
         for name in ("ramp_in", "ramp_out", "fallback_blend"):
@@ -238,6 +255,8 @@ class RobotRun:
             "min_certificate_margin": margin,
             "max_error_over_bound": _ratio(mon.get("error"), self.meta.get("ultimate_bound_task")),
             "libfranka_version": self.meta.get("libfranka_version"),
+            "realtime": self.meta.get("realtime"),
+            "move_to": self.meta.get("move_to"),
             "duration": float(res.t[-1]) if len(res) else 0.0,
             "controller": self.meta.get("controller"),
             "analysis": analysis,
@@ -433,6 +452,8 @@ def run(
     gc_was = gc.isenabled()
     gc.collect()
     gc.disable()
+    scheduling = ExitStack()
+    rt_got = scheduling.enter_context(realtime(s.realtime))
     wall0 = time.perf_counter()
     control: Any = None
 
@@ -447,6 +468,7 @@ def run(
 
     try:
         control = robot.start_torque_control()
+        set_realtime(s.realtime, quiet=True)  # libfranka may have raised it to 99 (as its constructor does)
         st, dur = control.readOnce()
         prev[:] = st.tau_J_d
         tau0 = prev.copy()
@@ -575,6 +597,7 @@ def run(
             message += f" (automatic_error_recovery failed: {again})"
     finally:
         control = None
+        scheduling.close()
         if gc_was:
             gc.enable()
     wall = time.perf_counter() - wall0
@@ -586,7 +609,7 @@ def run(
     monitor = {key: arr[:m].copy() for key, arr in MON.items()}
     meta = {"libfranka_version": libfranka_version(), "controller": type(controller).__name__,
             "certificate": bool(certificate), "ultimate_bound_task": bound, "lyapunov_rtol": s.lyapunov_rtol,
-            "lyapunov_atol": s.lyapunov_atol, "settings": repr(s),
+            "lyapunov_atol": s.lyapunov_atol, "settings": repr(s), "realtime": rt_got,
             "control_end": float(fallback["t"]) if fallback is not None else (min(duration, t) if status == "ok"
                                                                               else t),
             }  # fmt: skip
@@ -607,12 +630,51 @@ def run(
     return out
 
 
-def move_to(robot: Any, q_target: Any, *, speed: float = 0.4, min_time: float = 1.0) -> float:
-    """Move the arm to ``q_target`` with libfranka's joint position control (a quintic in time: zero velocity
-    and acceleration at both ends, peak joint speed ``speed`` rad/s at most); returns the motion's duration [s].
+@dataclass(frozen=True)
+class MoveResult:
+    """How :func:`move_to` went: the duration of the move that arrived [s], the attempts it took and the
+    reflexes that interrupted the earlier ones (each recovered with ``automatic_error_recovery()``)."""
 
-    It is how a run gets to its start configuration (the robot's own joint impedance controller tracks it).
-    Raises :class:`RobustTSError` when the robot is not Idle, and the libfranka exception of a reflex.
+    duration: float
+    attempts: int
+    reflexes: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"duration": self.duration, "attempts": self.attempts, "reflexes": list(self.reflexes)}
+
+
+class MoveFailed(RobustTSError, RuntimeError):
+    """:func:`move_to` did not arrive: its reflexes were not recovered, or recurred on every attempt."""
+
+    def __init__(self, message: str, reflexes: tuple[str, ...]) -> None:
+        super().__init__(message)
+        self.reflexes = reflexes
+
+
+def move_to(
+    robot: Any,
+    q_target: Any,
+    *,
+    speed: float = 0.4,
+    min_time: float = 1.0,
+    retries: int = 2,
+    realtime_priority: int | None = LOOP_PRIORITY,
+    stall: tuple[float, float] | None = None,
+) -> MoveResult:
+    """Move the arm to ``q_target`` with libfranka's joint position control (a quintic in time: zero velocity
+    and acceleration at both ends, peak joint speed ``speed`` rad/s at most).
+
+    It is how a run gets to its start configuration (the robot's own joint impedance controller tracks it); it
+    is not the certified motion. A reflex during it (``ControlException``: on a loaded machine, a stall of the
+    client) is recovered with ``automatic_error_recovery()`` and the move started again from where the arm is,
+    up to ``retries`` times, each logged (``robust_ts.robots.franka``) and reported in the
+    :class:`MoveResult`. The garbage collector is paused and the thread scheduled as :func:`run`'s
+    (``realtime_priority``) during each attempt. ``stall`` is a test aid: ``(t, seconds)`` sleeps once, in the
+    first attempt, when the move's time reaches ``t``.
+
+    Raises:
+        RobustTSError: the robot is not Idle (and not in a recoverable Reflex).
+        MoveFailed: the reflexes recurred on every attempt, or recovery failed.
     """
     import pylibfranka as pf
 
@@ -620,25 +682,73 @@ def move_to(robot: Any, q_target: Any, *, speed: float = 0.4, min_time: float = 
     state = robot.read_once()
     if state.robot_mode == pf.RobotMode.Reflex:
         robot.automatic_error_recovery()
-    control = robot.start_joint_position_control(pf.ControllerMode.JointImpedance)
-    st, _ = control.readOnce()
-    start = np.asarray(st.q_d if any(st.q_d) else st.q, float)
-    delta = target - start
-    T = max(min_time, 1.875 * float(np.max(np.abs(delta))) / speed)  # quintic peak speed 1.875 Δ/T
-    t = 0.0
-    while True:
-        s = min(t / T, 1.0)
-        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-        command = pf.JointPositions((start + blend * delta).tolist())
-        if s >= 1.0:
-            command.motion_finished = True
-            control.writeOnce(command)
-            break
-        control.writeOnce(command)
-        st, dur = control.readOnce()
-        t += max(dur.to_sec(), DT)
-    del control
-    return T
+        state = robot.read_once()
+    if state.robot_mode != pf.RobotMode.Idle:
+        raise RobustTSError(f"the robot is in mode {state.robot_mode.name}, not Idle: cannot move it to the start")
+    reflexes: list[str] = []
+    for attempt in range(1, int(retries) + 2):
+        try:
+            T = _move_once(robot, pf, target, speed, min_time, realtime_priority, stall if attempt == 1 else None)
+            return MoveResult(duration=T, attempts=attempt, reflexes=tuple(reflexes))
+        except pf.ControlException as exc:
+            name = _error_name(exc)
+            reflexes.append(name)
+            try:
+                robot.automatic_error_recovery()
+                mode = robot.read_once().robot_mode
+            except Exception as again:
+                raise MoveFailed(f"move to the start: {name} (attempt {attempt}), and automatic_error_recovery "
+                                 f"failed: {again}", tuple(reflexes)) from exc  # fmt: skip
+            if mode != pf.RobotMode.Idle:
+                raise MoveFailed(f"move to the start: {name} (attempt {attempt}); after recovery the robot is in "
+                                 f"mode {mode.name}", tuple(reflexes)) from exc  # fmt: skip
+            if attempt > retries:
+                why = f"a reflex in each of {attempt} attempts ({', '.join(reflexes)}); the robot is recovered to Idle"
+                raise MoveFailed(f"move to the start: {why}", tuple(reflexes)) from exc
+            log.warning("move to the start: %s (attempt %d of %d); recovered to Idle, moving again", name, attempt,
+                        retries + 1)  # fmt: skip
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _move_once(robot: Any, pf: Any, target: np.ndarray, speed: float, min_time: float, priority: int | None,
+               stall: tuple[float, float] | None) -> float:  # fmt: skip
+    """One joint position motion to ``target``; returns its duration. The control object is dropped before an
+    exception leaves (libfranka needs that before ``automatic_error_recovery()``)."""
+    gc_was = gc.isenabled()
+    gc.collect()
+    gc.disable()
+    control: Any = None
+    try:
+        with realtime(priority):
+            control = robot.start_joint_position_control(pf.ControllerMode.JointImpedance)
+            set_realtime(priority, quiet=True)  # libfranka may have raised it to 99 (as its constructor does)
+            st, _ = control.readOnce()
+            start = np.asarray(st.q_d if any(st.q_d) else st.q, float)
+            delta = target - start
+            T = max(min_time, 1.875 * float(np.max(np.abs(delta))) / speed)  # quintic peak speed 1.875 Δ/T
+            t = 0.0
+            while True:
+                s = min(t / T, 1.0)
+                blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+                command = pf.JointPositions((start + blend * delta).tolist())
+                if stall is not None and t >= stall[0]:
+                    time.sleep(stall[1])
+                    stall = None
+                if s >= 1.0:
+                    command.motion_finished = True
+                    control.writeOnce(command)
+                    break
+                control.writeOnce(command)
+                st, dur = control.readOnce()
+                t += max(dur.to_sec(), DT)
+            return T
+    except BaseException:
+        control = None  # a traceback's frames would keep it (and the robot in Move) alive
+        raise
+    finally:
+        control = None
+        if gc_was:
+            gc.enable()
 
 
 def _physics_steps(q: np.ndarray, v: np.ndarray, q_new: np.ndarray, v_new: np.ndarray) -> int:
@@ -723,5 +833,5 @@ def _result(controller: Controller, model: RobotModel, t: np.ndarray, q: np.ndar
                                analyse=analyse and len(t) > 2, meta=meta)  # fmt: skip
 
 
-__all__ = ["PHASES", "LoopSettings", "LoopTiming", "RobotLoopAborted", "RobotRun", "libfranka_version", "move_to",
-           "run"]  # fmt: skip
+__all__ = ["PHASES", "LoopSettings", "LoopTiming", "MoveFailed", "MoveResult", "RobotLoopAborted", "RobotRun",
+           "libfranka_version", "move_to", "run"]  # fmt: skip

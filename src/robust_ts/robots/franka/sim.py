@@ -14,6 +14,12 @@ and at exit stops it by PID: SIGINT (the server shuts down in about 0.2 s), SIGK
 server enforces the robot's communication constraints and motion limits (``--enforce-comm-constraints
 --enforce-motion-limits``), so a torque jump or a 50 ms stall is a reflex there as on the robot.
 
+The server runs under ``SCHED_FIFO`` (:data:`~robust_ts.robots.franka.realtime.SIM_PRIORITY`, every thread) where
+the machine permits it, else at a negative nice value (:func:`~robust_ts.robots.franka.realtime.set_realtime`;
+:attr:`FrankaSim.realtime` says which): a robot's controller is never delayed by the jobs on its client's
+computer, and on a loaded machine an ordinary-priority sim stalled into ``communication_constraints_violation``
+reflexes that no robot would have raised.
+
 libfranka always dials TCP port 1337 (the gripper 1338, switched off here): one simulated robot per machine.
 :class:`FrankaSim` waits for an exclusive lock on ``home/port-1337.lock`` (so two processes, e.g. two test
 workers, take turns) and refuses to start when something else already listens on 127.0.0.1:1337.
@@ -36,6 +42,7 @@ from typing import Any
 
 from robust_ts.errors import RobustTSError
 from robust_ts.robots.franka.model import Obstacle, SimRobot
+from robust_ts.robots.franka.realtime import SIM_PRIORITY, set_realtime
 
 #: The franka-sim release the project tests against (speaks libfranka's protocol v10, as pylibfranka 0.21.3).
 FRANKA_SIM_VERSION = "1.1.7"
@@ -118,9 +125,12 @@ class FrankaSim:
         enforce: Abort motions on communication-constraint and motion-limit violations, as the robot does.
         startup_timeout: Seconds to wait for the server's handshake.
         install_if_missing: Make the venv first if it is not there (an install step: needs the package index).
+        realtime: The server's ``SCHED_FIFO`` priority (``None``: ordinary scheduling); refused, it falls back to
+            a negative nice value, and to nothing, and says so in :attr:`realtime_got`.
 
     Attributes:
         pid: The server's process id (``None`` when not running).
+        realtime_got: The scheduling the server got (``"SCHED_FIFO 85"``, ``"nice -10 (...)"``, ``"none (...)"``).
         log_path: The server's output.
         mjcf_path: The MJCF it serves.
     """
@@ -135,6 +145,7 @@ class FrankaSim:
         enforce: bool = True,
         startup_timeout: float = 60.0,
         install_if_missing: bool = True,
+        realtime: int | None = SIM_PRIORITY,
     ) -> None:
         self.robot = robot or SimRobot()
         self.home = Path(home) if home is not None else sim_home()
@@ -147,6 +158,8 @@ class FrankaSim:
         self.log_path: Path | None = None
         self.mjcf_path: Path | None = None
         self._lock: Any = None
+        self.realtime = realtime
+        self.realtime_got = "none (not started)"
 
     @property
     def pid(self) -> int | None:
@@ -195,7 +208,9 @@ class FrankaSim:
                                             env=env, start_new_session=True)  # fmt: skip
         atexit.register(self.stop)
         try:
+            set_realtime(self.realtime, self.process.pid, all_threads=True, quiet=True)  # its later threads inherit it
             self._wait_ready()
+            self.realtime_got = set_realtime(self.realtime, self.process.pid, all_threads=True)  # and every one now
         except BaseException:
             self.stop()
             raise
@@ -279,7 +294,7 @@ class FrankaSim:
         self.stop()
 
     def __repr__(self) -> str:
-        state = f"pid {self.pid}" if self.running else "stopped"
+        state = f"pid {self.pid}, {self.realtime_got}" if self.running else "stopped"
         return f"FrankaSim({HOST}:{PORT}, {state}, mjcf={self.mjcf_path})"
 
 
