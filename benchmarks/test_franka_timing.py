@@ -22,22 +22,21 @@ import pytest
 if sys.platform != "linux" or platform.machine() != "x86_64":
     pytest.skip(f"pylibfranka ships manylinux x86_64 wheels only; this is {sys.platform}/{platform.machine()}",
                 allow_module_level=True)  # fmt: skip
-if os.environ.get("ROBUST_TS_FRANKA_SIM") != "1":  # as tests/test_franka.py: the sim runs on request
-    pytest.skip("franka-sim timing runs on request: ROBUST_TS_FRANKA_SIM=1 (a loaded 2-core CI stalls the sim)",
+if os.environ.get("ROBUST_TS_FRANKA_SIM") != "1":  # as tests/test_franka.py: on their own, after the suite
+    pytest.skip("franka-sim timing runs on its own, after the suite: ROBUST_TS_FRANKA_SIM=1 (.ci/run)",
                 allow_module_level=True)  # fmt: skip
 
 
 @pytest.mark.slow
 def test_loop_timing_against_the_sim(record_property):
-    import pylibfranka as pf
 
-    from robust_ts.robots.franka.command import run_case
+    from robust_ts.robots.franka.command import connect, run_case
     from robust_ts.robots.franka.loop import LoopSettings
     from robust_ts.robots.franka.sim import FrankaSim, install
 
     install()
     with FrankaSim():
-        robot = pf.Robot("127.0.0.1", pf.RealtimeConfig.kIgnore)
+        robot = connect("127.0.0.1")
         run, _ = run_case(robot, duration=5.0, settings=LoopSettings(max_gap_cycles=19, max_missed_per_s=900))
     stats = run.timing.stats()
     record_property("franka_timing", json.dumps(stats))

@@ -33,28 +33,30 @@ def _platform_skip() -> str | None:
     return None
 
 
-#: The sim tests drive a 1 kHz loop against franka-sim: on a 2-core machine that also runs the rest of the suite on
-#: two workers, the sim's own scheduling stalls raised communication reflexes (seen in CI, 2026-12-25), so they run
-#: on request: ``ROBUST_TS_FRANKA_SIM=1 pytest -n 0 tests/test_franka.py`` (after ``bash .ci/install-franka-sim.sh``).
+#: The sim tests drive a 1 kHz loop against franka-sim, one simulated robot per machine, for about 2 min: they run
+#: on their own, after the suite (``.ci/run`` does: ``bash .ci/install-franka-sim.sh``, then ``ROBUST_TS_FRANKA_SIM=1
+#: pytest -n 0 -p no:randomly tests/test_franka.py benchmarks/test_franka_timing.py``; docs/robot.md). Loaded, they
+#: hold: the sim and the loop run under SCHED_FIFO where permitted (robust_ts.robots.franka.realtime).
 _OPT_IN = "ROBUST_TS_FRANKA_SIM"
 _WHY = _platform_skip()
 if _WHY is None and os.environ.get(_OPT_IN) != "1":
-    _WHY = f"franka-sim tests run on request: {_OPT_IN}=1 pytest -n 0 tests/test_franka.py (a loaded CI stalls the sim)"
+    _WHY = f"franka-sim tests run on their own, after the suite: {_OPT_IN}=1 pytest -n 0 tests/test_franka.py (.ci/run)"
 if _WHY is not None:
     pytest.skip(_WHY, allow_module_level=True)
 
 import pylibfranka as pf  # noqa: E402  (the platform runs the wheel: it must be installed, `.[dev]` has it)
 
 from robust_ts.robots.franka import Obstacle  # noqa: E402
-from robust_ts.robots.franka.command import START, run_case  # noqa: E402
-from robust_ts.robots.franka.loop import LoopSettings, RobotLoopAborted  # noqa: E402
+from robust_ts.robots.franka.command import START, connect, run_case  # noqa: E402
+from robust_ts.robots.franka.loop import LoopSettings, MoveFailed, RobotLoopAborted, move_to  # noqa: E402
 from robust_ts.robots.franka.sim import FrankaSim, install, port_in_use  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
 #: The deadline budget the runs here get: the robot's own (20 lost cycles, a reflex) less one. These tests assert
-#: what the law and the loop do, not this machine's scheduling: a loaded 2-core CI machine stalls 10–18 ms now
-#: and then, which the default budget (15) would rightly answer with the fallback.
+#: what the law and the loop do, not this machine's scheduling: a loaded 2-core machine stalls 10–18 ms now and
+#: then at ordinary priority (about 10 ms at most under SCHED_FIFO, measured with two CPU burners), which the
+#: default budget (15) would rightly answer with the fallback.
 LOADED = {"max_gap_cycles": 19, "max_missed_per_s": 900}
 
 
@@ -94,6 +96,8 @@ def _report(record_property, name: str, summary: dict) -> None:
             "reflexes",
             "fallback",
             "clipped_cycles",
+            "realtime",
+            "move_to",
         )
     }
     line = json.dumps({"run": name, **keep}, default=str)
@@ -114,8 +118,30 @@ class _Sim:
             self.stop()
             self.sim = FrankaSim(obstacles=obstacles).start()
             self.obstacles = obstacles
-            self.robot = pf.Robot("127.0.0.1", pf.RealtimeConfig.kIgnore)
+            self.robot = connect("127.0.0.1")
         return self.robot
+
+    def recover(self) -> str:
+        """After a test: the robot back in Idle (``automatic_error_recovery()`` from a reflex), else a fresh sim
+        for the next test, so that one test's failure is that test's alone. Returns what it did."""
+        if self.sim is None or self.robot is None:
+            return "no sim"
+        if not self.sim.running:
+            self.stop()
+            return "the sim had exited: restarted for the next test"
+        try:
+            mode = self.robot.read_once().robot_mode
+            if mode == pf.RobotMode.Idle:
+                return "idle"
+            self.robot.automatic_error_recovery()
+            after = self.robot.read_once().robot_mode
+            if after == pf.RobotMode.Idle:
+                return f"{mode.name} -> Idle (automatic_error_recovery)"
+            what = f"{mode.name} -> {after.name} after automatic_error_recovery"
+        except Exception as exc:
+            what = f"{type(exc).__name__}: {exc}"
+        self.stop()
+        return f"{what}: the sim is restarted for the next test"
 
     def stop(self) -> None:
         self.robot = None
@@ -125,11 +151,20 @@ class _Sim:
 
 
 @pytest.fixture(scope="module")
-def sim():
+def _sim_holder():
     install()  # a no-op once `robust-ts franka-sim install` (or .ci/install-franka-sim.sh) has run
     holder = _Sim()
     yield holder
     holder.stop()
+
+
+@pytest.fixture
+def sim(_sim_holder):
+    """The file's simulated robot, recovered to Idle (or restarted) after each test: no failure cascades."""
+    yield _sim_holder
+    what = _sim_holder.recover()
+    if what not in ("idle", "no sim"):
+        print(f"[recovered after the test: {what}]")
 
 
 def test_venv_and_server_start_and_stop_leave_no_process(sim):
@@ -140,7 +175,7 @@ def test_venv_and_server_start_and_stop_leave_no_process(sim):
     with FrankaSim() as one:
         pid = one.pid
         assert pid is not None and _alive(pid) and port_in_use()
-        robot = pf.Robot("127.0.0.1", pf.RealtimeConfig.kIgnore)
+        robot = connect("127.0.0.1")
         assert robot.read_once().robot_mode == pf.RobotMode.Idle
         del robot
     deadline = time.monotonic() + 5
@@ -221,6 +256,25 @@ def test_a_fatal_stall_ends_with_a_clear_error_and_keeps_the_log(sim, tmp_path, 
     saved = json.loads((tmp_path / "summary.json").read_text())  # ... and on disk
     assert saved["status"] == "aborted" and (tmp_path / "result.npz").is_file()
     assert robot.read_once().robot_mode == pf.RobotMode.Idle
+
+
+def test_a_reflex_in_the_move_to_the_start_is_recovered_and_retried(sim, record_property):
+    # the move to the start is not the certified motion: a reflex in it (here a 200 ms stall of ours, a
+    # communication_constraints_violation) is recovered and the move made again, a bounded number of times
+    robot = sim.use()
+    away = START + np.array([0.25, 0.15, 0.0, 0.2, 0.0, -0.2, 0.0])
+    move_to(robot, away)
+    moved = move_to(robot, START, stall=(0.3, 0.2))
+    record_property("move_retry", json.dumps(moved.as_dict()))
+    assert moved.attempts == 2 and moved.reflexes == ("communication_constraints_violation",), moved
+    state = robot.read_once()
+    assert state.robot_mode == pf.RobotMode.Idle
+    assert np.max(np.abs(np.asarray(state.q) - START)) < 0.01  # it arrived
+    move_to(robot, away)
+    with pytest.raises(MoveFailed, match="communication_constraints_violation") as caught:
+        move_to(robot, START, retries=0, stall=(0.3, 0.2))  # no retry left: the reflex is the answer
+    assert caught.value.reflexes == ("communication_constraints_violation",)
+    assert robot.read_once().robot_mode == pf.RobotMode.Idle  # ... and the robot is recovered
 
 
 def test_an_unmodelled_contact_engages_the_fallback_smoothly(sim, tmp_path, record_property):
