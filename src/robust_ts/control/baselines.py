@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -29,7 +29,12 @@ from robust_ts.contracts import CompiledStep, Reference
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture, task_posture
-from robust_ts.control.robust import RobustTaskSpaceController, check_task_controller
+from robust_ts.control.robust import (
+    RobustTaskSpaceController,
+    check_task_controller,
+    limited_diagnostics,
+    limited_step,
+)
 from robust_ts.control.self_check import verify_step
 from robust_ts.errors import InvalidArgument
 from robust_ts.kernels.abi import Gains
@@ -38,6 +43,10 @@ from robust_ts.tasks.base import Task
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.uncertainty.bounds import MassIntervalBounds
 from robust_ts.uncertainty.rho import PolynomialBound
+
+if TYPE_CHECKING:
+    from robust_ts.control.constrained import ConstrainedLog
+    from robust_ts.control.limits import JointLimits
 
 JointReference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
@@ -51,6 +60,7 @@ class BaselineDiagnostics:
         e, de: Task error and its derivative (``None`` if not computed). ``(m,)``
         tau: Joint torque returned. ``(nv,)``
         sigma: ``sqrt(λmin/λmax)`` of ``J M_k⁻¹ Jᵀ`` (task-space controllers).
+        constraints: With ``limits=``, the step's :class:`~robust_ts.control.constrained.LimitReport`.
     """
 
     t: float
@@ -58,6 +68,7 @@ class BaselineDiagnostics:
     de: np.ndarray | None
     tau: np.ndarray
     sigma: float = float("nan")
+    constraints: Any = None
 
 
 def computed_torque(model: RobotModel, task: Task, reference: Reference, **kwargs: Any) -> RobustTaskSpaceController:
@@ -65,7 +76,7 @@ def computed_torque(model: RobotModel, task: Task, reference: Reference, **kwarg
 
     .. math::  f = \Lambda_k(\ddot x_d + \alpha\dot e + K e + \alpha r) + \mu_k
 
-    Keywords go to the controller (``K``, ``alpha``, ``posture``, ...); ``rho``
+    Keywords go to the controller (``K``, ``alpha``, ``posture``, ``limits``, ...); ``rho``
     is not allowed.
     """
     if "rho" in kwargs:
@@ -93,7 +104,7 @@ class OperationalSpaceController:
         Kp: Stiffness ``K_p`` > 0 in [1/s²].
         Kd: Damping ``K_d`` > 0 in [1/s]; default ``2 sqrt(K_p)`` (critical).
         posture: Null-space posture for m < n (default: PD to the neutral configuration).
-        singular_threshold, max_damping, dynamics: As for the robust controller.
+        singular_threshold, max_damping, dynamics, limits: As for the robust controller.
     """
 
     #: :meth:`__call__` without input checks: the engine's compiled step.
@@ -111,6 +122,7 @@ class OperationalSpaceController:
         singular_threshold: float = 0.05,
         max_damping: float = 2.5e-3,
         dynamics: str | None = None,
+        limits: JointLimits | None = None,
     ) -> None:
         check_task_controller(model, task, reference)
         self.dynamics = dynamics_choice(dynamics)
@@ -135,6 +147,11 @@ class OperationalSpaceController:
         self.compute = self._engine.compute
         #: The compiled step against the reference law (:func:`~robust_ts.control.self_check.verify_step`).
         self.step_check = verify_step(self)
+        #: The limits the step meets (``None``: none; :mod:`robust_ts.control.constrained`).
+        self.limits = limits
+        self._limited, self._call = limited_step(self, limits, self._engine.compute, self._engine.call)
+        if self._limited is not None:
+            self.compute = self._limited.compute
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
         """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)`` (a buffer the next call reuses).
@@ -142,24 +159,30 @@ class OperationalSpaceController:
         Raises:
             InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
         """
-        return self._engine.call(t, q, v)  # the engine's checked step (LawEngine.call), as the robust law's
+        return self._call(t, q, v)  # the engine's checked step (LawEngine.call), as the robust law's
 
     @property
     def last(self) -> BaselineDiagnostics | None:
-        """Diagnostics of the last call, ``None`` before the first."""
+        """Diagnostics of the last call, ``None`` before the first (with limits: the torque returned and the
+        step's :class:`~robust_ts.control.constrained.LimitReport` in ``constraints``)."""
         d = self._engine.last
         if d is None:
             return None
-        return BaselineDiagnostics(t=d.t, e=d.e, de=d.de, tau=d.tau, sigma=d.sigma)
+        return limited_diagnostics(BaselineDiagnostics(t=d.t, e=d.e, de=d.de, tau=d.tau, sigma=d.sigma), self._limited)
 
-    def new_log(self, capacity: int) -> DiagnosticsLog:
-        """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps."""
-        return DiagnosticsLog(self._engine, capacity)
+    def new_log(self, capacity: int) -> DiagnosticsLog | ConstrainedLog:
+        """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps (with limits, a
+        :class:`~robust_ts.control.constrained.ConstrainedLog` over it)."""
+        log = DiagnosticsLog(self._engine, capacity)
+        return log if self._limited is None else self._limited.new_log(log, capacity)
 
-    def compiled_step(self, log: DiagnosticsLog) -> CompiledStep | None:
+    def compiled_step(self, log: Any) -> CompiledStep | None:
         """This controller's step for a simulator's compiled loop, logging into ``log`` (``None`` if a piece of it
-        runs in Python, :meth:`~robust_ts.control.engine.LawEngine.compiled_step`, or ``compute`` was replaced)."""
-        return self._engine.compiled_step(log) if self.compute is self._engine.compute else None
+        runs in Python, :meth:`~robust_ts.control.engine.LawEngine.compiled_step`, with limits, or if ``compute``
+        was replaced)."""
+        if self._limited is not None or self.compute is not self._engine.compute:
+            return None
+        return self._engine.compiled_step(log)
 
     @property
     def engine(self) -> LawEngine:
@@ -168,7 +191,7 @@ class OperationalSpaceController:
 
     def __reduce__(self) -> tuple[Any, ...]:
         kwargs = dict(Kp=self.Kp, Kd=self.Kd, posture=self.posture, singular_threshold=self.singular_threshold,
-                      max_damping=self.max_damping, dynamics=self.dynamics)  # fmt: skip
+                      max_damping=self.max_damping, dynamics=self.dynamics, limits=self.limits)  # fmt: skip
         return _rebuild_osc, (self.model, self.task, self.reference, kwargs)
 
     def __repr__(self) -> str:
@@ -254,7 +277,12 @@ class JointPDGravity:
         joint_reference: ``(q_d, q̇_d, q̈_d)(t)``, e.g. an :class:`IKJointTrajectory`.
         Kp: Joint stiffness in [N·m/rad], scalar or per joint.
         Kd: Joint damping in [N·m·s/rad], scalar or per joint.
+        limits: As for the robust controller (:mod:`robust_ts.control.constrained`; a joint-space law: the QP's
+            metric is ``M_k⁻¹``).
     """
+
+    #: The QP layer's cue: no task share (:mod:`robust_ts.control.constrained`).
+    joint_space = True
 
     def __init__(
         self,
@@ -265,6 +293,7 @@ class JointPDGravity:
         *,
         Kp: float | npt.ArrayLike = 400.0,
         Kd: float | npt.ArrayLike = 40.0,
+        limits: JointLimits | None = None,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise InvalidArgument(f"`model` must be a RobotModel, got {type(model).__name__}")
@@ -277,7 +306,13 @@ class JointPDGravity:
         self.Kd = per_joint(Kd, model.nv, "Kd")
         if np.any(self.Kp <= 0) or np.any(self.Kd <= 0):
             raise InvalidArgument("`Kp` and `Kd` must be positive")
-        self.last: BaselineDiagnostics | None = None
+        self._last: BaselineDiagnostics | None = None
+        #: The limits the step meets (``None``: none; :mod:`robust_ts.control.constrained`).
+        self.limits = limits
+        law = self._law
+        self._limited, _ = limited_step(self, limits, law, law)
+        if self._limited is not None:
+            self.compute = self._limited.compute  # type: ignore[method-assign]
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
         """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)``
@@ -289,11 +324,20 @@ class JointPDGravity:
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """:meth:`__call__` without input checks."""
+        return self._law(t, q, v)
+
+    def _law(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         q_d, v_d, _ = self.joint_reference(t)
         g = pin.computeGeneralizedGravity(self.model.model, self.model.data, q)
         tau = self.Kp * pin.difference(self.model.model, q, q_d) + self.Kd * (v_d - v) + g
-        self.last = BaselineDiagnostics(t=t, e=None, de=None, tau=tau)
+        self._last = BaselineDiagnostics(t=t, e=None, de=None, tau=tau)
         return tau
+
+    @property
+    def last(self) -> BaselineDiagnostics | None:
+        """Diagnostics of the last call, ``None`` before the first (with limits: the torque returned and the
+        step's :class:`~robust_ts.control.constrained.LimitReport` in ``constraints``)."""
+        return limited_diagnostics(self._last, self._limited)
 
     def __repr__(self) -> str:
         return f"JointPDGravity(model={self.model.name!r}, Kp={self.Kp.tolist()}, Kd={self.Kd.tolist()})"

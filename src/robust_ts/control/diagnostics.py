@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,8 @@ class ControllerDiagnostics:
         sigma: ``sqrt(λmin/λmax)`` of ``J M_k⁻¹ Jᵀ`` (1 = isotropic, 0 = singular).
         damping: Relative damping added to ``J M_k⁻¹ Jᵀ`` (0 away from singularities).
         tau: Joint torque returned. ``(nv,)``
+        constraints: A constrained controller's (``limits=``) report of the step: which limits were active and
+            the law's own torque (:class:`~robust_ts.control.constrained.LimitReport`); ``None`` without limits.
     """
 
     t: float
@@ -48,3 +51,4 @@ class ControllerDiagnostics:
     sigma: float
     damping: float
     tau: np.ndarray
+    constraints: Any = None

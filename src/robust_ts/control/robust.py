@@ -23,7 +23,8 @@ loop satisfies ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ(t)`` whenever ‖�
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from dataclasses import replace as _replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +42,10 @@ from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task
 from robust_ts.uncertainty.bounds import MassIntervalBounds
 from robust_ts.uncertainty.rho import PolynomialBound, as_rho_bound
+
+if TYPE_CHECKING:
+    from robust_ts.control.constrained import ConstrainedLog, LimitedStep
+    from robust_ts.control.limits import JointLimits
 
 RhoFunction = Callable[[np.ndarray, float], float]
 PhiFunction = Callable[[float], float]
@@ -102,6 +107,10 @@ class RobustTaskSpaceController:
             :mod:`robust_ts.kernels.rnea`; every joint 1-DoF revolute or prismatic), ``"pinocchio"`` (``pin.crba``
             and ``pin.nonLinearEffects`` before the step: the reference) or ``None``: compiled where the model
             allows. The two agree to round-off.
+        limits: A :class:`~robust_ts.control.limits.JointLimits` (torque, torque-rate, joint position and velocity
+            limits): each step's torque is then the QP closest to the law's that meets them
+            (:mod:`robust_ts.control.constrained`), exactly the law's where that already does; ``last.constraints``
+            says which were active. ``None``: the law as it is.
 
     The damped operational-space inertia near rank loss is
 
@@ -138,6 +147,7 @@ class RobustTaskSpaceController:
         control_period: float | None = None,
         max_loop_gain: float = 0.6,
         dynamics: str | None = None,
+        limits: JointLimits | None = None,
     ) -> None:
         check_task_controller(model, task, reference)
         self.dynamics = dynamics_choice(dynamics)
@@ -171,6 +181,11 @@ class RobustTaskSpaceController:
         #: The compiled step against the reference law at fixed states (:func:`~.self_check.verify_step`; a
         #: disagreement raised :class:`~robust_ts.errors.CompiledStepMismatch` here).
         self.step_check = verify_step(self)
+        #: The limits the step meets (``None``: none; :mod:`robust_ts.control.constrained`).
+        self.limits = limits
+        self._limited, self._call = limited_step(self, limits, self._engine.compute, self._engine.call)
+        if self._limited is not None:
+            self.compute = self._limited.compute
         self._frozen = True
 
     def __setattr__(self, name: str, value: Any) -> None:
@@ -203,12 +218,14 @@ class RobustTaskSpaceController:
         Raises:
             InvalidArgument: ``q`` or ``v`` of the wrong shape, or ``t``, ``q``, ``v`` not finite.
         """
-        return self._engine.call(t, q, v)  # the engine's checked step (LawEngine.call)
+        return self._call(t, q, v)  # the engine's checked step (LawEngine.call), or that and the limits
 
     @property
     def last(self) -> ControllerDiagnostics | None:
-        """Diagnostics of the last call (a fresh :class:`ControllerDiagnostics`), ``None`` before the first."""
-        return self._engine.last
+        """Diagnostics of the last call (a fresh :class:`ControllerDiagnostics`), ``None`` before the first; with
+        limits, ``tau`` is the torque returned and ``constraints`` the step's
+        :class:`~robust_ts.control.constrained.LimitReport`."""
+        return limited_diagnostics(self._engine.last, self._limited)
 
     @property
     def engine(self) -> LawEngine:
@@ -226,14 +243,19 @@ class RobustTaskSpaceController:
         """Smallest ``σ`` seen so far (``inf`` before the first call)."""
         return self._engine.min_sigma
 
-    def new_log(self, capacity: int) -> DiagnosticsLog:
-        """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps."""
-        return DiagnosticsLog(self._engine, capacity)
+    def new_log(self, capacity: int) -> DiagnosticsLog | ConstrainedLog:
+        """An empty :class:`~robust_ts.control.engine.DiagnosticsLog` of this controller's steps (with limits, a
+        :class:`~robust_ts.control.constrained.ConstrainedLog` over it)."""
+        log = DiagnosticsLog(self._engine, capacity)
+        return log if self._limited is None else self._limited.new_log(log, capacity)
 
-    def compiled_step(self, log: DiagnosticsLog) -> CompiledStep | None:
+    def compiled_step(self, log: Any) -> CompiledStep | None:
         """This controller's step for a simulator's compiled loop, logging into ``log`` (``None`` if a piece of it
-        runs in Python, :meth:`~robust_ts.control.engine.LawEngine.compiled_step`, or ``compute`` was replaced)."""
-        return self._engine.compiled_step(log) if self.compute is self._engine.compute else None
+        runs in Python, :meth:`~robust_ts.control.engine.LawEngine.compiled_step`, with limits (the QP runs in
+        Python), or if ``compute`` was replaced)."""
+        if self._limited is not None or self.compute is not self._engine.compute:
+            return None
+        return self._engine.compiled_step(log)
 
     def compiled(self) -> RobustTaskSpaceController:
         """The controller itself: every call already runs the compiled law (kept for older code)."""
@@ -258,14 +280,34 @@ class RobustTaskSpaceController:
             epsilon=self.epsilon, phi=self.phi, rho=self.rho, bounds=self.bounds, known_dynamics=self.known_dynamics,
             posture=self.posture, singular_threshold=self.singular_threshold, max_damping=self.max_damping,
             task_metric=self.task_metric, control_period=self.control_period, max_loop_gain=self.max_loop_gain,
-            dynamics=self.dynamics,
+            dynamics=self.dynamics, limits=self.limits,
         )  # fmt: skip
 
     def __repr__(self) -> str:
+        limits = "" if self.limits is None else f", limits={self.limits!r}"
         return (
             f"RobustTaskSpaceController(model={self.model.name!r}, task={self.task!r}, K={self.K}, "
-            f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r})"
+            f"alpha={self.alpha}, epsilon={self.epsilon}, rho={self.rho!r}, bounds={self.bounds!r}{limits})"
         )
+
+
+def limited_step(controller: Any, limits: JointLimits | None, compute: Callable[..., np.ndarray],
+                 call: Callable[..., np.ndarray]) -> tuple[LimitedStep | None, Callable[..., np.ndarray]]:  # fmt: skip
+    """A controller's limits layer (``None`` without limits) and its public call: ``call`` itself, or ``call`` then
+    the limits (:class:`~robust_ts.control.constrained.LimitedStep` around ``compute``)."""
+    if limits is None:
+        return None, call
+    from robust_ts.control.constrained import LimitedStep
+
+    step = LimitedStep(controller, limits, compute)
+    return step, step.call(call)
+
+
+def limited_diagnostics(d: Any, step: LimitedStep | None) -> Any:
+    """``d`` (the law's diagnostics of the last step) with, under limits, the torque returned and the report."""
+    if d is None or step is None:
+        return d
+    return _replace(d, tau=step.tau, constraints=step.report)
 
 
 def _rebuild(cls: type, kwargs: dict[str, Any]) -> Any:

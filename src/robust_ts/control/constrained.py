@@ -1,0 +1,461 @@
+r"""The limits inside the law: each step's torque as the small QP closest to the law's.
+
+With ``τ_law`` the controller's torque at ``(t, q, q̇)`` and :class:`~robust_ts.control.limits.JointLimits`,
+
+.. math::
+    \tau = \arg\min_\tau \tfrac12 \|\tau - \tau_{law}\|_W^2 \quad\text{s.t.}\quad
+    \tau_{min} \le \tau \le \tau_{max},\quad |\tau - \tau_{prev}| \le \dot\tau_{max}\,dt,\quad
+    a_{lo} \le M_k^{-1}(\tau - h_k) \le a_{hi}
+
+(``a_lo, a_hi``: the position, velocity and viability bounds of :mod:`robust_ts.control.limits`; ``M_k``,
+``h_k``: the controller's known model). The first two are one box on ``τ``; the third is ``n`` rows ``C = M_k⁻¹``.
+
+**The metric W.** Every torque splits uniquely into a task share and a null-space share,
+``τ = Jᵀ J̄ᵀ τ + (I − Jᵀ J̄ᵀ) τ`` with ``J̄ = M⁻¹ Jᵀ Λ``, ``Λ = (J M⁻¹ Jᵀ)⁻¹``; the task share sets the task
+acceleration (``J M⁻¹ τ``), the null-space share none, and the two are orthogonal in the metric ``M⁻¹``
+(``δτᵀ M⁻¹ δτ = δq̈ᵀ M δq̈``: the acceleration energy of the change, Gauss's principle). With
+``P = M⁻¹ Jᵀ Λ J M⁻¹`` (``δτᵀ P δτ`` is the task share's part) and ``p = P τ_law`` (``pᵀ δτ`` the change of the
+task force along its own direction),
+
+.. math::  W = M^{-1} + (\beta\kappa - 1)\,P - \beta(\kappa - 1)\,\frac{p\,p^\top}{\tau_{law}^\top P\,\tau_{law}}
+
+weighs a change of the null-space share by 1, of the task force's size by ``β`` and of its direction by ``βκ``
+(defaults ``β = 10⁴``, ``κ = 10``). So when the limits bind, the posture torque gives way first: while removing
+(part of) it meets the limits, the task force — hence the task acceleration and the direction the task error
+moves in — is kept to ``O(1/β)`` (``tests/test_limits.py`` checks it); past that the task force shrinks along
+its own direction before it turns. A controller with no task (joint PD) uses ``W = M⁻¹``.
+
+**The solver**: ProxSuite's dense ProxQP (``proxsuite.proxqp.dense``, from the Pinocchio group), n variables, the
+box as its box constraints, warm-started from the last solve. Where the rows cannot be met inside the torque box
+(a joint that cannot brake hard enough within its torque limits) a second QP with a slack per row keeps the box
+and meets the rows as closely as it can; those joints are marked ``RELAXED``.
+
+**When τ_law is feasible the solve is skipped** and the step returns ``τ_law`` itself, bit for bit. The check is
+one compiled call (:func:`~robust_ts.control.limit_kernels.check_step`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` by
+the known model's articulated-body pass (no ``M_k`` formed) and the acceleration bounds; on the Panda it adds
+about 1 µs to a step (``benchmarks/test_limits_bench.py`` measures it as a ratio).
+
+A constrained controller runs its step in Python around the compiled law (its ``compiled_step`` is ``None``, so
+the simulators' compiled loop hands it back to the Python loop).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from robust_ts.control.limit_kernels import (
+    ACCELERATION_BITS,
+    LimitBit,
+    Slot,
+    active_set,
+    block_sizes,
+    check_step,
+    qp_terms,
+)
+from robust_ts.control.limits import JointLimits, describe_bits
+from robust_ts.errors import InvalidArgument, RobustTSWarning
+from robust_ts.model.articulation import articulated_model
+from robust_ts.tasks.pose import PoseTask
+from robust_ts.tasks.position import PositionTask
+
+#: ``β``: a change of the task force's size costs this many times a change of the null-space torque.
+TASK_WEIGHT = 1e4
+#: ``κ``: a change of the task force's direction costs this many times a change of its size.
+DIRECTION_WEIGHT = 10.0
+#: The slack QP's weight on a row's violation, relative to the torque metric.
+SLACK_WEIGHT = 1e6
+#: A constraint within this (relative) of its bound at the solution is active.
+ACTIVE_TOL = 1e-7
+
+
+class LimitsWarning(RobustTSWarning, RuntimeWarning):
+    """A constrained step could not meet a joint's acceleration bound within its torque limits (reported once)."""
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """What the limits did at one step (:attr:`LimitedStep.report`; a controller's ``last.constraints``).
+
+    Attributes:
+        t: Time of the step [s].
+        tau_law: The law's torque. ``(nv,)``
+        tau: The torque returned. ``(nv,)``
+        active: Per joint, the :class:`~robust_ts.control.limit_kernels.LimitBit` bits of its active constraints
+            (0 everywhere: ``tau`` is ``tau_law``). ``(nv,)``
+        solved: Whether the QP ran (``τ_law`` was not feasible).
+        status: ``"feasible"`` (skipped), ``"solved"``, or ``"relaxed"`` (the slack QP: some row could not be met).
+        iterations: The solver's iterations (0 when skipped).
+    """
+
+    t: float
+    tau_law: np.ndarray
+    tau: np.ndarray
+    active: np.ndarray
+    solved: bool
+    status: str
+    iterations: int = 0
+
+    @property
+    def any_active(self) -> bool:
+        """Whether some constraint is active."""
+        return bool(np.any(self.active))
+
+    def describe(self) -> dict[str, list[str]]:
+        """The active constraints by joint index (only joints with one)."""
+        return {str(j): describe_bits(int(b)) for j, b in enumerate(self.active) if b}
+
+
+def _task_rows(controller: Any) -> tuple[str, np.ndarray | None]:
+    """How the step gets the task rows' Jacobian: ``("none", None)`` (a joint-space law), ``("frame", rows)``
+    (rows of the frame's world-aligned Jacobian span the task's), or ``("task", None)`` (the task's own ``J``)."""
+    if getattr(controller, "joint_space", False):
+        return "none", None
+    task = getattr(controller, "task", None)
+    if isinstance(task, PositionTask):
+        return "frame", np.asarray(task.rows, dtype=np.int64)
+    if isinstance(task, PoseTask) and set(int(r) for r in task.rows) >= {3, 4, 5}:
+        # J_x = [J_p rows; L J_log(R_e) J_ω]: with the three rotation rows, J_log is invertible and the rows span
+        # those of the frame Jacobian's [position rows; J_ω]
+        return "frame", np.asarray(task.rows, dtype=np.int64)
+    return "task", None
+
+
+class LimitedStep:
+    """The QP layer around a controller's law (see the module docstring).
+
+    Args:
+        controller: The controller (its ``model`` is the known model; its ``task``, ``frame`` give the task share).
+        limits: The limits (:class:`~robust_ts.control.limits.JointLimits`, of the controller's model).
+        law: The law's step without input checks, ``law(t, q, v) -> τ_law``.
+        task_weight, direction_weight: ``β`` and ``κ`` of ``W``.
+    """
+
+    def __init__(
+        self,
+        controller: Any,
+        limits: JointLimits,
+        law: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
+        *,
+        task_weight: float = TASK_WEIGHT,
+        direction_weight: float = DIRECTION_WEIGHT,
+    ) -> None:
+        import proxsuite  # the solver (a dependency); imported here so that `import robust_ts` stays light
+
+        if not isinstance(limits, JointLimits):
+            raise InvalidArgument(f"`limits` must be a JointLimits (JointLimits.from_model(model)), got {limits!r}")
+        robot = controller.model
+        n = robot.nv
+        if limits.n != n:
+            raise InvalidArgument(f"`limits` are for {limits.n} joints, the controller's model has {n}")
+        period = getattr(controller, "control_period", None)
+        if period is not None and abs(float(period) - limits.control_period) > 1e-12 * float(period):
+            raise InvalidArgument(
+                f"the limits are stated at control_period={limits.control_period:g} s and the controller runs at "
+                f"{float(period):g} s; build them with JointLimits.from_model(..., control_period={float(period):g})"
+            )
+        self.controller, self.limits, self.law = controller, limits, law
+        self.beta, self.kappa = float(task_weight), float(direction_weight)
+        self.n = n
+        self._model, self._data = robot.model, robot.model.createData()
+        self._F, self._I = block_sizes(n)
+        limits.pack(self._F, self._I)
+        F, I = self._F, self._I
+        F[I[Slot.GRAVITY] : I[Slot.GRAVITY] + 3] = robot.model.gravity.linear
+        blocks = articulated_model(robot.model) if robot.nq == n else None
+        if blocks is not None:
+            bodies, ints = blocks
+            F[I[Slot.BODIES] : I[Slot.BODIES] + bodies.size] = bodies.ravel()
+            I[I[Slot.INTS] : I[Slot.INTS] + ints.size] = ints.ravel()
+            I[Slot.COMPILED_ABA] = 1
+        self._ddq = F[I[Slot.DDQ] : I[Slot.DDQ] + n]
+        self._active = I[I[Slot.ACTIVE] : I[Slot.ACTIVE] + n]
+        self._box_lo = F[I[Slot.BOX_LO] : I[Slot.BOX_LO] + n]
+        self._box_hi = F[I[Slot.BOX_HI] : I[Slot.BOX_HI] + n]
+        self._rows_kind, rows = _task_rows(controller)
+        self._rows = rows
+        self._fid = robot.frame_id(controller.frame) if self._rows_kind != "none" else 0
+        m = 0 if rows is None and self._rows_kind == "none" else (len(rows) if rows is not None else controller.task.m)
+        self._J = np.zeros((m, n))
+        self._H, self._C = np.zeros((n, n)), np.zeros((n, n))
+        self._g, self._l, self._u = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._tau = np.zeros(n)
+        self._law_tau = np.zeros(n)
+        dense = proxsuite.proxqp.dense
+        self._qp = dense.QP(n, 0, n, True)
+        self._settings(self._qp.settings, proxsuite)
+        self._qp_started = False
+        self._slack: Any = None
+        self._proxsuite = proxsuite
+        self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        self._warned = False
+        # the step's record: time, the law's and the returned torque (views), whether it was solved, the status
+        self._t = np.nan
+        self._last_law: np.ndarray = self._law_tau
+        self._last_tau: np.ndarray = self._tau
+        self._solved = False
+        self._status = "feasible"
+        self._iterations = 0
+        if self._rows_kind == "task":
+            self._terms_fid = robot.frame_id(controller.frame)
+        self._qidx = self._q_index()
+        self.compute = self._make_compute()
+
+    @staticmethod
+    def _settings(settings: Any, proxsuite: Any) -> None:
+        settings.eps_abs = 1e-9
+        settings.eps_rel = 0.0
+        settings.verbose = False
+        settings.max_iter = 200
+        settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+
+    # ------------------------------------------------------------------ stepping
+    def _make_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """The step as a closure (the skip path: the law, one compiled check)."""
+        law, check, solve, F, I = self.law, check_step, self._solve, self._F, self._I
+        me = self
+        aba = None if I[Slot.COMPILED_ABA] else self._python_acceleration
+        q_index = self._qidx
+
+        def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
+            tau = law(t, q, v)
+            qv = q if q_index is None else q[q_index]
+            if aba is not None:
+                aba(q, v, tau)
+            if check(t, F, I, qv, v, tau) == 0:
+                me._t, me._last_law, me._last_tau, me._solved = t, tau, tau, False
+                return tau
+            return solve(t, q, v, tau)
+
+        return compute
+
+    def _q_index(self) -> np.ndarray | None:
+        """For nq ≠ nv: the configuration index of each velocity index's joint (a 1-DoF joint's angle; a joint of
+        several coordinates has no position limits here)."""
+        model = self._model
+        if model.nq == model.nv:
+            return None
+        idx = np.zeros(model.nv, dtype=np.int64)
+        for j in range(1, model.njoints):
+            for k in range(model.nvs[j]):
+                idx[model.idx_vs[j] + k] = model.idx_qs[j] + k
+        return idx
+
+    def _python_acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """``q̈`` of ``τ_law`` by ``pin.aba`` (a model the compiled pass does not know) into the check's block."""
+        self._ddq[:] = pin.aba(self._model, self._data, q, v, tau)
+
+    def _solve(self, t: float, q: np.ndarray, v: np.ndarray, tau_law: np.ndarray) -> np.ndarray:
+        """The QP at a step whose ``τ_law`` breaks a limit."""
+        law_tau = self._law_tau
+        law_tau[:] = tau_law
+        model, data = self._model, self._data
+        pin.crba(model, data, q, pin.Convention.WORLD)
+        J = self._J
+        if self._rows_kind == "frame":
+            J[:] = pin.getFrameJacobian(model, data, self._fid, pin.LOCAL_WORLD_ALIGNED)[self._rows]
+        elif self._rows_kind == "task":
+            J[:] = self._task_jacobian(t, q, v)
+        H, g, C, lo, hi = self._H, self._g, self._C, self._l, self._u
+        if not qp_terms(self._F, self._I, data.M, J, law_tau, self.beta, self.kappa, H, g, C, lo, hi):
+            raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
+        qp = self._qp
+        if self._qp_started:
+            qp.update(H=H, g=g, C=C, l=lo, u=hi, l_box=self._box_lo, u_box=self._box_hi)
+        else:
+            qp.init(H, g, None, None, C, lo, hi, self._box_lo, self._box_hi)
+            self._qp_started = True
+        qp.solve()
+        results = qp.results
+        tau = self._tau
+        status = "solved"
+        if results.info.status == self._solved_status:
+            tau[:] = results.x
+            iterations = int(results.info.iter)
+        else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
+            tau[:], iterations = self._solve_slack(H, g, C, lo, hi)
+            status = "relaxed"
+        bits = active_set(self._F, self._I, law_tau, tau, ACTIVE_TOL)
+        if bits & LimitBit.RELAXED:
+            status = "relaxed"
+            if not self._warned:
+                self._warned = True
+                joints = [self.limits.names[j] for j in np.flatnonzero(self._active & LimitBit.RELAXED)]
+                warnings.warn(
+                    f"at t = {t:.4g} s the torque limits cannot meet the joint-acceleration bounds of "
+                    f"{', '.join(joints)} (position, velocity or viability): the torque limits kept, those bounds "
+                    "relaxed; a smaller stop_acceleration, larger margins or a slower path keep them feasible",
+                    LimitsWarning, stacklevel=4,
+                )  # fmt: skip
+        self._t, self._last_law, self._last_tau, self._solved = t, law_tau, tau, True
+        self._status, self._iterations = status, iterations
+        return tau
+
+    def _solve_slack(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray,
+                     hi: np.ndarray) -> tuple[np.ndarray, int]:  # fmt: skip
+        """``min ½τᵀHτ + gᵀτ + ½ w ‖s‖²`` s.t. ``l ≤ Cτ + s ≤ u``, the box on τ: always feasible."""
+        n = self.n
+        dense = self._proxsuite.proxqp.dense
+        if self._slack is None:
+            self._slack = dense.QP(2 * n, 0, n, True)
+            self._settings(self._slack.settings, self._proxsuite)
+            self._slack_started = False
+        Hs = np.zeros((2 * n, 2 * n))
+        Hs[:n, :n], Hs[n:, n:] = H, SLACK_WEIGHT * np.eye(n)
+        gs = np.concatenate((g, np.zeros(n)))
+        Cs = np.hstack((C, np.eye(n)))
+        box_lo = np.concatenate((self._box_lo, np.full(n, -1e20)))
+        box_hi = np.concatenate((self._box_hi, np.full(n, 1e20)))
+        qp = self._slack
+        if self._slack_started:
+            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi, l_box=box_lo, u_box=box_hi)
+        else:
+            qp.init(Hs, gs, None, None, Cs, lo, hi, box_lo, box_hi)
+            self._slack_started = True
+        qp.solve()
+        return np.array(qp.results.x[:n]), int(qp.results.info.iter)
+
+    def _task_jacobian(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The task's own ``J`` (a task whose rows are not the frame Jacobian's)."""
+        c = self.controller
+        terms = c.model.terms_at(q, v, self._terms_fid)
+        return np.asarray(c.task.state(terms, v, c.reference(float(t))).J, float)
+
+    def call(self, law_call: Callable[[Any, Any, Any], np.ndarray]) -> Callable[[Any, Any, Any], np.ndarray]:
+        """The public step: ``law_call`` (the law with its input checks), then the limits."""
+        compute_limits = self._after_law
+        f64 = np.dtype(np.float64)
+
+        def call(t: Any, q: Any, v: Any) -> np.ndarray:
+            tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
+            if type(q) is not np.ndarray or q.dtype is not f64:
+                q = np.asarray(q, dtype=float)
+            if type(v) is not np.ndarray or v.dtype is not f64:
+                v = np.asarray(v, dtype=float)
+            return compute_limits(float(t), q, v, tau)
+
+        return call
+
+    def _after_law(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The limits on a ``τ_law`` already computed."""
+        q_index = self._qidx
+        qv = q if q_index is None else q[q_index]
+        if not self._I[Slot.COMPILED_ABA]:
+            self._python_acceleration(q, v, tau)
+        if check_step(t, self._F, self._I, qv, v, tau) == 0:
+            self._t, self._last_law, self._last_tau, self._solved = t, tau, tau, False
+            return tau
+        return self._solve(t, q, v, tau)
+
+    def reset(self) -> None:
+        """Forget the last torque (the next step has no rate box)."""
+        self._I[Slot.HAS_PREV] = 0
+        self._F[self._I[Slot.T_PREV]] = -np.inf
+
+    # ------------------------------------------------------------------ results
+    @property
+    def tau(self) -> np.ndarray:
+        """The last step's torque (a copy)."""
+        return np.array(self._last_tau)
+
+    @property
+    def report(self) -> LimitReport | None:
+        """What the limits did at the last step (fresh arrays), ``None`` before the first."""
+        if not np.isfinite(self._t):
+            return None
+        if not self._solved:
+            return LimitReport(self._t, np.array(self._last_law), np.array(self._last_tau), np.zeros(self.n, np.int64),
+                               False, "feasible")  # fmt: skip
+        return LimitReport(self._t, self._law_tau.copy(), self._tau.copy(), self._active.copy(), True, self._status,
+                           self._iterations)  # fmt: skip
+
+    def record(self, tau_law: np.ndarray, tau: np.ndarray, active: np.ndarray) -> bool:
+        """Copy the last step into a log's rows; returns whether it was solved."""
+        tau_law[:] = self._last_law
+        tau[:] = self._last_tau
+        if self._solved:
+            active[:] = self._active
+        else:
+            active[:] = 0
+        return self._solved
+
+    def new_log(self, inner: Any, capacity: int) -> ConstrainedLog:
+        """A log of this step's constraints over ``inner`` (the law's own log, or ``None``)."""
+        return ConstrainedLog(self, inner, capacity)
+
+
+class ConstrainedLog:
+    """The rows of a constrained controller's steps: the law's own log (``inner``: its columns) and, per step,
+    ``tau_law``, the applied ``tau``, the ``active`` bits per joint and whether the QP ran (``solved``).
+
+    It reads like :class:`~robust_ts.control.engine.DiagnosticsLog` (``append``, ``column``, ``take``, ``len``,
+    indexing), with ``tau`` the applied torque."""
+
+    def __init__(self, step: LimitedStep | None, inner: Any, capacity: int, n: int | None = None) -> None:
+        n = step.n if step is not None else int(n or 0)
+        self._step, self.inner = step, inner
+        cap = int(capacity)
+        self._tau_law, self._tau = np.zeros((cap, n)), np.zeros((cap, n))
+        self._active = np.zeros((cap, n), dtype=np.int64)
+        self._solved = np.zeros(cap, bool)
+        self._times = np.zeros(cap)
+        self._count = 0
+        self.has_task_coordinates = bool(getattr(inner, "has_task_coordinates", False))
+
+    def append(self, t: float) -> None:
+        """Copy the last step as row ``len(self)`` (time ``t``)."""
+        k = self._count
+        if self.inner is not None:
+            self.inner.append(t)
+        assert self._step is not None
+        self._solved[k] = self._step.record(self._tau_law[k], self._tau[k], self._active[k])
+        self._times[k] = t
+        self._count = k + 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def take(self, index: Any) -> ConstrainedLog:
+        """The rows ``index`` (an integer array or slice) as a new log."""
+        out = object.__new__(ConstrainedLog)
+        out._step = self._step
+        out.inner = self.inner.take(index) if self.inner is not None else None
+        k = self._count
+        out._tau_law, out._tau = self._tau_law[:k][index], self._tau[:k][index]
+        out._active, out._solved, out._times = self._active[:k][index], self._solved[:k][index], self._times[:k][index]
+        out._count = out._tau.shape[0]
+        out.has_task_coordinates = self.has_task_coordinates
+        return out
+
+    def __getitem__(self, i: Any) -> Any:
+        if isinstance(i, slice):
+            return self.take(i)
+        if self.inner is None:
+            raise IndexError("a constrained joint-space controller's log has no per-step diagnostics")
+        return self.inner[i]
+
+    def column(self, name: str) -> np.ndarray:
+        """``"tau"`` (applied), ``"tau_law"``, ``"active"`` (rows × n bits), ``"solved"``, ``"t"``, or a column of the
+        law's own log (NaN where the law keeps none)."""
+        k = self._count
+        own = {"tau": self._tau, "tau_law": self._tau_law, "active": self._active, "solved": self._solved,
+               "t": self._times}  # fmt: skip
+        if name in own:
+            return own[name][:k]
+        if self.inner is not None:
+            return np.asarray(self.inner.column(name))
+        return np.full(k, np.nan)
+
+
+def acceleration_rows_active(active: np.ndarray) -> np.ndarray:
+    """Rows of ``active`` (steps × joints bits) with a joint-acceleration constraint active."""
+    return np.any(np.asarray(active) & ACCELERATION_BITS, axis=-1)
+
+
+__all__ = ["ConstrainedLog", "LimitReport", "LimitedStep", "LimitsWarning", "acceleration_rows_active"]
