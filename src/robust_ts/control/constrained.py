@@ -51,12 +51,16 @@ import pinocchio as pin
 
 from robust_ts.control.limit_kernels import (
     ACCELERATION_BITS,
+    J_GIVEN,
+    J_NONE,
+    J_WORLD,
     LimitBit,
     Slot,
     active_set,
     block_sizes,
     check_step,
     qp_terms,
+    qp_views,
 )
 from robust_ts.control.limits import JointLimits, describe_bits
 from robust_ts.errors import InvalidArgument, RobustTSWarning
@@ -72,6 +76,7 @@ DIRECTION_WEIGHT = 10.0
 SLACK_WEIGHT = 1e6
 #: A constraint within this (relative) of its bound at the solution is active.
 ACTIVE_TOL = 1e-7
+_RELAXED = int(LimitBit.RELAXED)
 
 
 class LimitsWarning(RobustTSWarning, RuntimeWarning):
@@ -111,19 +116,21 @@ class LimitReport:
         return {str(j): describe_bits(int(b)) for j, b in enumerate(self.active) if b}
 
 
-def _task_rows(controller: Any) -> tuple[str, np.ndarray | None]:
-    """How the step gets the task rows' Jacobian: ``("none", None)`` (a joint-space law), ``("frame", rows)``
-    (rows of the frame's world-aligned Jacobian span the task's), or ``("task", None)`` (the task's own ``J``)."""
+def _task_rows(controller: Any) -> tuple[int, np.ndarray | None]:
+    """How the step gets the task rows' Jacobian: ``(J_NONE, None)`` (a joint-space law), ``(J_WORLD, rows)`` (the
+    rows of ``data.J`` on the frame's support span the task's), ``(J_GIVEN, rows)`` (the rows of the frame's
+    world-aligned Jacobian, ``pin.getFrameJacobian``) or ``(J_GIVEN, None)`` (the task's own ``J``)."""
     if getattr(controller, "joint_space", False):
-        return "none", None
+        return J_NONE, None
     task = getattr(controller, "task", None)
-    if isinstance(task, PositionTask):
-        return "frame", np.asarray(task.rows, dtype=np.int64)
-    if isinstance(task, PoseTask) and set(int(r) for r in task.rows) >= {3, 4, 5}:
-        # J_x = [J_p rows; L J_log(R_e) J_ω]: with the three rotation rows, J_log is invertible and the rows span
-        # those of the frame Jacobian's [position rows; J_ω]
-        return "frame", np.asarray(task.rows, dtype=np.int64)
-    return "task", None
+    if isinstance(task, PoseTask | PositionTask):
+        rows = np.asarray(task.rows, dtype=np.int64)
+        if set(int(r) for r in rows) >= {3, 4, 5}:
+            # J_x = [J_p rows; L J_log(R_e) J_ω] with J_log invertible: the rows span those of [J_p rows; J_ω], and
+            # J_p = J_v − [p]× J_ω (world-aligned from the world origin's) adds rows of J_ω only: data.J's rows do
+            return J_WORLD, rows
+        return J_GIVEN, rows
+    return J_GIVEN, None
 
 
 class LimitedStep:
@@ -177,13 +184,23 @@ class LimitedStep:
         self._active = I[I[Slot.ACTIVE] : I[Slot.ACTIVE] + n]
         self._box_lo = F[I[Slot.BOX_LO] : I[Slot.BOX_LO] + n]
         self._box_hi = F[I[Slot.BOX_HI] : I[Slot.BOX_HI] + n]
-        self._rows_kind, rows = _task_rows(controller)
+        self._j_mode, rows = _task_rows(controller)
         self._rows = rows
-        self._fid = robot.frame_id(controller.frame) if self._rows_kind != "none" else 0
-        m = 0 if rows is None and self._rows_kind == "none" else (len(rows) if rows is not None else controller.task.m)
-        self._J = np.zeros((m, n))
-        self._H, self._C = np.zeros((n, n)), np.zeros((n, n))
-        self._g, self._l, self._u = np.zeros(n), np.zeros(n), np.zeros(n)
+        m = 0 if self._j_mode == J_NONE else len(rows) if rows is not None else int(controller.task.m)
+        I[Slot.J_MODE], I[Slot.J_ROWS] = self._j_mode, m
+        F[I[Slot.WEIGHTS]], F[I[Slot.WEIGHTS] + 1] = self.beta, self.kappa
+        if self._j_mode != J_NONE:
+            self._fid = robot.frame_id(controller.frame)
+            joint = robot.model.frames[self._fid].parentJoint
+            mask = np.zeros(n, dtype=np.int64)
+            for j in robot.model.supports[joint]:
+                mask[robot.model.idx_vs[j] : robot.model.idx_vs[j] + robot.model.nvs[j]] = 1
+            if self._j_mode == J_WORLD and rows is not None:
+                I[I[Slot.J_INDEX] : I[Slot.J_INDEX] + m] = rows
+                I[I[Slot.J_INDEX] + m : I[Slot.J_INDEX] + m + n] = mask
+        #: ``J_GIVEN``: the task rows' Jacobian, written before each QP (Fortran order, as ``data.J``).
+        self._J = np.zeros((max(m, 1), n), order="F")
+        self._Q, self._H, self._g, self._C, self._l, self._u = qp_views(n)
         self._tau = np.zeros(n)
         self._law_tau = np.zeros(n)
         dense = proxsuite.proxqp.dense
@@ -194,15 +211,11 @@ class LimitedStep:
         self._proxsuite = proxsuite
         self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         self._warned = False
-        # the step's record: time, the law's and the returned torque (views), whether it was solved, the status
-        self._t = np.nan
+        # the step's record: the law's torque when it was feasible (the law's own buffer: the step's torque), the
+        # solver's status and iterations when it was not (the time and whether it was solved are in the blocks)
         self._last_law: np.ndarray = self._law_tau
-        self._last_tau: np.ndarray = self._tau
-        self._solved = False
         self._status = "feasible"
         self._iterations = 0
-        if self._rows_kind == "task":
-            self._terms_fid = robot.frame_id(controller.frame)
         self._qidx = self._q_index()
         self.compute = self._make_compute()
 
@@ -216,22 +229,28 @@ class LimitedStep:
 
     # ------------------------------------------------------------------ stepping
     def _make_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
-        """The step as a closure (the skip path: the law, one compiled check)."""
+        """The step as a closure: the law, one compiled check, and the QP only if the check fails."""
         law, check, solve, F, I = self.law, check_step, self._solve, self._F, self._I
         me = self
-        aba = None if I[Slot.COMPILED_ABA] else self._python_acceleration
-        q_index = self._qidx
+        if I[Slot.COMPILED_ABA] and self._qidx is None:  # the hot path: nothing but the law and the check
+
+            def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+                """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
+                tau = law(t, q, v)
+                if check(t, F, I, q, v, tau) == 0:
+                    me._last_law = tau
+                    return tau
+                return solve(t, q, v, tau)
+
+            return compute
+        return self._after_law_step(law)
+
+    def _after_law_step(self, law: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
+        """The step of a model the compiled pass does not know (``pin.aba`` for ``q̈``) or with nq ≠ nv."""
+        after = self._after_law
 
         def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-            """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
-            tau = law(t, q, v)
-            qv = q if q_index is None else q[q_index]
-            if aba is not None:
-                aba(q, v, tau)
-            if check(t, F, I, qv, v, tau) == 0:
-                me._t, me._last_law, me._last_tau, me._solved = t, tau, tau, False
-                return tau
-            return solve(t, q, v, tau)
+            return after(t, q, v, law(t, q, v))
 
         return compute
 
@@ -253,54 +272,56 @@ class LimitedStep:
 
     def _solve(self, t: float, q: np.ndarray, v: np.ndarray, tau_law: np.ndarray) -> np.ndarray:
         """The QP at a step whose ``τ_law`` breaks a limit."""
-        law_tau = self._law_tau
+        law_tau, F, I = self._law_tau, self._F, self._I
         law_tau[:] = tau_law
         model, data = self._model, self._data
         pin.crba(model, data, q, pin.Convention.WORLD)
-        J = self._J
-        if self._rows_kind == "frame":
-            J[:] = pin.getFrameJacobian(model, data, self._fid, pin.LOCAL_WORLD_ALIGNED)[self._rows]
-        elif self._rows_kind == "task":
-            J[:] = self._task_jacobian(t, q, v)
-        H, g, C, lo, hi = self._H, self._g, self._C, self._l, self._u
-        if not qp_terms(self._F, self._I, data.M, J, law_tau, self.beta, self.kappa, H, g, C, lo, hi):
+        J = data.J
+        if self._j_mode == J_GIVEN:
+            J = self._J
+            if self._rows is not None:
+                J[:] = pin.getFrameJacobian(model, data, self._fid, pin.LOCAL_WORLD_ALIGNED)[self._rows]
+            else:
+                J[:] = self._task_jacobian(t, q, v)
+        if not qp_terms(F, I, data.M, J, law_tau, self._Q):
             raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
         qp = self._qp
         if self._qp_started:
-            qp.update(H=H, g=g, C=C, l=lo, u=hi, l_box=self._box_lo, u_box=self._box_hi)
+            qp.update(H=self._H, g=self._g, C=self._C, l=self._l, u=self._u, l_box=self._box_lo, u_box=self._box_hi)
         else:
-            qp.init(H, g, None, None, C, lo, hi, self._box_lo, self._box_hi)
+            qp.init(self._H, self._g, None, None, self._C, self._l, self._u, self._box_lo, self._box_hi)
             self._qp_started = True
         qp.solve()
         results = qp.results
+        info = results.info
         tau = self._tau
-        status = "solved"
-        if results.info.status == self._solved_status:
+        if info.status == self._solved_status:
             tau[:] = results.x
-            iterations = int(results.info.iter)
+            self._status, self._iterations = "solved", info.iter
         else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
-            tau[:], iterations = self._solve_slack(H, g, C, lo, hi)
-            status = "relaxed"
-        bits = active_set(self._F, self._I, law_tau, tau, ACTIVE_TOL)
-        if bits & LimitBit.RELAXED:
-            status = "relaxed"
-            if not self._warned:
-                self._warned = True
-                joints = [self.limits.names[j] for j in np.flatnonzero(self._active & LimitBit.RELAXED)]
-                warnings.warn(
-                    f"at t = {t:.4g} s the torque limits cannot meet the joint-acceleration bounds of "
-                    f"{', '.join(joints)} (position, velocity or viability): the torque limits kept, those bounds "
-                    "relaxed; a smaller stop_acceleration, larger margins or a slower path keep them feasible",
-                    LimitsWarning, stacklevel=4,
-                )  # fmt: skip
-        self._t, self._last_law, self._last_tau, self._solved = t, law_tau, tau, True
-        self._status, self._iterations = status, iterations
+            tau[:], self._iterations = self._solve_slack()
+            self._status = "relaxed"
+        if active_set(F, I, law_tau, tau, ACTIVE_TOL) & _RELAXED:
+            self._relaxed(t)
         return tau
 
-    def _solve_slack(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, lo: np.ndarray,
-                     hi: np.ndarray) -> tuple[np.ndarray, int]:  # fmt: skip
+    def _relaxed(self, t: float) -> None:
+        """A joint's acceleration bound was not met inside the torque box: say so (once)."""
+        self._status = "relaxed"
+        if self._warned:
+            return
+        self._warned = True
+        joints = [self.limits.names[j] for j in np.flatnonzero(self._active & _RELAXED)]
+        warnings.warn(
+            f"at t = {t:.4g} s the torque limits cannot meet the joint-acceleration bounds of {', '.join(joints)} "
+            "(position, velocity or viability): the torque limits kept, those bounds relaxed; a smaller "
+            "stop_acceleration, larger margins or a slower path keep them feasible",
+            LimitsWarning, stacklevel=4,
+        )  # fmt: skip
+
+    def _solve_slack(self) -> tuple[np.ndarray, int]:
         """``min ½τᵀHτ + gᵀτ + ½ w ‖s‖²`` s.t. ``l ≤ Cτ + s ≤ u``, the box on τ: always feasible."""
-        n = self.n
+        n, H, g, C, lo, hi = self.n, self._H, self._g, self._C, self._l, self._u
         dense = self._proxsuite.proxqp.dense
         if self._slack is None:
             self._slack = dense.QP(2 * n, 0, n, True)
@@ -329,27 +350,30 @@ class LimitedStep:
 
     def call(self, law_call: Callable[[Any, Any, Any], np.ndarray]) -> Callable[[Any, Any, Any], np.ndarray]:
         """The public step: ``law_call`` (the law with its input checks), then the limits."""
-        compute_limits = self._after_law
+        after, check, F, I = self._after_law, check_step, self._F, self._I
         f64 = np.dtype(np.float64)
+        me = self
+        fast = bool(I[Slot.COMPILED_ABA]) and self._qidx is None
 
         def call(t: Any, q: Any, v: Any) -> np.ndarray:
             tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
-            if type(q) is not np.ndarray or q.dtype is not f64:
-                q = np.asarray(q, dtype=float)
-            if type(v) is not np.ndarray or v.dtype is not f64:
-                v = np.asarray(v, dtype=float)
-            return compute_limits(float(t), q, v, tau)
+            if fast and type(q) is np.ndarray and type(v) is np.ndarray and q.dtype is f64 and v.dtype is f64:
+                if check(float(t), F, I, q, v, tau) == 0:
+                    me._last_law = tau
+                    return tau
+                return me._solve(float(t), q, v, tau)
+            return after(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau)
 
         return call
 
     def _after_law(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The limits on a ``τ_law`` already computed."""
         q_index = self._qidx
-        qv = q if q_index is None else q[q_index]
+        qv = np.ascontiguousarray(q if q_index is None else q[q_index])
         if not self._I[Slot.COMPILED_ABA]:
             self._python_acceleration(q, v, tau)
-        if check_step(t, self._F, self._I, qv, v, tau) == 0:
-            self._t, self._last_law, self._last_tau, self._solved = t, tau, tau, False
+        if check_step(t, self._F, self._I, qv, np.ascontiguousarray(v), tau) == 0:
+            self._last_law = tau
             return tau
         return self._solve(t, q, v, tau)
 
@@ -360,30 +384,42 @@ class LimitedStep:
 
     # ------------------------------------------------------------------ results
     @property
+    def solved(self) -> bool:
+        """Whether the last step's torque came from the QP (else it is the law's)."""
+        return bool(self._I[Slot.SOLVED])
+
+    @property
+    def t(self) -> float:
+        """The time of the last step (``-inf`` before the first)."""
+        return float(self._F[self._I[Slot.T_PREV]])
+
+    @property
     def tau(self) -> np.ndarray:
         """The last step's torque (a copy)."""
-        return np.array(self._last_tau)
+        return np.array(self._tau if self.solved else self._last_law)
 
     @property
     def report(self) -> LimitReport | None:
         """What the limits did at the last step (fresh arrays), ``None`` before the first."""
-        if not np.isfinite(self._t):
+        t = self.t
+        if not np.isfinite(t):
             return None
-        if not self._solved:
-            return LimitReport(self._t, np.array(self._last_law), np.array(self._last_tau), np.zeros(self.n, np.int64),
-                               False, "feasible")  # fmt: skip
-        return LimitReport(self._t, self._law_tau.copy(), self._tau.copy(), self._active.copy(), True, self._status,
+        if not self.solved:
+            law = np.array(self._last_law)
+            return LimitReport(t, law, law.copy(), np.zeros(self.n, np.int64), False, "feasible")
+        return LimitReport(t, self._law_tau.copy(), self._tau.copy(), self._active.copy(), True, self._status,
                            self._iterations)  # fmt: skip
 
     def record(self, tau_law: np.ndarray, tau: np.ndarray, active: np.ndarray) -> bool:
         """Copy the last step into a log's rows; returns whether it was solved."""
-        tau_law[:] = self._last_law
-        tau[:] = self._last_tau
-        if self._solved:
+        if self._I[Slot.SOLVED]:
+            tau_law[:] = self._law_tau
+            tau[:] = self._tau
             active[:] = self._active
-        else:
-            active[:] = 0
-        return self._solved
+            return True
+        tau_law[:] = tau[:] = self._last_law
+        active[:] = 0
+        return False
 
     def new_log(self, inner: Any, capacity: int) -> ConstrainedLog:
         """A log of this step's constraints over ``inner`` (the law's own log, or ``None``)."""

@@ -78,10 +78,31 @@ class Slot(IntEnum):
     ACTIVE = 25  #: (int block) out: the active set, one :class:`LimitBit` mask per joint (n)
     INTS = 26  #: (int block) the articulated-body model's ints (n × N_BODY_INTS)
     SIZE = 27  #: (int block) the int block's size
+    SOLVED = 28  #: (int block) whether the last step's torque came from the QP (0: it is ``τ_law``)
+    WEIGHTS = 29  #: ``β, κ`` of the metric (2)
+    J_MODE = 30  #: (int block) the task rows' Jacobian: :data:`J_NONE`, :data:`J_WORLD` or :data:`J_GIVEN`
+    J_ROWS = 31  #: (int block) the task's rows ``m`` (with ``J_WORLD``: their indices follow at ``J_INDEX``)
+    J_INDEX = 32  #: (int block) the rows of ``data.J`` to take (m), then the support mask (n: 1 where a joint moves
+    #: the frame)
 
 
 #: Slots of the head.
-N_SLOTS = 28
+N_SLOTS = 33
+
+#: No task share (a joint-space law): ``W = M⁻¹``.
+J_NONE = 0
+#: The task's rows span those of ``data.J`` (world, after ``pin.crba``) on the frame's support: take them.
+J_WORLD = 1
+#: The caller wrote the task rows' Jacobian (``m × n``) into the array passed.
+J_GIVEN = 2
+
+
+def qp_views(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The QP block :func:`qp_terms` writes, and its views ``H (n × n), g, C (n × n), l, u``."""
+    Q = np.zeros(2 * n * n + 3 * n)
+    H, C = Q[: n * n].reshape(n, n), Q[n * n : 2 * n * n].reshape(n, n)
+    g, l, u = Q[2 * n * n : 2 * n * n + n], Q[2 * n * n + n : 2 * n * n + 2 * n], Q[2 * n * n + 2 * n :]
+    return Q, H, g, C, l, u
 
 
 def block_sizes(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -90,9 +111,9 @@ def block_sizes(n: int) -> tuple[np.ndarray, np.ndarray]:
         Slot.TAU_LO: n, Slot.TAU_HI: n, Slot.RATE: n, Slot.Q_LO: n, Slot.Q_HI: n, Slot.V_MAX: n, Slot.A_STOP: n,
         Slot.PREV: n, Slot.BOX_LO: n, Slot.BOX_HI: n, Slot.A_LO: n, Slot.A_HI: n, Slot.DDQ: n, Slot.SOURCE_LO: n,
         Slot.SOURCE_HI: n, Slot.GRAVITY: 3, Slot.DT: 1, Slot.T_PREV: 1, Slot.BODIES: n * N_BODY_COLUMNS,
-        Slot.WORK: n * N_BODY_WORK, Slot.MINV: n * n, Slot.SCRATCH: 4 * n * n + 2 * n,
+        Slot.WORK: n * N_BODY_WORK, Slot.MINV: n * n, Slot.SCRATCH: 5 * n * n + 2 * n, Slot.WEIGHTS: 2,
     }  # fmt: skip
-    ints = np.zeros(N_SLOTS + n + n * N_BODY_INTS, dtype=np.int64)
+    ints = np.zeros(N_SLOTS + n + n * N_BODY_INTS + 6 + n, dtype=np.int64)
     offset = 0
     for slot, size in sizes.items():
         ints[slot] = offset
@@ -100,6 +121,7 @@ def block_sizes(n: int) -> tuple[np.ndarray, np.ndarray]:
     ints[Slot.N] = n
     ints[Slot.ACTIVE] = N_SLOTS
     ints[Slot.INTS] = N_SLOTS + n
+    ints[Slot.J_INDEX] = N_SLOTS + n + n * N_BODY_INTS
     ints[Slot.SIZE] = ints.size
     return np.zeros(offset), ints
 
@@ -172,8 +194,11 @@ def check_step(t: float, F: np.ndarray, I: np.ndarray, q: np.ndarray, v: np.ndar
     """Whether ``τ_law`` (``tau``) meets every limit at ``(q, v)``: 0 if it does (it is then the step's torque: the
     last torque becomes ``tau``, the active set is cleared), else the :class:`LimitBit` bits it breaks.
 
-    Also leaves this step's torque box (``BOX_LO``, ``BOX_HI``), acceleration bounds and ``q̈`` of ``τ_law`` in
-    ``F`` for :func:`qp_terms`. A ``t`` at or before the last step's starts afresh: no rate box (a new run).
+    ``q̈ = M_k⁻¹(τ_law − h_k)`` is the known model's articulated-body pass, every step: a light joint's velocity
+    bound (``(q̇_max − q̇)/dt``, about 2000 rad/s² for a Panda wrist at rest) is within what a torque inside its
+    box can cause, so no cheaper test clears it. Leaves this step's torque box (``BOX_LO``, ``BOX_HI``),
+    acceleration bounds and ``q̈`` of ``τ_law`` in ``F`` for :func:`qp_terms`. A ``t`` at or before the last
+    step's starts afresh: no rate box (a new run).
     """
     n = I[Slot.N]
     t_prev = I[Slot.T_PREV]
@@ -215,44 +240,52 @@ def check_step(t: float, F: np.ndarray, I: np.ndarray, q: np.ndarray, v: np.ndar
             F[prev + j] = tau[j]
             I[active + j] = 0
         I[Slot.HAS_PREV] = 1
+        I[Slot.SOLVED] = 0
     return broken
 
 
 @njit(cache=True)
-def qp_terms(
-    F: np.ndarray,
-    I: np.ndarray,
-    M: np.ndarray,
-    J: np.ndarray,
-    tau: np.ndarray,
-    beta: float,
-    kappa: float,
-    H: np.ndarray,
-    g: np.ndarray,
-    C: np.ndarray,
-    l: np.ndarray,
-    u: np.ndarray,
-) -> bool:  # pragma: no cover - compiled
-    r"""The QP of the step: ``H = W / w₀``, ``g = −H τ_law``, ``C = D M⁻¹``, ``l, u`` from the acceleration bounds.
+def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau: np.ndarray,
+             Q: np.ndarray) -> bool:  # fmt: skip  # pragma: no cover - compiled
+    r"""The QP of the step into ``Q`` (:func:`qp_views`): ``H = W / w₀``, ``g = −H τ_law``, ``C = D M⁻¹``, ``l, u``.
 
-    ``M`` is ``M_k`` (its upper triangle is read: ``pin.crba``'s), ``J`` the task rows' Jacobian (0 rows: no task
-    share, ``W = M⁻¹``). With ``P = M⁻¹Jᵀ(JM⁻¹Jᵀ)⁻¹JM⁻¹`` and ``p = P τ_law``, ``s = τ_lawᵀ P τ_law``:
+    ``M`` is ``M_k`` (its upper triangle is read: ``pin.crba``'s), ``Jsrc`` ``data.J`` (``J_WORLD``: the task's rows
+    on the frame's support are taken from it) or the task rows' Jacobian itself (``J_GIVEN``). With
+    ``P = M⁻¹Jᵀ(JM⁻¹Jᵀ)⁻¹JM⁻¹`` (it depends on the row space of ``J`` only), ``p = P τ_law``, ``s = τ_lawᵀ P τ_law``:
 
     .. math::  W = M^{-1} + (\beta\kappa - 1) P - \beta(\kappa - 1)\, p p^\top / s
 
-    (the last term only where ``s > 0``), ``w₀`` its largest diagonal entry. The acceleration rows are
-    ``a_lo + M⁻¹h ≤ M⁻¹τ ≤ a_hi + M⁻¹h`` with ``M⁻¹h = M⁻¹τ_law − q̈_law``, each scaled by ``D`` to unit norm.
-    Leaves ``M⁻¹`` in ``MINV``. ``False`` if ``M`` (or the task's ``JM⁻¹Jᵀ``) is not positive definite.
+    (the last term only where ``s > 0``; ``W = M⁻¹`` with ``J_NONE``), ``w₀`` its largest diagonal entry. The
+    acceleration rows are ``a_lo + M⁻¹h ≤ M⁻¹τ ≤ a_hi + M⁻¹h`` with ``M⁻¹h = M⁻¹τ_law − q̈_law``, each scaled by
+    ``D`` to unit norm. Leaves ``M⁻¹`` in ``MINV``. ``False`` if ``M`` or ``JM⁻¹Jᵀ`` is not positive definite.
     """
-    n, m = I[Slot.N], J.shape[0]
+    n = I[Slot.N]
+    mode = I[Slot.J_MODE]
+    m = I[Slot.J_ROWS] if mode != J_NONE else 0
+    beta, kappa = F[I[Slot.WEIGHTS]], F[I[Slot.WEIGHTS] + 1]
+    H = Q[: n * n].reshape((n, n))
+    C = Q[n * n : 2 * n * n].reshape((n, n))
+    g = Q[2 * n * n : 2 * n * n + n]
+    lo_out = Q[2 * n * n + n : 2 * n * n + 2 * n]
+    hi_out = Q[2 * n * n + 2 * n : 2 * n * n + 3 * n]
     s0 = I[Slot.SCRATCH]
     L = F[s0 : s0 + n * n].reshape((n, n))
     Minv = F[I[Slot.MINV] : I[Slot.MINV] + n * n].reshape((n, n))
     X = F[s0 + n * n : s0 + 2 * n * n].reshape((n, n))  # rows 0..m-1: J M⁻¹
     G = F[s0 + 2 * n * n : s0 + 3 * n * n].reshape((n, n))  # Φ and its factor (m × m)
     Y = F[s0 + 3 * n * n : s0 + 4 * n * n].reshape((n, n))  # rows 0..m-1: Φ⁻¹ J M⁻¹
-    w = F[s0 + 4 * n * n : s0 + 4 * n * n + n]
-    p = F[s0 + 4 * n * n + n : s0 + 4 * n * n + 2 * n]
+    J = F[s0 + 4 * n * n : s0 + 5 * n * n].reshape((n, n))  # rows 0..m-1: the task rows' Jacobian
+    w = F[s0 + 5 * n * n : s0 + 5 * n * n + n]
+    p = F[s0 + 5 * n * n + n : s0 + 5 * n * n + 2 * n]
+    if mode == J_WORLD:
+        rows, mask = I[Slot.J_INDEX], I[Slot.J_INDEX] + m
+        for r in range(m):
+            for c in range(n):
+                J[r, c] = Jsrc[I[rows + r], c] if I[mask + c] != 0 else 0.0
+    elif mode == J_GIVEN:
+        for r in range(m):
+            for c in range(n):
+                J[r, c] = Jsrc[r, c]
     # Cholesky of M (upper triangle read), then M⁻¹
     for j in range(n):
         acc = M[j, j]
@@ -357,8 +390,8 @@ def qp_terms(
         minv_h = minv_tau - ddq[i]
         for j in range(n):
             C[i, j] = Minv[i, j] / norm
-        l[i] = max((F[alo + i] + minv_h) / norm, -1e20)
-        u[i] = min((F[ahi + i] + minv_h) / norm, 1e20)
+        lo_out[i] = max((F[alo + i] + minv_h) / norm, -1e20)
+        hi_out[i] = min((F[ahi + i] + minv_h) / norm, 1e20)
     return True
 
 
@@ -404,4 +437,5 @@ def active_set(F: np.ndarray, I: np.ndarray, tau_law: np.ndarray, tau: np.ndarra
         F[prev + j] = tau[j]
         every |= I[active + j]
     I[Slot.HAS_PREV] = 1
+    I[Slot.SOLVED] = 1
     return every
