@@ -5,7 +5,8 @@ robust-ts paper --out DIR [--control-period DT] [--tuned] [--duration T] [--html
     Meshcat page of the robust run, --view replays it in a live Meshcat viewer
     (served on 127.0.0.1)
 robust-ts run --robot NAME | --urdf PATH --frame NAME [--out DIR] [--html FILE] [--view]
-    robust vs computed torque, OSC and joint PD on any arm
+        [--effort-scale S] [--constraints qp|clip|none]
+    robust vs computed torque, OSC and joint PD on any arm; --constraints runs the arm's limits case
 robust-ts bench [--arms two_link,ur5,panda] [--quick]
     control-loop timings against the Pinocchio floor
 robust-ts sweep --scenario paper --n 1000 --out sweep.parquet [--scheduler tcp://HOST:PORT]
@@ -143,6 +144,15 @@ def print_table(rows: dict[str, dict[str, Any]]) -> None:
     lines.append(("torque TV [N m/s]", [_fmt(rows[n]["torque_total_variation_per_s"]) for n in names]))
     hf = [_fmt(rows[n]["torque_high_frequency_share_after_1s"], 100, " %") for n in names]
     lines.append(("torque energy > rate/10, t>1s", hf))
+    if all("torque_limit_violations" in rows[n] for n in names):  # runs judged against limits (issue 29)
+        for key, label in (("torque_limit_violations", "torque limit violations"),
+                           ("torque_rate_violations", "torque rate violations"),
+                           ("joint_position_limit_violations", "joint position violations"),
+                           ("joint_velocity_limit_violations", "joint velocity violations")):  # fmt: skip
+            lines.append((f"{label} [samples]", [str(rows[n][key]) for n in names]))
+        lines.append(("constraint active [share]", [_fmt(rows[n]["constraint_active_fraction"]) for n in names]))
+        lines.append(("Eq. 47 held where none active",
+                      [_fmt(rows[n]["certificate_held_unconstrained"]) for n in names]))  # fmt: skip
     lines.append(("Lyapunov ineq. held", [_fmt(rows[n].get("lyapunov_holds")) for n in names]))
     lines.append(("min(rho - |dA|)", [_fmt(rows[n].get("min_rho_minus_delta_A")) for n in names]))
     lines.append(("status", [str(rows[n].get("status", "ok")) for n in names]))
@@ -341,7 +351,8 @@ def run_name(args: argparse.Namespace, home: Any = None) -> str:
     if home is None:
         from robust_ts.scenarios import HOME as home
     task = args.task or ("pose" if args.robot in home else "circle")
-    return f"run_{args.robot}_{task}{engine}"
+    limits = "" if getattr(args, "constraints", None) is None else f"_limits_{args.constraints}"
+    return f"run_{args.robot}_{task}{limits}{engine}"
 
 
 def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -352,6 +363,8 @@ def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     kw: dict[str, Any] = {"control_period": args.control_period}
     if args.duration is not None:
         kw["duration"] = args.duration
+    if args.urdf is not None and (getattr(args, "constraints", None) or getattr(args, "effort_scale", None)):
+        raise RobustTSError("--constraints and --effort-scale need the pose case (--robot panda or ur5, --task pose)")
     if args.urdf is not None:
         if not args.frame:
             raise RobustTSError("--urdf needs --frame NAME (the end-effector frame)")
@@ -360,6 +373,7 @@ def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
         return f"urdf_{name}", {c: build(c) for c in _CONTROLLERS}
     name = args.robot
     task = args.task or ("pose" if name in scenarios.HOME else "circle")
+    constraints, scale = getattr(args, "constraints", None), getattr(args, "effort_scale", None)
     if task == "pose":
         if name not in scenarios.HOME:
             raise RobustTSError(f"--task pose needs a robot with a home pose: {sorted(scenarios.HOME)}")
@@ -369,7 +383,17 @@ def _run_scenarios(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
                 f"--frame {args.frame!r}: the pose task of --robot {name} tracks its tool frame {default!r}; "
                 f"use --task circle --frame {args.frame} for another frame"
             )
+        if constraints is not None:  # the arm's limits case (scenarios.LIMITS_CASE), at 40 % torque by default
+            if scale is not None:
+                kw["effort_scale"] = scale
+            cases = {c: scenarios.limits_scenario(name, constraints=constraints, controller=c, **kw)
+                     for c in _CONTROLLERS}  # fmt: skip
+            return f"{name}_pose_limits_{constraints}", cases
+        if scale is not None:
+            kw["effort_scale"] = scale
         return f"{name}_pose", {c: scenarios.pose_scenario(name, controller=c, **kw) for c in _CONTROLLERS}
+    if constraints is not None or scale is not None:
+        raise RobustTSError("--constraints and --effort-scale need the pose case (--robot panda or ur5, --task pose)")
     if args.frame:
         kw["ee_frame"] = args.frame
     return f"{name}_circle", {c: scenarios.any_arm(name, controller=c, **kw) for c in _CONTROLLERS}
@@ -394,10 +418,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(design.report(), file=sys.stderr if design.issues else sys.stdout)
     results: dict[str, Result] = {}
     ok = True
+    limits = robust_sc.settings.get("limits")  # the limits case's (scenarios.limits_scenario), else None
+    clip = {} if getattr(args, "constraints", None) is not None else {"saturate": True}  # the case's own, else clip
     with deferred_warnings() as caught:
         warnings.simplefilter("ignore", SingularityWarning)  # min sigma is in the table
         for label, sc in cases.items():
-            results[label], finished = _run(sc, saturate=True)
+            results[label], finished = _run(sc, **clip)
             ok = ok and (finished or label != "robust")
     for label, res in results.items():
         res.save(out / f"result_{label}.npz")
@@ -411,10 +437,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     names = {"robust": "robust", "computed_torque": "computed torque", "osc": "OSC", "joint_pd": "joint PD + g"}
     comp = plots.plot_error_comparison({names[label]: res for label, res in results.items()}, run=robust_sc.name)
     files.append(plots.save(comp, out / "error_robust_vs_baselines.png"))
-    summaries = {label: summary(res) for label, res in results.items()}
+    summaries = {label: summary(res, limits=limits) for label, res in results.items()}
     report = {
         "scenario": robust_sc.name,
         "settings": robust_sc.settings,
+        **({"limits": limits.as_dict(), "constraints": args.constraints} if limits is not None else {}),
         "errors_after_1s": {label: task_errors(res, 1.0) for label, res in results.items()},
         **{label: summaries[label] for label in results},
     }
@@ -516,8 +543,11 @@ _DESCRIPTIONS = {
     "measured in the same process, then where a control step's time goes.",
     "run": "Run the robust task-space law and three baselines (computed torque, OSC, joint PD + gravity) with the "
     "same gains on an example_robot_data arm or a URDF file, at 1 kHz with mass errors, friction and a "
-    "disturbance; prints a table and writes figures, results and summary.json. Exits 1 if the robust run fails "
-    "(leaves the workspace, breaks its certified bound, saturates most of the time or diverges).",
+    "disturbance; prints a table and writes figures, results and summary.json. With --constraints, the arm's "
+    "limits case: every controller meets torque, torque-rate, joint position and velocity limits as a QP in each "
+    "step (qp), has its torque clipped (clip) or meets none (none), and summary.json counts the violations. Exits 1 "
+    "if the robust run fails (leaves the workspace, breaks its certified bound, saturates most of the time, its "
+    "certificate fails because of the limits, or diverges).",
     "sweep": "Monte-Carlo sweep: sample true plants from the scenario's uncertainty set (and faults), run each and "
     "write one row per sample to a directory of Parquet parts (resumable); a local process pool or a Dask cluster.",
     "franka": "Run the certified 6-D figure-eight (the panda_pose case on the FR3 model) in a Franka's 1 kHz torque "
@@ -608,6 +638,13 @@ def _add_run(sub: _Subcommands) -> None:
         default=None,
         help="with --plant mujoco: an unmodelled box the tool grazes on the path",
     )
+    p.add_argument("--effort-scale", type=positive_float, default=None, metavar="S",
+                   help="scale the arm's effort limits by S (the plant's, the controllers' and MuJoCo's); default 1, "
+                        "or 0.4 with --constraints")  # fmt: skip
+    p.add_argument("--constraints", choices=("qp", "clip", "none"), default=None,
+                   help="the arm's limits case (the Panda: its figure-eight in 3 s with the wrist near its stop): "
+                        "torque, torque-rate, joint position and velocity limits solved in each step as a QP (qp), "
+                        "the torque clipped by the plant (clip) or no limits at all (none)")  # fmt: skip
     p.set_defaults(func=cmd_run)  # fmt: skip
 
 

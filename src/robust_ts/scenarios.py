@@ -3,7 +3,9 @@
 - :func:`paper_two_link`: the paper's case study;
 - :func:`panda_pose`, :func:`ur5_pose` (:func:`pose_scenario`): 6-D pose tracking at
   1 kHz under mass errors, an unknown payload, friction and a disturbance;
-- :func:`any_arm`: a small 3-D circle for any arm ``example_robot_data`` ships (:data:`ARMS`).
+- :func:`any_arm`: a small 3-D circle for any arm ``example_robot_data`` ships (:data:`ARMS`);
+- :func:`panda_limits`: the Panda's figure-eight with 40 % of its torque and the wrist driven close to its stop,
+  with the limits inside the law (``constraints="qp"``), clipped (``"clip"``) or ignored (``"none"``).
 
 Each can be built with the robust controller or a baseline (``controller=``).
 """
@@ -16,8 +18,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from robust_ts._validate import positive
 from robust_ts.control.baselines import IKJointTrajectory, JointPDGravity, OperationalSpaceController
 from robust_ts.control.design import GainDesign, design_gains
+from robust_ts.control.limits import JointLimits
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.robust import RobustTaskSpaceController
 from robust_ts.errors import InvalidArgument
@@ -48,6 +52,8 @@ class Scenario:
         control_period: ``None`` (continuous time) or the ZOH period in [s].
         split: The split model the plant and the controller's model came from.
         settings: The keyword values the scenario was built with.
+        run_options: Keywords :meth:`run` passes to :func:`~robust_ts.simulation.simulate.simulate` by default
+            (e.g. ``saturate=True`` for a case whose torques are clipped).
     """
 
     name: str
@@ -59,9 +65,12 @@ class Scenario:
     control_period: float | None = None
     split: SplitModel | None = None
     settings: dict[str, Any] = field(default_factory=dict)
+    run_options: dict[str, Any] = field(default_factory=dict)
 
     def run(self, **kwargs: Any) -> Any:
-        """Simulate the scenario; keywords go to :func:`~robust_ts.simulation.simulate.simulate`."""
+        """Simulate the scenario; keywords go to :func:`~robust_ts.simulation.simulate.simulate` (over
+        :attr:`run_options`)."""
+        kwargs = {**self.run_options, **kwargs}
         kwargs.setdefault("control_period", self.control_period)
         return simulate(self.plant, self.controller, self.q0, self.v0, self.duration, **kwargs)
 
@@ -263,9 +272,19 @@ ARMS: tuple[str, ...] = (
 #: The controllers a scenario can be built with.
 CONTROLLERS: tuple[str, ...] = ("robust", "computed_torque", "osc", "joint_pd")
 
+#: How a limits case meets its limits (:func:`pose_scenario`'s ``constraints``): the QP inside the law, the plant
+#: clipping the torque, or nothing.
+CONSTRAINTS: tuple[str, ...] = ("qp", "clip", "none")
+
 
 def joint_pd_baseline(
-    known: RobotModel, task: Task, reference: Any, q0: np.ndarray, duration: float, bandwidth_sq: float
+    known: RobotModel,
+    task: Task,
+    reference: Any,
+    q0: np.ndarray,
+    duration: float,
+    bandwidth_sq: float,
+    limits: JointLimits | None = None,
 ) -> Controller:
     r"""Joint PD + gravity around the IK of the reference, with the same bandwidth as the task-space laws.
 
@@ -277,7 +296,7 @@ def joint_pd_baseline(
     m_diag = 1.0 / np.diag(np.linalg.inv(known.terms(q0, np.zeros(known.nv)).M))
     traj = IKJointTrajectory(known, reference, duration, q0, task)
     w = float(np.sqrt(bandwidth_sq))
-    return JointPDGravity(known, task, reference, traj, Kp=w**2 * m_diag, Kd=2.0 * w * m_diag)
+    return JointPDGravity(known, task, reference, traj, Kp=w**2 * m_diag, Kd=2.0 * w * m_diag, limits=limits)
 
 
 def _uncertainty(
@@ -364,6 +383,10 @@ def pose_scenario(
     phi_rate: float = 2.0,
     normalise: bool = True,
     controller: str = "robust",
+    effort_scale: float = 1.0,
+    constraints: str | None = None,
+    rate_limit: float | None = None,
+    home: Any = None,
 ) -> Scenario:
     r"""A 6-D pose-tracking case on a real arm at 1 kHz (the basis of :func:`panda_pose`, :func:`ur5_pose`).
 
@@ -386,13 +409,27 @@ def pose_scenario(
       (ρ = 0), ``"osc"`` (Khatib, ``K_p = K + α²``, ``K_d = 2√K_p``) or ``"joint_pd"``
       (:func:`joint_pd_baseline`, same bandwidth), all with the same gains. The design is
       in ``settings["design"]``.
+    - **Limits** (issue 29): ``effort_scale`` scales the URDF's effort limits of the arm itself (the plant's,
+      the controller's model's, MuJoCo's motors'). ``constraints`` chooses how the controller meets them:
+      ``"qp"`` (``limits=``: :mod:`robust_ts.control.constrained`, torque, ``rate_limit`` [N·m/s], joint position
+      and velocity limits), ``"clip"`` (the plant clips the torque to the effort limits: ``run_options`` has
+      ``saturate=True``) or ``"none"``; ``None`` is the plain case. With any of the three, the limits
+      (:class:`~robust_ts.control.limits.JointLimits`) are in ``settings["limits"]`` and the design predicts where
+      its effort exceeds them (``design.limit_share``). ``home`` replaces the start configuration.
 
     Measured: see ``docs/arms.md`` and ``tests/test_design.py``.
     """
 
+    if constraints not in (*CONSTRAINTS, None):
+        raise InvalidArgument(f"`constraints` must be one of {list(CONSTRAINTS)} or None, got {constraints!r}")
     robot = RobotModel.from_example_robot_data(name, locked_joints=LOCKED_JOINTS.get(name, ()))
+    if effort_scale != 1.0:
+        robot.model.effortLimit = np.asarray(robot.model.effortLimit, float) * positive(effort_scale, "effort_scale")
     rng = np.random.default_rng(seed)
-    q0 = np.asarray(HOME[name], float) if name in HOME else home_configuration(robot)
+    if home is not None:
+        q0 = np.asarray(home, float)
+    else:
+        q0 = np.asarray(HOME[name], float) if name in HOME else home_configuration(robot)
     split, uncertainty = _uncertainty(robot, rng, mass_error, payload, friction, disturbance, q0, payload_bound)
     X0 = robot.frame_pose(q0)
     reference = PoseFigureEight(
@@ -404,16 +441,23 @@ def pose_scenario(
         ramp=0.5,
     )
     task = PoseTask("full", rotation_scale=rotation_scale)
+    dt = control_period if control_period is not None else 1e-3
+    limits = None
+    if constraints is not None:
+        limits = JointLimits.from_model(split.known, rate=rate_limit, control_period=dt, q_ref=q0)
     design = design_gains(
-        split.known, task, reference, uncertainty, control_period if control_period is not None else 1e-3,
-        q0=q0, duration=min(duration, period), bandwidth=bandwidth, K=K, alpha=alpha, max_loop_gain=rate_dt,
-        phi_floor=phi_floor, phi_rate=phi_rate, normalise=normalise,
+        split.known, task, reference, uncertainty, dt, q0=q0, duration=min(duration, period), bandwidth=bandwidth,
+        K=K, alpha=alpha, max_loop_gain=rate_dt, phi_floor=phi_floor, phi_rate=phi_rate, normalise=normalise,
+        limits=limits,
     )  # fmt: skip
-    ctrl = _make_controller(controller, design, q0, duration, control_period)
+    ctrl = _make_controller(controller, design, q0, duration, control_period, limits if constraints == "qp" else None)
     settings = {k: v for k, v in locals().items() if k in _POSE_KEYS}
     settings.update(K=design.K, alpha=design.alpha, epsilon=design.epsilon, design=design, uncertainty=uncertainty)
+    if limits is not None:
+        settings["limits"] = limits
+    suffix = "" if constraints is None else f"_limits_{constraints}"
     return Scenario(
-        name=f"{name}_pose" + ("" if controller == "robust" else f"_{controller}"),
+        name=f"{name}_pose{suffix}" + ("" if controller == "robust" else f"_{controller}"),
         plant=split.true,
         controller=ctrl,
         q0=q0,
@@ -422,33 +466,65 @@ def pose_scenario(
         control_period=control_period,
         split=split,
         settings=settings,
+        run_options={"saturate": True} if constraints == "clip" else {},
     )
 
 
 def _make_controller(
-    kind: str, design: GainDesign, q0: np.ndarray, duration: float, control_period: float | None
+    kind: str,
+    design: GainDesign,
+    q0: np.ndarray,
+    duration: float,
+    control_period: float | None,
+    limits: JointLimits | None = None,
 ) -> Controller:
-    """The robust law of ``design`` or one of its baselines, all with the same K, α (see :func:`pose_scenario`)."""
+    """The robust law of ``design`` or one of its baselines, all with the same K, α (see :func:`pose_scenario`),
+    meeting ``limits`` when given."""
     known, task, reference, K, alpha = design.model, design.task, design.reference, design.K, design.alpha
     posture = design.posture
     if kind == "robust":
-        return design.controller(control_period=control_period)
+        return design.controller(control_period=control_period, limits=limits)
     if kind == "computed_torque":
         return RobustTaskSpaceController(known, task, reference, K=K, alpha=alpha, rho=0.0, bounds=design.bounds,
-                                         posture=posture, task_metric=design.metric)  # fmt: skip
+                                         posture=posture, task_metric=design.metric, limits=limits)  # fmt: skip
     if kind == "osc":
         Kp = K + alpha**2
-        return OperationalSpaceController(known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture)
+        return OperationalSpaceController(known, task, reference, Kp=Kp, Kd=2.0 * np.sqrt(Kp), posture=posture,
+                                          limits=limits)  # fmt: skip
     if kind == "joint_pd":
-        return joint_pd_baseline(known, task, reference, q0, duration, K + alpha**2)
+        return joint_pd_baseline(known, task, reference, q0, duration, K + alpha**2, limits=limits)
     raise InvalidArgument(f"`controller` must be one of {list(CONTROLLERS)}, got {kind!r}")
 
 
 _POSE_KEYS = (
     "name", "seed", "duration", "control_period", "amplitude", "period", "rotation_amplitude", "rotation_axis",
     "rotation_scale", "mass_error", "payload", "payload_bound", "friction", "disturbance", "bandwidth", "rate_dt",
-    "phi_floor", "phi_rate", "normalise", "controller",
+    "phi_floor", "phi_rate", "normalise", "controller", "effort_scale", "constraints", "rate_limit",
 )  # fmt: skip
+
+
+#: The limits case of an arm (:func:`limits_scenario`): the keywords of :func:`pose_scenario` that make it. The
+#: Panda's: its figure-eight in 3 s instead of 4 (at 40 % of the torque the shoulder's demand then exceeds its limit
+#: on about 5 % of the path), the Franka's torque-rate limit (1000 N·m/s) and the wrist (joint 7) started 1.72 rad
+#: further round, so that the path's IK comes within 1.7° of its stop (2.8973 rad) and the unconstrained law's own
+#: null-space motion takes it past.
+LIMITS_CASE: dict[str, dict[str, Any]] = {
+    "panda": {"home": (0.0, -0.5, 0.0, -2.2, 0.0, 1.8, 2.503), "period": 3.0, "rate_limit": 1000.0},
+}
+
+
+def limits_scenario(name: str = "panda", *, constraints: str = "qp", effort_scale: float = 0.4,
+                    **kwargs: Any) -> Scenario:  # fmt: skip
+    """An arm's limits case (:data:`LIMITS_CASE`): :func:`pose_scenario` with ``effort_scale`` × its effort limits
+    and the limits met by the QP inside the law (``constraints="qp"``), clipped (``"clip"``) or not at all
+    (``"none"``). Keywords override the case's (and go to :func:`pose_scenario`)."""
+    options = {**LIMITS_CASE.get(name, {}), **kwargs}
+    return pose_scenario(name, constraints=constraints, effort_scale=effort_scale, **options)
+
+
+def panda_limits(**kwargs: Any) -> Scenario:
+    """The Panda's limits case (issue 29): see :func:`limits_scenario` and :data:`LIMITS_CASE`."""
+    return limits_scenario("panda", **kwargs)
 
 
 def panda_pose(**kwargs: Any) -> Scenario:

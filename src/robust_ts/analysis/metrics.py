@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from robust_ts.simulation.health import assess, one_line, status
+from robust_ts.simulation.health import assess, lyapunov_mask, one_line, status
 from robust_ts.simulation.health import lyapunov_violations as lyapunov_violations  # lives with the run checks
 from robust_ts.simulation.result import Result
 
@@ -127,7 +127,110 @@ def limit_report(result: Result) -> dict[str, Any]:
     return out
 
 
-def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tail: float = 5.0) -> dict[str, Any]:
+def run_limits(result: Result, limits: Any = None) -> Any:
+    """The :class:`~robust_ts.control.limits.JointLimits` a run is judged against: ``limits`` (a ``JointLimits`` or
+    its :meth:`~robust_ts.control.limits.JointLimits.as_dict`), else a constrained controller's (``meta["limits"]``),
+    else ``None``."""
+    from robust_ts.control.limits import JointLimits
+
+    if isinstance(limits, JointLimits):
+        return limits
+    if limits is not None:
+        return JointLimits.from_dict(limits)
+    if "limits" in result.meta:
+        return JointLimits.from_dict(result.meta["limits"])
+    return None
+
+
+def limit_violations(result: Result, limits: Any = None) -> dict[str, int] | None:
+    """Samples that broke each limit (:meth:`~robust_ts.control.limits.JointLimits.violations`: torque, torque rate,
+    joint position, joint velocity) against :func:`run_limits`; ``None`` when the run has none."""
+    lim = run_limits(result, limits)
+    if lim is None or len(result) == 0:
+        return None
+    return lim.violations(result.t, result.q, result.v, result.tau)
+
+
+def constraint_report(result: Result) -> dict[str, Any] | None:
+    """What a constrained controller's limits did over a run, and the certificate split by them.
+
+    Returns ``None`` for a run without limits, else:
+
+    - ``active_fraction``: the share of samples with some constraint active; ``active_fraction_by_kind`` by
+      :class:`~robust_ts.control.limit_kernels.LimitBit` (torque, rate, position, velocity, viability, relaxed) and
+      ``active_fraction_by_joint``;
+    - ``lyapunov_held_unconstrained``: whether ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47) held at every sample with no
+      constraint active (the damped samples near a singularity excepted, as in the run's status); it must, since
+      there the torque is the law's; ``lyapunov_failures_unconstrained`` the count (``None`` without the analysis);
+    - ``lyapunov_failures_constrained``: the samples with a constraint active where it failed, and
+      ``lyapunov_failure_spans`` (``[t_first, t_last]`` of each run of them), ``lyapunov_failure_kinds`` (the
+      constraints active there);
+    - ``rho_failures_unconstrained``, ``rho_failures_constrained``: likewise for ``‖ΔA‖ ≤ ρ``.
+    """
+    from robust_ts.control.limit_kernels import LimitBit
+    from robust_ts.control.limits import describe_bits
+    from robust_ts.simulation.health import _damped, _spans
+
+    if result.limits_active is None:
+        return None
+    active = np.asarray(result.limits_active, dtype=np.int64)
+    n = max(len(result), 1)
+    limited = np.any(active != 0, axis=1)
+    names = result.meta.get("limits", {}).get("joints") or [f"joint {j + 1}" for j in range(active.shape[1])]
+    by_kind = {b.name.lower(): float(np.count_nonzero(np.any(active & b, axis=1)) / n) for b in LimitBit}
+    by_joint = {str(names[j]): float(np.count_nonzero(active[:, j]) / n) for j in range(active.shape[1])}
+    out: dict[str, Any] = {
+        "active_fraction": float(np.count_nonzero(limited) / n),
+        "active_fraction_by_kind": by_kind,
+        "active_fraction_by_joint": by_joint,
+    }
+    damped = _damped(result)
+    out["lyapunov_held_unconstrained"] = None
+    if result.dV is not None and result.dV_bound is not None and np.all(np.isfinite(result.dV_bound)):
+        bad = lyapunov_mask(result) & ~damped
+        free, bound = bad & ~limited, bad & limited
+        out["lyapunov_failures_unconstrained"] = int(np.count_nonzero(free))
+        out["lyapunov_held_unconstrained"] = not bool(np.any(free))
+        out["lyapunov_failures_constrained"] = int(np.count_nonzero(bound))
+        out["lyapunov_failure_spans"] = [list(span) for span in _spans(result.t, bound)]
+        out["lyapunov_failure_kinds"] = describe_bits(int(np.bitwise_or.reduce(active[bound], axis=None))
+                                                      if np.any(bound) else 0)  # fmt: skip
+    if result.delta_A is not None and result.rho is not None and np.any(result.rho > 0):
+        bad = ~(result.rho - result.delta_A >= 0) & ~damped
+        out["rho_failures_unconstrained"] = int(np.count_nonzero(bad & ~limited))
+        out["rho_failures_constrained"] = int(np.count_nonzero(bad & limited))
+    return out
+
+
+def limits_summary(result: Result, limits: Any = None, t_from: float = 1.0) -> dict[str, Any] | None:
+    """The flat numbers of a run under limits (``None`` without any): ``rms_position_error_mm`` and
+    ``rms_orientation_error_mrad`` after ``t_from``, the four violation counts (:func:`limit_violations`),
+    ``constraint_active_fraction`` (0 for a run without constrained steps) and ``certificate_held_unconstrained``
+    (Eq. 47 at every sample with no constraint active; ``None`` without the analysis)."""
+    violations = limit_violations(result, limits)
+    if violations is None:
+        return None
+    errors = task_errors(result, min(t_from, float(result.t[-1])) if len(result) else 0.0)
+    report = constraint_report(result)
+    held: bool | None = None
+    if report is not None:
+        held = report["lyapunov_held_unconstrained"]
+    elif result.dV is not None and result.dV_bound is not None and np.all(np.isfinite(result.dV_bound)):
+        from robust_ts.simulation.health import _damped
+
+        held = not bool(np.any(lyapunov_mask(result) & ~_damped(result)))  # no limits inside the law: every sample
+    pos, rot = errors.get("rms_position"), errors.get("rms_orientation")
+    return {
+        "rms_position_error_mm": None if pos is None else 1e3 * pos,
+        "rms_orientation_error_mrad": None if rot is None else 1e3 * rot,
+        **violations,
+        "constraint_active_fraction": 0.0 if report is None else report["active_fraction"],
+        "certificate_held_unconstrained": held,
+    }
+
+
+def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tail: float = 5.0,
+            limits: Any = None) -> dict[str, Any]:  # fmt: skip
     """A JSON-ready summary: settling times, RMS / max errors, torque and the paper's inequalities.
 
     ``status`` is ``"ok"``, ``"failed"`` (the run finished but left the workspace, broke its certified bound or
@@ -141,6 +244,9 @@ def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tai
         tail: Length in [s] of the final window for the tail RMS (``tail_window`` says what it covered:
             the whole run when that is shorter). Rows are in task units (rotation rows of a pose task in
             ``L·rad``, ``rotation_rows`` and ``rotation_scale`` say which and ``L``).
+        limits: The :class:`~robust_ts.control.limits.JointLimits` to judge the run against (default: a
+            constrained controller's own). With limits, the summary has :func:`limits_summary`'s keys at its top
+            level and ``constraints`` (:func:`constraint_report`, for a constrained controller).
     """
     t, e = result.t, result.e
     m = e.shape[1]
@@ -189,6 +295,10 @@ def summary(result: Result, *, thresholds: tuple[float, ...] = (1e-2, 1e-3), tai
     out["rotation_scale"] = result.meta.get("rotation_scale", 1.0)
     out["errors_after_1s"] = task_errors(result, min(1.0, float(t[-1]) if len(t) else 0.0))
     out["limits"] = limit_report(result)
+    flat = limits_summary(result, limits)
+    if flat is not None:
+        out.update(flat)
+        out["constraints"] = constraint_report(result)
     out["wall_time"] = result.meta.get("wall_time")
     findings = assess(result)
     out["status"] = status(findings)

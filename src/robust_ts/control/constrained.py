@@ -10,27 +10,39 @@ With ``τ_law`` the controller's torque at ``(t, q, q̇)`` and :class:`~robust_t
 (``a_lo, a_hi``: the position, velocity and viability bounds of :mod:`robust_ts.control.limits`; ``M_k``,
 ``h_k``: the controller's known model). The first two are one box on ``τ``; the third is ``n`` rows ``C = M_k⁻¹``.
 
-**The metric W.** Every torque splits uniquely into a task share and a null-space share,
-``τ = Jᵀ J̄ᵀ τ + (I − Jᵀ J̄ᵀ) τ`` with ``J̄ = M⁻¹ Jᵀ Λ``, ``Λ = (J M⁻¹ Jᵀ)⁻¹``; the task share sets the task
-acceleration (``J M⁻¹ τ``), the null-space share none, and the two are orthogonal in the metric ``M⁻¹``
-(``δτᵀ M⁻¹ δτ = δq̈ᵀ M δq̈``: the acceleration energy of the change, Gauss's principle). With
-``P = M⁻¹ Jᵀ Λ J M⁻¹`` (``δτᵀ P δτ`` is the task share's part) and ``p = P τ_law`` (``pᵀ δτ`` the change of the
-task force along its own direction),
+**The order in which the command gives way.** Every torque splits uniquely into a task share and a null-space
+share, ``τ = Jᵀ J̄ᵀ τ + (I − Jᵀ J̄ᵀ) τ`` with ``J̄ = M⁻¹ Jᵀ Λ``, ``Λ = (J M⁻¹ Jᵀ)⁻¹``: the task share
+``τ_T = Jᵀ Λ J M⁻¹ τ`` sets the task acceleration (``J M⁻¹ τ = J M⁻¹ τ_T``), the null-space share none. Of
+``τ_law``, the null-space share ``τ_N`` is the posture's (:mod:`robust_ts.control.posture`).
 
-.. math::  W = M^{-1} + (\beta\kappa - 1)\,P - \beta(\kappa - 1)\,\frac{p\,p^\top}{\tau_{law}^\top P\,\tau_{law}}
+1. **The posture's share gives way first**, exactly: every constraint is linear along ``τ(s) = τ_T + s τ_N``, so
+   the largest ``s ∈ [0, 1]`` that meets them all is a ratio test per row
+   (:func:`~robust_ts.control.limit_kernels.qp_terms`). Where one exists the step is ``τ(s)``: the task force,
+   hence the task acceleration and the direction the task error moves in, is the law's to round-off
+   (``tests/test_limits.py`` checks it against clipping, which turns it). No QP is solved.
+2. **Then the QP**, around ``τ_T`` (the posture's share gone), in the metric
 
-weighs a change of the null-space share by 1, of the task force's size by ``β`` and of its direction by ``βκ``
-(defaults ``β = 10⁴``, ``κ = 10``). So when the limits bind, the posture torque gives way first: while removing
-(part of) it meets the limits, the task force — hence the task acceleration and the direction the task error
-moves in — is kept to ``O(1/β)`` (``tests/test_limits.py`` checks it); past that the task force shrinks along
-its own direction before it turns. A controller with no task (joint PD) uses ``W = M⁻¹``.
+   .. math::  W = M^{-1} + (\beta\kappa - 1)\,P - \beta(\kappa - 1)\,\frac{p\,p^\top}{\tau_{law}^\top P\,\tau_{law}},
+              \qquad P = M^{-1} J^\top \Lambda J M^{-1},\quad p = P\,\tau_{law}
+
+   ``M⁻¹`` weighs a change by the acceleration energy it causes (``δτᵀ M⁻¹ δτ = δq̈ᵀ M δq̈``, Gauss's
+   principle; the task and null-space shares are orthogonal in it), ``δτᵀ P δτ`` is its task share's part and
+   ``pᵀ δτ`` the change of the task force along its own direction. So a change of the task force's size costs
+   ``β`` times, of its direction ``βκ`` times, a null-space torque of the same acceleration energy: the task
+   force shrinks along its direction before it turns. Defaults ``β = 1``, ``κ = 10``.
+
+Why ``β = 1`` and not a strong task priority: with ``β = 10⁴`` (a null-space torque 10⁴ times cheaper) the QP met a
+saturated shoulder's box by pushing torque into the self-motion, step after step, and nothing brakes the
+self-motion once the posture is gone: on the Panda's 3 s figure-eight at 40 % torque the arm ran away (271 mm
+RMS, joint position and velocity limits broken) where ``β = 1`` tracks to 8 mm with none broken; runs went away
+whenever ``βκ`` reached about 300. A controller with no task (joint PD) skips step 1 and uses ``W = M⁻¹``.
 
 **The solver**: ProxSuite's dense ProxQP (``proxsuite.proxqp.dense``, from the Pinocchio group), n variables, the
 box as its box constraints, warm-started from the last solve. Where the rows cannot be met inside the torque box
 (a joint that cannot brake hard enough within its torque limits) a second QP with a slack per row keeps the box
 and meets the rows as closely as it can; those joints are marked ``RELAXED``.
 
-**When τ_law is feasible the solve is skipped** and the step returns ``τ_law`` itself, bit for bit. The check is
+**When τ_law is feasible nothing is done** and the step returns ``τ_law`` itself, bit for bit. The check is
 one compiled call (:func:`~robust_ts.control.limit_kernels.check_step`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` by
 the known model's articulated-body pass (no ``M_k`` formed) and the acceleration bounds; on the Panda it adds
 about 1 µs to a step (``benchmarks/test_limits_bench.py`` measures it as a ratio).
@@ -68,8 +80,9 @@ from robust_ts.model.articulation import articulated_model
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.tasks.position import PositionTask
 
-#: ``β``: a change of the task force's size costs this many times a change of the null-space torque.
-TASK_WEIGHT = 1e4
+#: ``β``: a change of the task force's size costs this many times a null-space torque of the same acceleration
+#: energy, once the posture's share is gone (1: Gauss's principle; see the module docstring for why not more).
+TASK_WEIGHT = 1.0
 #: ``κ``: a change of the task force's direction costs this many times a change of its size.
 DIRECTION_WEIGHT = 10.0
 #: The slack QP's weight on a row's violation, relative to the torque metric.
@@ -283,7 +296,14 @@ class LimitedStep:
                 J[:] = pin.getFrameJacobian(model, data, self._fid, pin.LOCAL_WORLD_ALIGNED)[self._rows]
             else:
                 J[:] = self._task_jacobian(t, q, v)
-        if not qp_terms(F, I, data.M, J, law_tau, self._Q):
+        tau = self._tau
+        how = qp_terms(F, I, data.M, J, law_tau, self._Q, tau)
+        if how == 1:  # the posture's share gave way, the task share is the law's
+            self._status, self._iterations = "posture", 0
+            if active_set(F, I, law_tau, tau, ACTIVE_TOL) & _RELAXED:
+                self._relaxed(t)
+            return tau
+        if how == 0:
             raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
         qp = self._qp
         if self._qp_started:
@@ -294,7 +314,6 @@ class LimitedStep:
         qp.solve()
         results = qp.results
         info = results.info
-        tau = self._tau
         if info.status == self._solved_status:
             tau[:] = results.x
             self._status, self._iterations = "solved", info.iter

@@ -52,6 +52,7 @@ import numpy.typing as npt
 from robust_ts._validate import positive
 from robust_ts.contracts import InertiaBounds, Reference
 from robust_ts.control.baselines import IKJointTrajectory
+from robust_ts.control.limits import JointLimits
 from robust_ts.control.phi import ExponentialDecay
 from robust_ts.control.posture import Posture
 from robust_ts.control.robust import RobustTaskSpaceController
@@ -133,6 +134,14 @@ class GainDesign:
         min_sigma: The smallest ``√(λmin/λmax)`` of ``Φ_k`` along the path.
         singular_threshold: The controller's σ below which it damps ``Λ_k``.
         issues: Why the run cannot be certified (empty: nothing found).
+        limits: The :class:`~robust_ts.control.limits.JointLimits` the design was checked against (``None``: the
+            URDF's effort limits only).
+        limit_share: With ``limits``: the share of the path on which the effort the design needs,
+            ``(1 + c_M)|M_k q̈_d + h_k|`` along the path's IK (``c_M`` the mass uncertainty), exceeds the torque
+            limits: where a constrained law will bind and its certificate is not claimed.
+        limit_shares: That share by limit: ``effort``, ``rate`` (``|Δτ|/Δt`` of that effort over ``τ̇_max``),
+            ``position`` (the path's IK within the margin of a position limit) and ``velocity`` (its ``|q̇|`` over
+            ``(1 − velocity_margin) q̇_max``).
     """
 
     model: RobotModel
@@ -161,6 +170,9 @@ class GainDesign:
     min_sigma: float
     singular_threshold: float = 0.05
     issues: tuple[str, ...] = field(default=())
+    limits: JointLimits | None = None
+    limit_share: float | None = None
+    limit_shares: dict[str, float] = field(default_factory=dict)
 
     @property
     def certified(self) -> bool:
@@ -195,6 +207,9 @@ class GainDesign:
             f"‖e‖ ≤ {self.ultimate_bound_task:.3g} (task units)",
             f"  torque along the path: {self.effort_ratio:.2f} of the effort limit",
         ]
+        if self.limits is not None and self.limit_share is not None:
+            shares = ", ".join(f"{k} {v:.1%}" for k, v in self.limit_shares.items())
+            lines.append(f"  limits: the design's effort exceeds them on {self.limit_share:.1%} of the path ({shares})")
         if self.issues:
             lines += ["  cannot certify:", *(f"    - {why}" for why in self.issues)]
         return "\n".join(lines)
@@ -233,6 +248,7 @@ def design_gains(
     posture: Posture | str | None = "auto",
     singular_threshold: float = 0.05,
     warn: bool = True,
+    limits: JointLimits | None = None,
 ) -> GainDesign:
     r"""Every setting of the robust law for ``known`` (the controller's model), a task and its reference,
     an uncertainty set and a control period ``dt`` (the module docstring gives the rules and equations).
@@ -256,6 +272,9 @@ def design_gains(
         posture: ``"auto"`` (inertia weighted, rest at ``q0``, for m < n), a :class:`Posture`, or ``None``.
         singular_threshold: The controller's damping threshold on σ (the path is checked against it).
         warn: Issue a :class:`GainDesignWarning` listing the issues, if any.
+        limits: :class:`~robust_ts.control.limits.JointLimits` the controller will meet (``limits=``): the design
+            then predicts the share of the path where its effort exceeds them (:attr:`GainDesign.limit_share`,
+            on ``10 × path_samples`` states of the path's IK) and judges the effort against their torque box.
     """
     dt = positive(control_period, "control_period")
     positive(duration, "duration")
@@ -287,16 +306,23 @@ def design_gains(
     index = float(np.max(dt * A_up**3 * path_rho**2 / (A_lo * max(epsilon * phi_floor, worst * dt / max_loop_gain))))
     bound = ultimate_error_bound(eps_path, phi_floor, alpha, K)
     scale = float(np.linalg.norm(np.linalg.inv(S), 2)) if S is not None else 1.0
-    effort_ratio = _effort_ratio(torque, known.effort_limit)
-    issues = _issues(path_rho, sigma, torque, known.effort_limit, effort_ratio, singular_threshold,
-                     uncertainty.mass_deviation)  # fmt: skip
+    effort = known.effort_limit if limits is None else limits.effort_upper
+    effort_ratio = _effort_ratio(torque, effort)
+    issues = _issues(path_rho, sigma, torque, effort, effort_ratio, singular_threshold,
+                     uncertainty.mass_deviation, limits is not None)  # fmt: skip
+    share, shares = None, {}
+    if limits is not None:
+        share, shares = _limit_shares(known, traj, duration, 10 * path_samples, limits, uncertainty.mass_deviation)
+        if share > 0 and not any("effort limit" in why for why in issues):
+            issues += (f"the design's effort exceeds the limits on {share:.1%} of the path: the constrained law "
+                       "meets the limits there instead of the certificate",)  # fmt: skip
     design = GainDesign(
         model=known, task=task, reference=reference, K=K, alpha=alpha, epsilon=float(epsilon), phi=phi, rho=rho,
         bounds=bounds, metric=S, posture=posture, control_period=dt, max_loop_gain=max_loop_gain,
         uncertainty=uncertainty, path_times=times, path_rho=path_rho, path_A_upper=A_up, path_A_lower=A_lo,
         path_torque=torque, chattering_index=index, ultimate_bound=bound, ultimate_bound_task=scale * bound,
         effort_ratio=effort_ratio, min_sigma=float(sigma.min()), singular_threshold=singular_threshold,
-        issues=issues,
+        issues=issues, limits=limits, limit_share=share, limit_shares=shares,
     )  # fmt: skip
     if warn and issues:
         warnings.warn("gain design cannot certify the run: " + "; ".join(issues), GainDesignWarning, stacklevel=2)
@@ -358,8 +384,36 @@ class _PathProbe:
         return path_rho, A_up, A_lo, sigma, torque
 
 
+def _limit_shares(known: RobotModel, traj: IKJointTrajectory, duration: float, samples: int, limits: JointLimits,
+                  c_M: float) -> tuple[float, dict[str, float]]:  # fmt: skip
+    """The share of ``samples`` path states (the IK) where the design's effort, rate or joint motion exceeds
+    ``limits``, overall and by limit (:attr:`GainDesign.limit_share`)."""
+    import pinocchio as pin
+
+    model, data = known.model, known.model.createData()
+    times = np.linspace(0.0, duration, max(int(samples), 2))
+    Q, V, T = (np.zeros((len(times), known.nv)) for _ in range(3))
+    for i, t in enumerate(times):
+        q, v, a = traj(float(t))
+        if known.nq == known.nv:  # else the limits have no position limits (JointLimits.from_model)
+            Q[i] = q
+        V[i] = v
+        T[i] = (1.0 + c_M) * pin.rnea(model, data, q, v, a)
+    effort = np.any(np.abs(T) > limits.effort_upper, axis=1)
+    rate = np.zeros(len(times), bool)
+    if limits.has_rate:
+        rate[1:] = np.any(np.abs(np.diff(T, axis=0)) / np.diff(times)[:, None] > limits.rate, axis=1)
+    margin = limits.position_margin
+    position = np.any((Q < limits.position_lower + margin) | (Q > limits.position_upper - margin), axis=1)
+    velocity = np.any(np.abs(V) > (1.0 - limits.velocity_margin) * limits.velocity, axis=1)
+    shares = {k: float(np.mean(x)) for k, x in (("effort", effort), ("rate", rate), ("position", position),
+                                                 ("velocity", velocity))}  # fmt: skip
+    return float(np.mean(effort | rate | position | velocity)), shares
+
+
 def _issues(path_rho: np.ndarray, sigma: np.ndarray, torque: np.ndarray, effort_limit: npt.ArrayLike,
-            effort_ratio: float, singular_threshold: float, c_M: float) -> tuple[str, ...]:  # fmt: skip
+            effort_ratio: float, singular_threshold: float, c_M: float,
+            constrained: bool = False) -> tuple[str, ...]:  # fmt: skip
     """What keeps the design from certifying a run: a non-finite ρ, a near-singular path, saturation."""
     effort = np.asarray(effort_limit, float)
     limited = np.isfinite(effort) & (effort > 0)
@@ -371,8 +425,10 @@ def _issues(path_rho: np.ndarray, sigma: np.ndarray, torque: np.ndarray, effort_
                       f"{singular_threshold:g}): the damped law is outside the bound")  # fmt: skip
     if effort_ratio * (1.0 + c_M) > 1.0:
         j = int(np.argmax(np.max(np.abs(torque), axis=0) / np.where(limited, effort, np.inf)))
+        what = ("the constrained law meets the limits there instead of the certificate" if constrained
+                else "saturation voids the bound")  # fmt: skip
         issues.append(f"joint {j + 1} needs {effort_ratio * (1 + c_M):.2f}× its effort limit along the path "
-                      f"(with the {c_M:.0%} mass uncertainty): saturation voids the bound")  # fmt: skip
+                      f"(with the {c_M:.0%} mass uncertainty): {what}")  # fmt: skip
     return tuple(issues)
 
 

@@ -244,10 +244,29 @@ def check_step(t: float, F: np.ndarray, I: np.ndarray, q: np.ndarray, v: np.ndar
     return broken
 
 
+@njit(cache=True, inline="always")
+def _interval(s_lo: float, s_hi: float, a: float, b: float, lo: float, hi: float) -> tuple[float, float]:
+    """``[s_lo, s_hi]`` intersected with ``{s : lo ≤ a + s b ≤ hi}``."""
+    if b > 0.0:
+        s_lo, s_hi = max(s_lo, (lo - a) / b), min(s_hi, (hi - a) / b)
+    elif b < 0.0:
+        s_lo, s_hi = max(s_lo, (hi - a) / b), min(s_hi, (lo - a) / b)
+    elif a < lo or a > hi:
+        s_lo, s_hi = 1.0, 0.0
+    return s_lo, s_hi
+
+
 @njit(cache=True)
-def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau: np.ndarray,
-             Q: np.ndarray) -> bool:  # fmt: skip  # pragma: no cover - compiled
-    r"""The QP of the step into ``Q`` (:func:`qp_views`): ``H = W / w₀``, ``g = −H τ_law``, ``C = D M⁻¹``, ``l, u``.
+def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau: np.ndarray, Q: np.ndarray,
+             out: np.ndarray) -> int:  # fmt: skip  # pragma: no cover - compiled
+    r"""The step's torque when removing (part of) the posture's share meets the limits, else its QP.
+
+    First the posture's share gives way: with the task share ``τ_T = Jᵀ Λ J M⁻¹ τ_law`` and the null-space share
+    ``τ_N = τ_law − τ_T``, every constraint is linear in ``s`` along ``τ(s) = τ_T + s τ_N``; if some ``s`` in
+    ``[0, 1]`` meets them all, the largest is taken, ``τ(s)`` is written to ``out`` and 1 returned (the task force,
+    hence the task acceleration, is exactly the law's). Else the QP around ``τ_T`` is written into ``Q``
+    (:func:`qp_views`: ``H = W / w₀``, ``g = −H τ_T``, ``C = D M⁻¹``, ``l, u``) and 2 returned; 0 if ``M`` or
+    ``JM⁻¹Jᵀ`` is not positive definite.
 
     ``M`` is ``M_k`` (its upper triangle is read: ``pin.crba``'s), ``Jsrc`` ``data.J`` (``J_WORLD``: the task's rows
     on the frame's support are taken from it) or the task rows' Jacobian itself (``J_GIVEN``). With
@@ -255,9 +274,9 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
 
     .. math::  W = M^{-1} + (\beta\kappa - 1) P - \beta(\kappa - 1)\, p p^\top / s
 
-    (the last term only where ``s > 0``; ``W = M⁻¹`` with ``J_NONE``), ``w₀`` its largest diagonal entry. The
-    acceleration rows are ``a_lo + M⁻¹h ≤ M⁻¹τ ≤ a_hi + M⁻¹h`` with ``M⁻¹h = M⁻¹τ_law − q̈_law``, each scaled by
-    ``D`` to unit norm. Leaves ``M⁻¹`` in ``MINV``. ``False`` if ``M`` or ``JM⁻¹Jᵀ`` is not positive definite.
+    (the last term only where ``s > 0``; ``W = M⁻¹`` with ``J_NONE``, where ``τ_T = 0``: the whole torque is the
+    "posture's"), ``w₀`` its largest diagonal entry. The acceleration rows are ``a_lo + M⁻¹h ≤ M⁻¹τ ≤ a_hi + M⁻¹h``
+    with ``M⁻¹h = M⁻¹τ_law − q̈_law``, each scaled by ``D`` to unit norm. Leaves ``M⁻¹`` in ``MINV``.
     """
     n = I[Slot.N]
     mode = I[Slot.J_MODE]
@@ -292,7 +311,7 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
         for k in range(j):
             acc -= L[j, k] * L[j, k]
         if not acc > 0.0:
-            return False
+            return 0
         L[j, j] = np.sqrt(acc)
         for i in range(j + 1, n):
             acc = M[j, i]
@@ -334,7 +353,7 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
             for k in range(j):
                 acc -= G[j, k] * G[j, k]
             if not acc > 0.0:
-                return False
+                return 0
             G[j, j] = np.sqrt(acc)
             for i in range(j + 1, m):
                 acc = G[i, j]
@@ -368,6 +387,29 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
             for i in range(n):
                 for j in range(n):
                     H[i, j] -= c1 * p[i] * p[j]
+    # the shares: τ_T = M p (p = P τ_law = M⁻¹ τ_T), τ_N = τ_law − τ_T; then the posture's share first
+    tT = w  # (reuses the forward-solve scratch); a joint-space law has no posture share: the QP centred on τ_law
+    for i in range(n):
+        acc = tau[i] if m == 0 else 0.0
+        if m > 0:
+            for j in range(n):
+                acc += (M[i, j] if j >= i else M[j, i]) * p[j]
+        tT[i] = acc
+    ddq = F[I[Slot.DDQ] : I[Slot.DDQ] + n]
+    alo, ahi, blo, bhi = I[Slot.A_LO], I[Slot.A_HI], I[Slot.BOX_LO], I[Slot.BOX_HI]
+    s_lo, s_hi = 0.0, 1.0
+    for i in range(n):  # the box: lo ≤ τ_T + s τ_N ≤ hi
+        d = tau[i] - tT[i]
+        s_lo, s_hi = _interval(s_lo, s_hi, tT[i], d, F[blo + i], F[bhi + i])
+    for i in range(n):  # the rows: a_lo ≤ q̈(s) = q̈_law − (1 − s) M⁻¹τ_N ≤ a_hi
+        b = 0.0
+        for j in range(n):
+            b += Minv[i, j] * (tau[j] - tT[j])
+        s_lo, s_hi = _interval(s_lo, s_hi, ddq[i] - b, b, F[alo + i], F[ahi + i])
+    if s_lo <= s_hi:
+        for i in range(n):
+            out[i] = tT[i] + s_hi * (tau[i] - tT[i])
+        return 1
     scale = 0.0
     for i in range(n):
         scale = max(scale, H[i, i])
@@ -377,10 +419,8 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += H[i, j] * tau[j]
+            acc += H[i, j] * tT[j]
         g[i] = -acc
-    ddq = F[I[Slot.DDQ] : I[Slot.DDQ] + n]
-    alo, ahi = I[Slot.A_LO], I[Slot.A_HI]
     for i in range(n):
         norm, minv_tau = 0.0, 0.0
         for j in range(n):
@@ -392,7 +432,7 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
             C[i, j] = Minv[i, j] / norm
         lo_out[i] = max((F[alo + i] + minv_h) / norm, -1e20)
         hi_out[i] = min((F[ahi + i] + minv_h) / norm, 1e20)
-    return True
+    return 2
 
 
 @njit(cache=True)

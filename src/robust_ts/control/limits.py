@@ -208,6 +208,20 @@ class JointLimits:
                    position_upper=hi, velocity=vmax, stop_acceleration=a_stop, control_period=dt,
                    position_margin=margin, velocity_margin=v_margin, effort_scale=scale)  # fmt: skip
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> JointLimits:
+        """The limits :meth:`as_dict` wrote (``None``: no limit)."""
+
+        def arr(key: str, missing: float) -> np.ndarray:
+            return np.array([missing if x is None else float(x) for x in d[key]], float)
+
+        return cls(names=tuple(d["joints"]), effort_lower=arr("effort_lower", -np.inf),
+                   effort_upper=arr("effort_upper", np.inf), rate=arr("rate", np.inf),
+                   position_lower=arr("position_lower", -np.inf), position_upper=arr("position_upper", np.inf),
+                   velocity=arr("velocity", np.inf), stop_acceleration=arr("stop_acceleration", np.nan),
+                   control_period=float(d["control_period"]), position_margin=float(d["position_margin"]),
+                   velocity_margin=float(d["velocity_margin"]), effort_scale=float(d["effort_scale"]))  # fmt: skip
+
     # ------------------------------------------------------------------ views
     @property
     def n(self) -> int:

@@ -9,6 +9,9 @@ A finished run *fails* when
 - **bound_violated**: a robust law (ρ > 0) whose certificate failed at some sample: ``‖ΔA‖ > ρ``
   (Eq. 23, 27) or ``V̇ > −α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47) beyond round-off;
 - **saturated**: a joint's torque was clipped to its effort limit in more than half of the samples;
+- **limits_bind**: a constrained law (``limits=``) whose certificate failed only at samples where a limit was active:
+  there the torque is not the law's, and the limits made the inequality unattainable (a failure on a sample with
+  no active constraint is a **bound_violated**, as for any law);
 
 and it is **diverged** when the simulation stopped early (``SimulationDiverged``, the partial result).
 A run that passed near a singularity (``σ`` below 0.05, or ``J M⁻¹ Jᵀ`` rank deficient where the analysis
@@ -36,8 +39,8 @@ class Finding:
     """One thing a run did wrong (or a note about it).
 
     Attributes:
-        code: ``"diverged"``, ``"left_workspace"``, ``"bound_violated"``, ``"saturated"``, ``"singular"`` or
-            ``"uncertified"``.
+        code: ``"diverged"``, ``"left_workspace"``, ``"bound_violated"``, ``"limits_bind"``, ``"saturated"``,
+            ``"singular"`` or ``"uncertified"``.
         message: What happened, with the numbers.
         fix: The likely fix.
         failed: Whether it fails the run (notes do not).
@@ -95,28 +98,35 @@ def assess(result: Any) -> list[Finding]:
     out += _workspace(result)
     damped = _damped(result)
     robust = result.rho is not None and bool(np.any(result.rho > 0))
+    limited = result.constrained if result.constrained is not None else np.zeros(n, bool)
+    rho_at, lyap_at = np.zeros(n, bool), np.zeros(n, bool)  # where the certificate failed with a limit active
     if result.delta_A is not None and result.rho is not None and robust:
-        bad = ~(result.rho - result.delta_A >= 0)
-        k = np.nonzero(bad & ~damped)[0]
+        bad = ~(result.rho - result.delta_A >= 0) & ~damped
+        rho_at = bad & limited
+        k = np.nonzero(bad & ~limited)[0]
         if k.size:
             ratio = result.delta_A[k] / np.maximum(result.rho[k], 1e-300)
             out.append(Finding(
                 "bound_violated",
-                f"the certified bound failed: ||dA|| > rho at {k.size} of {n} samples (first at t = "
+                f"the certified bound failed: ||dA|| > rho at {k.size} of {n} samples{_free(result)} (first at t = "
                 f"{result.t[k[0]]:.3g} s, worst ||dA||/rho = {float(np.nanmax(ratio)):.3g})",
                 "a rho that covers the uncertainty (DerivedRho from an UncertaintySet, or a larger constant), "
                 "or a smaller uncertainty set",
             ))  # fmt: skip
     if result.dV is not None and result.dV_bound is not None and np.all(np.isfinite(result.dV_bound)) and robust:
-        k = np.nonzero(lyapunov_mask(result) & ~damped)[0]
+        bad = lyapunov_mask(result) & ~damped
+        lyap_at = bad & limited
+        k = np.nonzero(bad & ~limited)[0]
         if k.size:
             out.append(Finding(
                 "bound_violated",
-                f"the Lyapunov inequality (Eq. 47) failed at {k.size} of {n} samples (first at t = "
+                f"the Lyapunov inequality (Eq. 47) failed at {k.size} of {n} samples{_free(result)} (first at t = "
                 f"{result.t[k[0]]:.3g} s)",
                 "at a control period: build the controller with control_period=dt (boundary-layer floor) or "
                 "use a shorter period; else a rho that covers ||dA||",
             ))  # fmt: skip
+    if np.any(rho_at | lyap_at):
+        out.append(_limits_bind(result, rho_at, lyap_at))
     if result.saturated is not None and result.saturated.size:
         share = np.count_nonzero(result.saturated, axis=0) / n
         j = int(np.argmax(share))
@@ -137,6 +147,51 @@ def assess(result: Any) -> list[Finding]:
             failed=False,
         ))  # fmt: skip
     return out
+
+
+def _free(result: Any) -> str:
+    """`` with no active constraint`` for a constrained run (its failures there are the law's own)."""
+    return "" if result.constrained is None else " with no limit active"
+
+
+def _limits_bind(result: Any, rho_at: np.ndarray, lyap_at: np.ndarray) -> Finding:
+    """The certificate failed (``‖ΔA‖ > ρ`` at ``rho_at``, Eq. 47 at ``lyap_at``) only at samples with a limit
+    active: the limits made it unattainable there."""
+    from robust_ts.control.limits import describe_bits
+
+    failed = rho_at | lyap_at
+    k = np.nonzero(failed)[0]
+    parts = [
+        f"||dA|| <= rho (Eq. 23) at {int(np.count_nonzero(rho_at))}" if np.any(rho_at) else "",
+        f"the Lyapunov inequality (Eq. 47) at {int(np.count_nonzero(lyap_at))}" if np.any(lyap_at) else "",
+    ]
+    what = " and ".join(p for p in parts if p)
+    n, active = len(result), np.asarray(result.limits_active)
+    names = result.meta.get("limits", {}).get("joints") or [f"joint {j + 1}" for j in range(active.shape[1])]
+    joints = np.any(active[k] != 0, axis=0)
+    kinds = describe_bits(int(np.bitwise_or.reduce(active[k], axis=None)))
+    spans = _spans(result.t, failed)
+    shown = ", ".join(f"{a:.3g}–{b:.3g} s" for a, b in spans[:3]) + (", ..." if len(spans) > 3 else "")
+    share = float(np.mean(result.constrained))
+    return Finding(
+        "limits_bind",
+        f"the certificate failed because of the limits: {what} of {n} samples failed, each with a limit active "
+        f"({', '.join(kinds)} on {', '.join(str(names[j]) for j in np.flatnonzero(joints))}; at {shown}); the "
+        f"torque there is the limits', not the law's, and they made the certificate unattainable; it held wherever "
+        f"no limit was active. Limits were active at {share:.1%} of the samples",
+        "more torque (effort), a slower or smaller path, or softer gains; design_gains(..., limits=) predicts where "
+        "the design's effort exceeds them",
+    )
+
+
+def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """The runs of ``mask`` as ``(t_first, t_last)``."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    starts, ends = np.r_[idx[0], idx[breaks + 1]], np.r_[idx[breaks], idx[-1]]
+    return [(float(t[a]), float(t[b])) for a, b in zip(starts, ends)]
 
 
 def _divergence_fix(meta: dict[str, Any]) -> str:

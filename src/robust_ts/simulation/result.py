@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from robust_ts.contracts import Controller, Plant, RobustLaw, TaskSpaceController
 from robust_ts.control.baselines import BaselineDiagnostics
+from robust_ts.control.constrained import ConstrainedLog
 from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.control.engine import DiagnosticsLog
 from robust_ts.control.robust import RobustTaskSpaceController
@@ -64,7 +65,13 @@ class Result:
             (from its diagnostics, when it reports one). ``(N,)``
         saturated: Samples where the applied torque was clipped to the
             effort limit (``simulate(saturate=True)``). ``(N, nv)`` bool
-        meta: Mode, periods, wall time, status and the controller's settings.
+        tau_law: A constrained controller's (``limits=``) own law's torque at each sample (``tau`` is what it
+            applied). ``(N, nv)``
+        limits_active: Its active constraints at each sample, per joint, as
+            :class:`~robust_ts.control.limit_kernels.LimitBit` bits (0: none; ``tau`` is then ``tau_law``).
+            ``(N, nv)`` int
+        meta: Mode, periods, wall time, status and the controller's settings (and ``limits``, a constrained
+            controller's :meth:`~robust_ts.control.limits.JointLimits.as_dict`).
     """
 
     t: np.ndarray
@@ -88,6 +95,8 @@ class Result:
     eig_max: np.ndarray | None = None
     sigma: np.ndarray | None = None
     saturated: np.ndarray | None = None
+    tau_law: np.ndarray | None = None
+    limits_active: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------ properties
@@ -98,6 +107,13 @@ class Result:
     def error_norm(self) -> np.ndarray:
         """‖e(t)‖ in task units. ``(N,)``"""
         return np.linalg.norm(self.e, axis=1)
+
+    @property
+    def constrained(self) -> np.ndarray | None:
+        """Samples where a constrained controller had a constraint active (``None``: no limits). ``(N,)`` bool"""
+        if self.limits_active is None:
+            return None
+        return np.any(np.asarray(self.limits_active) != 0, axis=1)
 
     @property
     def lyapunov_margin(self) -> np.ndarray | None:
@@ -157,12 +173,16 @@ class Result:
         """
         meta = dict(meta or {})
         n = len(t)
-        log = diagnostics if isinstance(diagnostics, DiagnosticsLog) else None
+        log = diagnostics if isinstance(diagnostics, DiagnosticsLog | ConstrainedLog) else None
         sigma = _sigma(diagnostics, log, n)
+        tau_law, active = _constraint_columns(diagnostics, log, n, tau.shape[1] if tau.ndim == 2 else 0)
+        limits = getattr(controller, "limits", None)
+        if limits is not None and hasattr(limits, "as_dict"):
+            meta["limits"] = limits.as_dict()
         if not isinstance(controller, TaskSpaceController):
             empty = np.zeros((n, 0))
             return cls(t=t, q=q, v=v, tau=tau, x=empty, x_des=empty, e=empty, de=empty, meta=meta,
-                       sigma=sigma, saturated=saturated)  # fmt: skip
+                       sigma=sigma, saturated=saturated, tau_law=tau_law, limits_active=active)  # fmt: skip
         task = controller.task
         meta.update(_controller_settings(controller))
         meta["task_labels"] = list(task.labels)
@@ -173,7 +193,7 @@ class Result:
         full = analyse and law is not None
         x, x_des, e, de, J, drift, M = _task_samples(t, q, v, log, plant.robot, controller, full)
         result = cls(t=t, q=q, v=v, tau=tau, x=x, x_des=x_des, e=e, de=de, meta=meta, sigma=sigma,
-                     saturated=saturated)  # fmt: skip
+                     saturated=saturated, tau_law=tau_law, limits_active=active)  # fmt: skip
         if law is None or not full:
             return result
         nv = plant.robot.nv
@@ -187,7 +207,24 @@ class Result:
         return result
 
 
-def _sigma(diagnostics: Any, log: DiagnosticsLog | None, n: int) -> np.ndarray | None:
+def _constraint_columns(diagnostics: Any, log: Any, n: int, nv: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A constrained controller's ``tau_law`` and active bits per sample, from its log or its diagnostics'
+    ``constraints`` (``None, None`` for a controller without limits)."""
+    if isinstance(log, ConstrainedLog):
+        return np.array(log.column("tau_law")[:n], float), np.array(log.column("active")[:n], dtype=np.int64)
+    if log is not None:
+        return None, None
+    reports = [getattr(d, "constraints", None) for d in diagnostics[:n]]
+    if not any(r is not None for r in reports):
+        return None, None
+    tau_law, active = np.full((n, nv), np.nan), np.zeros((n, nv), dtype=np.int64)
+    for i, r in enumerate(reports):
+        if r is not None:
+            tau_law[i], active[i] = r.tau_law, r.active
+    return tau_law, active
+
+
+def _sigma(diagnostics: Any, log: DiagnosticsLog | ConstrainedLog | None, n: int) -> np.ndarray | None:
     """σ per sample (NaN where a sample has none), or ``None`` if no sample reports one."""
     if log is not None:
         return np.array(log.column("sigma")[:n], float)
@@ -197,7 +234,7 @@ def _sigma(diagnostics: Any, log: DiagnosticsLog | None, n: int) -> np.ndarray |
     return np.array([np.nan if s is None else s for s in sig], float)
 
 
-def _task_samples(t: np.ndarray, q: np.ndarray, v: np.ndarray, log: DiagnosticsLog | None, robot: RobotModel,
+def _task_samples(t: np.ndarray, q: np.ndarray, v: np.ndarray, log: Any, robot: RobotModel,
                   controller: TaskSpaceController, full: bool) -> tuple[np.ndarray, ...]:  # fmt: skip
     """``x, x_des, e, de`` per sample ``(n, m)``, and for the analysis (``full``) ``J, J̇q̇`` and the true ``M``
     (else empty): from the log when every sample is a control instant, else from the plant's kinematics."""
@@ -226,7 +263,7 @@ def _task_samples(t: np.ndarray, q: np.ndarray, v: np.ndarray, log: DiagnosticsL
     return x, x_des, e, de, J, drift, M
 
 
-def _logged_terms(diagnostics: Any, log: DiagnosticsLog | None, n: int, m: int) -> tuple[np.ndarray, dict]:
+def _logged_terms(diagnostics: Any, log: Any, n: int, m: int) -> tuple[np.ndarray, dict]:
     """The robust term ``u_r`` ``(n, m)`` and the logged ρ, Ā, A̲, ... the law used at each sample."""
     used = {name: np.full(n, np.nan) for name in _LOGGED}
     u_r = np.zeros((n, m))
