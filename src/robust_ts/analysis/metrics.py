@@ -156,7 +156,8 @@ def constraint_report(result: Result) -> dict[str, Any] | None:
 
     Returns ``None`` for a run without limits, else:
 
-    - ``active_fraction``: the share of samples with some constraint active; ``active_fraction_by_kind`` by
+    - ``active_fraction``: the share of samples with some constraint active (their torque is not the law's:
+      :attr:`~robust_ts.simulation.result.Result.constrained`); ``active_fraction_by_kind`` by
       :class:`~robust_ts.control.limit_kernels.LimitBit` (torque, rate, position, velocity, viability, relaxed) and
       ``active_fraction_by_joint``;
     - ``lyapunov_held_unconstrained``: whether ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47) held at every sample with no
@@ -175,7 +176,8 @@ def constraint_report(result: Result) -> dict[str, Any] | None:
         return None
     active = np.asarray(result.limits_active, dtype=np.int64)
     n = max(len(result), 1)
-    limited = np.any(active != 0, axis=1)
+    limited = result.constrained
+    assert limited is not None  # limits_active is set
     names = result.meta.get("limits", {}).get("joints") or [f"joint {j + 1}" for j in range(active.shape[1])]
     by_kind = {b.name.lower(): float(np.count_nonzero(np.any(active & b, axis=1)) / n) for b in LimitBit}
     by_joint = {str(names[j]): float(np.count_nonzero(active[:, j]) / n) for j in range(active.shape[1])}

@@ -71,6 +71,7 @@ from robust_ts.control.limit_kernels import (
     active_set,
     block_sizes,
     check_step,
+    finish_qp,
     qp_terms,
     qp_views,
 )
@@ -215,9 +216,10 @@ class LimitedStep:
         self._J = np.zeros((max(m, 1), n), order="F")
         self._Q, self._H, self._g, self._C, self._l, self._u = qp_views(n)
         self._tau = np.zeros(n)
-        self._law_tau = np.zeros(n)
+        self._law_tau = F[I[Slot.LAW] : I[Slot.LAW] + n]  # written by the check when τ_law breaks a limit
+        self._M, self._Jw = self._data.M, self._data.J  # views Pinocchio updates in place (as the engine's)
         dense = proxsuite.proxqp.dense
-        self._qp = dense.QP(n, 0, n, True)
+        self._qp = dense.QP(n, 0, 2 * n, False)
         self._settings(self._qp.settings, proxsuite)
         self._qp_started = False
         self._slack: Any = None
@@ -234,7 +236,10 @@ class LimitedStep:
 
     @staticmethod
     def _settings(settings: Any, proxsuite: Any) -> None:
-        settings.eps_abs = 1e-9
+        """The solver's settings: ``y`` is unit scaled (``H``'s eigenvalues 1, β, βκ; rows of unit norm), so an
+        absolute 10⁻⁷ is a torque to about 10⁻⁷ N·m and no preconditioner is needed (it would be stale anyway: the
+        matrices change every step)."""
+        settings.eps_abs = 1e-7
         settings.eps_rel = 0.0
         settings.verbose = False
         settings.max_iter = 200
@@ -285,11 +290,10 @@ class LimitedStep:
 
     def _solve(self, t: float, q: np.ndarray, v: np.ndarray, tau_law: np.ndarray) -> np.ndarray:
         """The QP at a step whose ``τ_law`` breaks a limit."""
-        law_tau, F, I = self._law_tau, self._F, self._I
-        law_tau[:] = tau_law
+        law_tau, F, I = self._law_tau, self._F, self._I  # the check copied τ_law there
         model, data = self._model, self._data
         pin.crba(model, data, q, pin.Convention.WORLD)
-        J = data.J
+        J = self._Jw
         if self._j_mode == J_GIVEN:
             J = self._J
             if self._rows is not None:
@@ -297,7 +301,7 @@ class LimitedStep:
             else:
                 J[:] = self._task_jacobian(t, q, v)
         tau = self._tau
-        how = qp_terms(F, I, data.M, J, law_tau, self._Q, tau)
+        how = qp_terms(F, I, self._M, J, law_tau, self._Q, tau)
         if how == 1:  # the posture's share gave way, the task share is the law's
             self._status, self._iterations = "posture", 0
             if active_set(F, I, law_tau, tau, ACTIVE_TOL) & _RELAXED:
@@ -307,20 +311,20 @@ class LimitedStep:
             raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
         qp = self._qp
         if self._qp_started:
-            qp.update(H=self._H, g=self._g, C=self._C, l=self._l, u=self._u, l_box=self._box_lo, u_box=self._box_hi)
+            qp.update(self._H, self._g, None, None, self._C, self._l, self._u)
         else:
-            qp.init(self._H, self._g, None, None, self._C, self._l, self._u, self._box_lo, self._box_hi)
+            qp.init(self._H, self._g, None, None, self._C, self._l, self._u, compute_preconditioner=False)
             self._qp_started = True
         qp.solve()
         results = qp.results
         info = results.info
         if info.status == self._solved_status:
-            tau[:] = results.x
+            y = results.x
             self._status, self._iterations = "solved", info.iter
         else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
-            tau[:], self._iterations = self._solve_slack()
+            y, self._iterations = self._solve_slack()
             self._status = "relaxed"
-        if active_set(F, I, law_tau, tau, ACTIVE_TOL) & _RELAXED:
+        if finish_qp(F, I, y, tau, ACTIVE_TOL) & _RELAXED:
             self._relaxed(t)
         return tau
 
@@ -339,24 +343,23 @@ class LimitedStep:
         )  # fmt: skip
 
     def _solve_slack(self) -> tuple[np.ndarray, int]:
-        """``min ½τᵀHτ + gᵀτ + ½ w ‖s‖²`` s.t. ``l ≤ Cτ + s ≤ u``, the box on τ: always feasible."""
+        """The QP with a slack ``σ`` per acceleration row, ``+ ½ w ‖σ‖²``: the box rows hard, always feasible."""
         n, H, g, C, lo, hi = self.n, self._H, self._g, self._C, self._l, self._u
         dense = self._proxsuite.proxqp.dense
         if self._slack is None:
-            self._slack = dense.QP(2 * n, 0, n, True)
+            self._slack = dense.QP(2 * n, 0, 2 * n, False)
             self._settings(self._slack.settings, self._proxsuite)
             self._slack_started = False
         Hs = np.zeros((2 * n, 2 * n))
         Hs[:n, :n], Hs[n:, n:] = H, SLACK_WEIGHT * np.eye(n)
         gs = np.concatenate((g, np.zeros(n)))
-        Cs = np.hstack((C, np.eye(n)))
-        box_lo = np.concatenate((self._box_lo, np.full(n, -1e20)))
-        box_hi = np.concatenate((self._box_hi, np.full(n, 1e20)))
+        Cs = np.zeros((2 * n, 2 * n))
+        Cs[:, :n], Cs[n:, n:] = C, np.eye(n)
         qp = self._slack
         if self._slack_started:
-            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi, l_box=box_lo, u_box=box_hi)
+            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi)
         else:
-            qp.init(Hs, gs, None, None, Cs, lo, hi, box_lo, box_hi)
+            qp.init(Hs, gs, None, None, Cs, lo, hi, compute_preconditioner=False)
             self._slack_started = True
         qp.solve()
         return np.array(qp.results.x[:n]), int(qp.results.info.iter)

@@ -73,8 +73,8 @@ class Slot(IntEnum):
     T_PREV = 20  #: the time of the last step (1)
     BODIES = 21  #: the articulated-body model (n × N_BODY_COLUMNS)
     WORK = 22  #: its workspace (n × N_BODY_WORK)
-    MINV = 23  #: ``M_k⁻¹`` of the last QP (n × n)
-    SCRATCH = 24  #: scratch of :func:`qp_terms` (4 n² + 2 n)
+    FACTOR = 23  #: the last QP's ``L`` (``M_k = L Lᵀ``), ``L⁻¹`` (n × n each) and ``h_k`` (n)
+    SCRATCH = 24  #: scratch of :func:`qp_terms` (3 n² + 3 n)
     ACTIVE = 25  #: (int block) out: the active set, one :class:`LimitBit` mask per joint (n)
     INTS = 26  #: (int block) the articulated-body model's ints (n × N_BODY_INTS)
     SIZE = 27  #: (int block) the int block's size
@@ -84,10 +84,11 @@ class Slot(IntEnum):
     J_ROWS = 31  #: (int block) the task's rows ``m`` (with ``J_WORLD``: their indices follow at ``J_INDEX``)
     J_INDEX = 32  #: (int block) the rows of ``data.J`` to take (m), then the support mask (n: 1 where a joint moves
     #: the frame)
+    LAW = 33  #: ``τ_law`` of the last step that broke a limit (n)
 
 
 #: Slots of the head.
-N_SLOTS = 33
+N_SLOTS = 34
 
 #: No task share (a joint-space law): ``W = M⁻¹``.
 J_NONE = 0
@@ -98,10 +99,10 @@ J_GIVEN = 2
 
 
 def qp_views(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The QP block :func:`qp_terms` writes, and its views ``H (n × n), g, C (n × n), l, u``."""
-    Q = np.zeros(2 * n * n + 3 * n)
-    H, C = Q[: n * n].reshape(n, n), Q[n * n : 2 * n * n].reshape(n, n)
-    g, l, u = Q[2 * n * n : 2 * n * n + n], Q[2 * n * n + n : 2 * n * n + 2 * n], Q[2 * n * n + 2 * n :]
+    """The QP block :func:`qp_terms` writes, and its views ``H (n × n), g (n), C (2n × n), l, u (2n)``."""
+    Q = np.zeros(3 * n * n + 5 * n)
+    H, C = Q[: n * n].reshape(n, n), Q[n * n : 3 * n * n].reshape(2 * n, n)
+    g, l, u = Q[3 * n * n : 3 * n * n + n], Q[3 * n * n + n : 3 * n * n + 3 * n], Q[3 * n * n + 3 * n :]
     return Q, H, g, C, l, u
 
 
@@ -111,7 +112,8 @@ def block_sizes(n: int) -> tuple[np.ndarray, np.ndarray]:
         Slot.TAU_LO: n, Slot.TAU_HI: n, Slot.RATE: n, Slot.Q_LO: n, Slot.Q_HI: n, Slot.V_MAX: n, Slot.A_STOP: n,
         Slot.PREV: n, Slot.BOX_LO: n, Slot.BOX_HI: n, Slot.A_LO: n, Slot.A_HI: n, Slot.DDQ: n, Slot.SOURCE_LO: n,
         Slot.SOURCE_HI: n, Slot.GRAVITY: 3, Slot.DT: 1, Slot.T_PREV: 1, Slot.BODIES: n * N_BODY_COLUMNS,
-        Slot.WORK: n * N_BODY_WORK, Slot.MINV: n * n, Slot.SCRATCH: 5 * n * n + 2 * n, Slot.WEIGHTS: 2,
+        Slot.WORK: n * N_BODY_WORK, Slot.FACTOR: 2 * n * n + n, Slot.SCRATCH: 3 * n * n + 3 * n, Slot.WEIGHTS: 2,
+        Slot.LAW: n,
     }  # fmt: skip
     ints = np.zeros(N_SLOTS + n + n * N_BODY_INTS + 6 + n, dtype=np.int64)
     offset = 0
@@ -198,7 +200,7 @@ def check_step(t: float, F: np.ndarray, I: np.ndarray, q: np.ndarray, v: np.ndar
     bound (``(q̇_max − q̇)/dt``, about 2000 rad/s² for a Panda wrist at rest) is within what a torque inside its
     box can cause, so no cheaper test clears it. Leaves this step's torque box (``BOX_LO``, ``BOX_HI``),
     acceleration bounds and ``q̈`` of ``τ_law`` in ``F`` for :func:`qp_terms`. A ``t`` at or before the last
-    step's starts afresh: no rate box (a new run).
+    step's starts afresh: no rate box (a new run). A ``τ_law`` that breaks a limit is copied to ``LAW``.
     """
     n = I[Slot.N]
     t_prev = I[Slot.T_PREV]
@@ -241,6 +243,10 @@ def check_step(t: float, F: np.ndarray, I: np.ndarray, q: np.ndarray, v: np.ndar
             I[active + j] = 0
         I[Slot.HAS_PREV] = 1
         I[Slot.SOLVED] = 0
+    else:
+        law = I[Slot.LAW]
+        for j in range(n):
+            F[law + j] = tau[j]
     return broken
 
 
@@ -261,41 +267,46 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
              out: np.ndarray) -> int:  # fmt: skip  # pragma: no cover - compiled
     r"""The step's torque when removing (part of) the posture's share meets the limits, else its QP.
 
-    First the posture's share gives way: with the task share ``τ_T = Jᵀ Λ J M⁻¹ τ_law`` and the null-space share
-    ``τ_N = τ_law − τ_T``, every constraint is linear in ``s`` along ``τ(s) = τ_T + s τ_N``; if some ``s`` in
-    ``[0, 1]`` meets them all, the largest is taken, ``τ(s)`` is written to ``out`` and 1 returned (the task force,
-    hence the task acceleration, is exactly the law's). Else the QP around ``τ_T`` is written into ``Q``
-    (:func:`qp_views`: ``H = W / w₀``, ``g = −H τ_T``, ``C = D M⁻¹``, ``l, u``) and 2 returned; 0 if ``M`` or
-    ``JM⁻¹Jᵀ`` is not positive definite.
+    With ``M_k = L Lᵀ`` (``M``'s upper triangle is read: ``pin.crba``'s), ``h_k = τ_law − M_k q̈_law`` and the task
+    rows' Jacobian ``J`` (``J_WORLD``: the task's rows of ``data.J`` (``Jsrc``) on the frame's support;
+    ``J_GIVEN``: ``Jsrc`` itself; ``J_NONE``: none), ``B = J L⁻ᵀ`` and ``Π = Bᵀ(BBᵀ)⁻¹B`` (the task share in the
+    scaled torque ``L⁻¹τ``; it depends on the row space of ``J`` only):
 
-    ``M`` is ``M_k`` (its upper triangle is read: ``pin.crba``'s), ``Jsrc`` ``data.J`` (``J_WORLD``: the task's rows
-    on the frame's support are taken from it) or the task rows' Jacobian itself (``J_GIVEN``). With
-    ``P = M⁻¹Jᵀ(JM⁻¹Jᵀ)⁻¹JM⁻¹`` (it depends on the row space of ``J`` only), ``p = P τ_law``, ``s = τ_lawᵀ P τ_law``:
+    1. the task share ``τ_T = L Π L⁻¹ τ_law`` and the posture's ``τ_N = τ_law − τ_T``; every constraint is linear
+       along ``τ(s) = τ_T + s τ_N``: if some ``s ∈ [0, 1]`` meets them all, the largest is taken, ``τ(s)`` is
+       written to ``out`` and 1 returned (the task force is exactly the law's);
+    2. else the QP in ``y`` with ``τ = L y + h_k`` is written into ``Q`` (:func:`qp_views`) and 2 returned:
 
-    .. math::  W = M^{-1} + (\beta\kappa - 1) P - \beta(\kappa - 1)\, p p^\top / s
+       .. math::  \tfrac12 (y - y_T)^\top H (y - y_T), \quad H = I + (\beta\kappa - 1)\,\Pi
+                  - \beta(\kappa - 1)\,\tilde p \tilde p^\top / \|\tilde p\|^2, \quad \tilde p = \Pi L^{-1} \tau_{law}
 
-    (the last term only where ``s > 0``; ``W = M⁻¹`` with ``J_NONE``, where ``τ_T = 0``: the whole torque is the
-    "posture's"), ``w₀`` its largest diagonal entry. The acceleration rows are ``a_lo + M⁻¹h ≤ M⁻¹τ ≤ a_hi + M⁻¹h``
-    with ``M⁻¹h = M⁻¹τ_law − q̈_law``, each scaled by ``D`` to unit norm. Leaves ``M⁻¹`` in ``MINV``.
+       (``LᵀWL`` for the metric ``W`` of :mod:`robust_ts.control.constrained`: ``LᵀM⁻¹L = I``, so ``H``'s
+       eigenvalues are 1, ``β`` and ``βκ``, whatever the arm's inertia; ``y_T = L⁻¹(τ_T − h_k)``), rows
+       ``τ_lo − h ≤ L y ≤ τ_hi − h`` (the box) and ``a_lo ≤ L⁻ᵀ y ≤ a_hi`` (``q̈ = M⁻¹(τ − h) = L⁻ᵀ y``), each
+       scaled to unit norm.
+
+    Leaves ``L``, ``L⁻¹`` and ``h_k`` in ``FACTOR``. Returns 0 if ``M`` or ``BBᵀ`` is not positive definite.
     """
     n = I[Slot.N]
     mode = I[Slot.J_MODE]
     m = I[Slot.J_ROWS] if mode != J_NONE else 0
     beta, kappa = F[I[Slot.WEIGHTS]], F[I[Slot.WEIGHTS] + 1]
     H = Q[: n * n].reshape((n, n))
-    C = Q[n * n : 2 * n * n].reshape((n, n))
-    g = Q[2 * n * n : 2 * n * n + n]
-    lo_out = Q[2 * n * n + n : 2 * n * n + 2 * n]
-    hi_out = Q[2 * n * n + 2 * n : 2 * n * n + 3 * n]
+    C = Q[n * n : 3 * n * n].reshape((2 * n, n))
+    g = Q[3 * n * n : 3 * n * n + n]
+    lo_out = Q[3 * n * n + n : 3 * n * n + 3 * n]
+    hi_out = Q[3 * n * n + 3 * n : 3 * n * n + 5 * n]
+    f0 = I[Slot.FACTOR]
+    L = F[f0 : f0 + n * n].reshape((n, n))
+    Li = F[f0 + n * n : f0 + 2 * n * n].reshape((n, n))
+    h = F[f0 + 2 * n * n : f0 + 2 * n * n + n]
     s0 = I[Slot.SCRATCH]
-    L = F[s0 : s0 + n * n].reshape((n, n))
-    Minv = F[I[Slot.MINV] : I[Slot.MINV] + n * n].reshape((n, n))
-    X = F[s0 + n * n : s0 + 2 * n * n].reshape((n, n))  # rows 0..m-1: J M⁻¹
-    G = F[s0 + 2 * n * n : s0 + 3 * n * n].reshape((n, n))  # Φ and its factor (m × m)
-    Y = F[s0 + 3 * n * n : s0 + 4 * n * n].reshape((n, n))  # rows 0..m-1: Φ⁻¹ J M⁻¹
-    J = F[s0 + 4 * n * n : s0 + 5 * n * n].reshape((n, n))  # rows 0..m-1: the task rows' Jacobian
-    w = F[s0 + 5 * n * n : s0 + 5 * n * n + n]
-    p = F[s0 + 5 * n * n + n : s0 + 5 * n * n + 2 * n]
+    J = F[s0 : s0 + n * n].reshape((n, n))  # rows 0..m-1: the task rows' Jacobian
+    Z = F[s0 + n * n : s0 + 2 * n * n].reshape((n, n))  # columns 0..m-1: L⁻¹ Jᵀ = Bᵀ
+    G = F[s0 + 2 * n * n : s0 + 3 * n * n].reshape((n, n))  # BBᵀ and its factor (m × m)
+    u = F[s0 + 3 * n * n : s0 + 3 * n * n + n]  # L⁻¹ τ_law
+    pt = F[s0 + 3 * n * n + n : s0 + 3 * n * n + 2 * n]  # p̃ = Π L⁻¹ τ_law
+    tT = F[s0 + 3 * n * n + 2 * n : s0 + 3 * n * n + 3 * n]  # τ_T
     if mode == J_WORLD:
         rows, mask = I[Slot.J_INDEX], I[Slot.J_INDEX] + m
         for r in range(m):
@@ -305,8 +316,7 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
         for r in range(m):
             for c in range(n):
                 J[r, c] = Jsrc[r, c]
-    # Cholesky of M (upper triangle read), then M⁻¹
-    for j in range(n):
+    for j in range(n):  # L Lᵀ = M (upper triangle read)
         acc = M[j, j]
         for k in range(j):
             acc -= L[j, k] * L[j, k]
@@ -318,36 +328,40 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / L[j, j]
-    for c in range(n):
-        for i in range(n):  # forward: L y = e_c
+        for i in range(j):
+            L[i, j] = 0.0
+    for c in range(n):  # L⁻¹ (lower triangular), column by column
+        for i in range(n):
             acc = 1.0 if i == c else 0.0
-            for k in range(i):
-                acc -= L[i, k] * w[k]
-            w[i] = acc / L[i, i]
-        for i in range(n - 1, -1, -1):  # backward: Lᵀ x = y
-            acc = w[i]
-            for k in range(i + 1, n):
-                acc -= L[k, i] * Minv[k, c]
-            Minv[i, c] = acc / L[i, i]
+            for k in range(c, i):
+                acc -= L[i, k] * Li[k, c]
+            Li[i, c] = acc / L[i, i] if i >= c else 0.0
+    ddq = F[I[Slot.DDQ] : I[Slot.DDQ] + n]
+    for i in range(n):  # u = L⁻¹ τ_law; h = τ_law − M q̈_law
+        acc, hm = 0.0, 0.0
+        for k in range(n):
+            acc += Li[i, k] * tau[k]
+            hm += (M[i, k] if k >= i else M[k, i]) * ddq[k]
+        u[i], h[i] = acc, tau[i] - hm
     for i in range(n):
         for j in range(n):
-            H[i, j] = Minv[i, j]
+            H[i, j] = 1.0 if i == j else 0.0
     if m > 0:
-        for r in range(m):  # X = J M⁻¹
-            for c in range(n):
+        for r in range(m):  # Z = L⁻¹ Jᵀ
+            for i in range(n):
                 acc = 0.0
-                for k in range(n):
-                    acc += J[r, k] * Minv[k, c]
-                X[r, c] = acc
-        trace = 0.0
-        for r in range(m):  # Φ = X Jᵀ (lower triangle), then its Cholesky in place
+                for k in range(i + 1):
+                    acc += Li[i, k] * J[r, k]
+                Z[i, r] = acc
+        for r in range(m):  # G = Zᵀ Z, then its Cholesky in place (lower triangle)
             for c in range(r + 1):
                 acc = 0.0
                 for k in range(n):
-                    acc += X[r, k] * J[c, k]
+                    acc += Z[k, r] * Z[k, c]
                 G[r, c] = acc
-            trace += G[r, r]
-        shift = 1e-12 * trace
+        shift = 0.0
+        for r in range(m):
+            shift += 1e-12 * G[r, r]
         for j in range(m):
             acc = G[j, j] + shift
             for k in range(j):
@@ -360,79 +374,109 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
                 for k in range(j):
                     acc -= G[i, k] * G[j, k]
                 G[i, j] = acc / G[j, j]
-        for c in range(n):  # Y = Φ⁻¹ X, column by column
-            for i in range(m):
-                acc = X[i, c]
-                for k in range(i):
-                    acc -= G[i, k] * Y[k, c]
-                Y[i, c] = acc / G[i, i]
-            for i in range(m - 1, -1, -1):
-                acc = Y[i, c]
-                for k in range(i + 1, m):
-                    acc -= G[k, i] * Y[k, c]
-                Y[i, c] = acc / G[i, i]
-        s = 0.0
-        for i in range(n):  # P = Xᵀ Y; p = P τ_law
-            acc_p = 0.0
-            for j in range(n):
+        # Π = Z G⁻¹ Zᵀ: with G = R Rᵀ, Π = (Z R⁻ᵀ)(Z R⁻ᵀ)ᵀ; overwrite Z by Z R⁻ᵀ (rows solve R x = z_i)
+        for i in range(n):
+            for r in range(m):
+                acc = Z[i, r]
+                for k in range(r):
+                    acc -= G[r, k] * Z[i, k]
+                Z[i, r] = acc / G[r, r]
+        for i in range(n):
+            for j in range(i + 1):
                 acc = 0.0
                 for r in range(m):
-                    acc += X[r, i] * Y[r, j]
+                    acc += Z[i, r] * Z[j, r]
                 H[i, j] += (beta * kappa - 1.0) * acc
-                acc_p += acc * tau[j]
-            p[i] = acc_p
-            s += acc_p * tau[i]
+                if j < i:
+                    H[j, i] = H[i, j]
+        s = 0.0
+        for i in range(n):  # p̃ = Π u
+            acc = 0.0
+            for r in range(m):
+                zr = 0.0
+                for k in range(n):
+                    zr += Z[k, r] * u[k]
+                acc += Z[i, r] * zr
+            pt[i] = acc
+            s += acc * acc
         if s > 0.0 and kappa != 1.0:
             c1 = beta * (kappa - 1.0) / s
             for i in range(n):
                 for j in range(n):
-                    H[i, j] -= c1 * p[i] * p[j]
-    # the shares: τ_T = M p (p = P τ_law = M⁻¹ τ_T), τ_N = τ_law − τ_T; then the posture's share first
-    tT = w  # (reuses the forward-solve scratch); a joint-space law has no posture share: the QP centred on τ_law
-    for i in range(n):
-        acc = tau[i] if m == 0 else 0.0
-        if m > 0:
-            for j in range(n):
-                acc += (M[i, j] if j >= i else M[j, i]) * p[j]
-        tT[i] = acc
-    ddq = F[I[Slot.DDQ] : I[Slot.DDQ] + n]
+                    H[i, j] -= c1 * pt[i] * pt[j]
+        for i in range(n):  # τ_T = L p̃
+            acc = 0.0
+            for k in range(i + 1):
+                acc += L[i, k] * pt[k]
+            tT[i] = acc
+    else:  # a joint-space law: no posture share; the QP centred on τ_law
+        for i in range(n):
+            pt[i], tT[i] = u[i], tau[i]
+    # 1. the posture's share first: the largest s in [0, 1] with τ_T + s τ_N meeting every constraint
     alo, ahi, blo, bhi = I[Slot.A_LO], I[Slot.A_HI], I[Slot.BOX_LO], I[Slot.BOX_HI]
     s_lo, s_hi = 0.0, 1.0
     for i in range(n):  # the box: lo ≤ τ_T + s τ_N ≤ hi
-        d = tau[i] - tT[i]
-        s_lo, s_hi = _interval(s_lo, s_hi, tT[i], d, F[blo + i], F[bhi + i])
-    for i in range(n):  # the rows: a_lo ≤ q̈(s) = q̈_law − (1 − s) M⁻¹τ_N ≤ a_hi
+        s_lo, s_hi = _interval(s_lo, s_hi, tT[i], tau[i] - tT[i], F[blo + i], F[bhi + i])
+    for i in range(n):  # the rows: a_lo ≤ q̈(s) = q̈_law − (1 − s) b ≤ a_hi, b = M⁻¹τ_N = L⁻ᵀ(u − p̃)
         b = 0.0
-        for j in range(n):
-            b += Minv[i, j] * (tau[j] - tT[j])
+        for k in range(i, n):
+            b += Li[k, i] * (u[k] - pt[k])
         s_lo, s_hi = _interval(s_lo, s_hi, ddq[i] - b, b, F[alo + i], F[ahi + i])
-    if s_lo <= s_hi:
+    if m > 0 and s_lo <= s_hi:
         for i in range(n):
             out[i] = tT[i] + s_hi * (tau[i] - tT[i])
         return 1
-    scale = 0.0
+    # 2. the QP in y (τ = L y + h), around y_T = L⁻¹(τ_T − h) = p̃ − L⁻¹h
     for i in range(n):
-        scale = max(scale, H[i, i])
-    for i in range(n):  # symmetric to the bit (P = XᵀY is only up to round-off), largest diagonal entry 1
-        for j in range(i + 1):
-            H[i, j] = H[j, i] = 0.5 * (H[i, j] + H[j, i]) / scale
+        acc = 0.0
+        for k in range(i + 1):
+            acc += Li[i, k] * h[k]
+        out[i] = pt[i] - acc  # y_T (out is scratch until the solve)
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += H[i, j] * tT[j]
+            acc += H[i, j] * out[j]
         g[i] = -acc
-    for i in range(n):
-        norm, minv_tau = 0.0, 0.0
-        for j in range(n):
-            norm += Minv[i, j] * Minv[i, j]
-            minv_tau += Minv[i, j] * tau[j]
+    for i in range(n):  # box rows: L y ∈ [τ_lo − h, τ_hi − h]; acceleration rows: L⁻ᵀ y ∈ [a_lo, a_hi]
+        norm = 0.0
+        for k in range(i + 1):
+            norm += L[i, k] * L[i, k]
         norm = np.sqrt(norm)
-        minv_h = minv_tau - ddq[i]
-        for j in range(n):
-            C[i, j] = Minv[i, j] / norm
-        lo_out[i] = max((F[alo + i] + minv_h) / norm, -1e20)
-        hi_out[i] = min((F[ahi + i] + minv_h) / norm, 1e20)
+        for k in range(n):
+            C[i, k] = L[i, k] / norm
+        lo_out[i] = max((F[blo + i] - h[i]) / norm, -1e20)
+        hi_out[i] = min((F[bhi + i] - h[i]) / norm, 1e20)
+        norm = 0.0
+        for k in range(i, n):
+            norm += Li[k, i] * Li[k, i]
+        norm = np.sqrt(norm)
+        for k in range(n):
+            C[n + i, k] = Li[k, i] / norm
+        lo_out[n + i] = max(F[alo + i] / norm, -1e20)
+        hi_out[n + i] = min(F[ahi + i] / norm, 1e20)
     return 2
+
+
+@njit(cache=True)
+def torque_of(F: np.ndarray, I: np.ndarray, y: np.ndarray, tau: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``τ = L y + h_k`` of the last :func:`qp_terms`."""
+    n = I[Slot.N]
+    f0 = I[Slot.FACTOR]
+    L = F[f0 : f0 + n * n].reshape((n, n))
+    h = F[f0 + 2 * n * n : f0 + 2 * n * n + n]
+    for i in range(n):
+        acc = h[i]
+        for k in range(i + 1):
+            acc += L[i, k] * y[k]
+        tau[i] = acc
+
+
+@njit(cache=True)
+def finish_qp(F: np.ndarray, I: np.ndarray, y: np.ndarray, tau: np.ndarray, tol: float) -> int:  # pragma: no cover
+    """:func:`torque_of` then :func:`active_set` (with ``τ_law`` from ``LAW``), in one call."""
+    torque_of(F, I, y, tau)
+    n = I[Slot.N]
+    return active_set(F, I, F[I[Slot.LAW] : I[Slot.LAW] + n], tau, tol)
 
 
 @njit(cache=True)
@@ -442,7 +486,8 @@ def active_set(F: np.ndarray, I: np.ndarray, tau_law: np.ndarray, tau: np.ndarra
     ``tol`` of ``q̈``, :data:`LimitBit.RELAXED` where ``q̈`` is past its bound by more), the last torque becomes
     ``tau``. Returns the OR of the joints' bits."""
     n = I[Slot.N]
-    Minv = F[I[Slot.MINV] : I[Slot.MINV] + n * n].reshape((n, n))
+    Li = F[I[Slot.FACTOR] + n * n : I[Slot.FACTOR] + 2 * n * n].reshape((n, n))
+    w = F[I[Slot.SCRATCH] : I[Slot.SCRATCH] + n]
     blo, bhi, tlo, thi = I[Slot.BOX_LO], I[Slot.BOX_HI], I[Slot.TAU_LO], I[Slot.TAU_HI]
     alo, ahi, slo, shi = I[Slot.A_LO], I[Slot.A_HI], I[Slot.SOURCE_LO], I[Slot.SOURCE_HI]
     ddq, prev, active = I[Slot.DDQ], I[Slot.PREV], I[Slot.ACTIVE]
@@ -458,12 +503,17 @@ def active_set(F: np.ndarray, I: np.ndarray, tau_law: np.ndarray, tau: np.ndarra
             bits |= _TORQUE if hi == F[thi + j] else _RATE
         tau[j] = x
         I[active + j] = bits
+    for i in range(n):  # w = L⁻¹ (τ − τ_law); q̈ = q̈_law + L⁻ᵀ w
+        acc = 0.0
+        for k in range(i + 1):
+            acc += Li[i, k] * (tau[k] - tau_law[k])
+        w[i] = acc
     for j in range(n):
         a = F[ddq + j]
-        for k in range(n):
-            a += Minv[j, k] * (tau[k] - tau_law[k])
+        for k in range(j, n):
+            a += Li[k, j] * w[k]
         lo, hi = F[alo + j], F[ahi + j]
-        span = tol * (1.0 + abs(a))
+        span = 100.0 * tol * (1.0 + abs(a))  # the rows are met to the solver's tolerance in the scaled y
         bits = 0
         if a <= lo + span:
             bits |= int(F[slo + j])

@@ -110,10 +110,15 @@ class Result:
 
     @property
     def constrained(self) -> np.ndarray | None:
-        """Samples where a constrained controller had a constraint active (``None``: no limits). ``(N,)`` bool"""
+        """Samples where a constrained controller's torque was not its law's: a constraint active, or ``tau`` ≠
+        ``tau_law`` (``None``: no limits). ``(N,)`` bool"""
         if self.limits_active is None:
             return None
-        return np.any(np.asarray(self.limits_active) != 0, axis=1)
+        out = np.any(np.asarray(self.limits_active) != 0, axis=1)
+        if self.tau_law is not None:
+            law = np.asarray(self.tau_law)
+            out |= np.any((law != self.tau) & np.isfinite(law), axis=1)
+        return out
 
     @property
     def lyapunov_margin(self) -> np.ndarray | None:
