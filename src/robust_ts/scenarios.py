@@ -445,6 +445,7 @@ def pose_scenario(
     limits = None
     if constraints is not None:
         limits = JointLimits.from_model(split.known, rate=rate_limit, control_period=dt, q_ref=q0)
+        limits = replace(limits, effort_scale=float(effort_scale))  # the arm's own limits are the URDF's × this
     design = design_gains(
         split.known, task, reference, uncertainty, dt, q0=q0, duration=min(duration, period), bandwidth=bandwidth,
         K=K, alpha=alpha, max_loop_gain=rate_dt, phi_floor=phi_floor, phi_rate=phi_rate, normalise=normalise,
