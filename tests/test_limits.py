@@ -16,7 +16,7 @@ import pytest
 import robust_ts as rts
 from robust_ts.analysis.metrics import constraint_report, limits_summary, summary
 from robust_ts.control.constrained import LimitedStep
-from robust_ts.control.limit_kernels import LimitBit, Slot, viability_bounds
+from robust_ts.control.limit_kernels import LimitBit, viability_bounds
 from robust_ts.control.limits import JointLimits
 from robust_ts.errors import InvalidArgument
 from robust_ts.simulation.health import assess
@@ -145,6 +145,22 @@ def test_the_step_meets_the_torque_box_and_says_which_joints_bind():
     assert all("torque" in kinds for kinds in report.describe().values())
 
 
+def test_a_square_task_and_a_joint_space_law_meet_the_box_too():
+    """m = n (the UR5's 6-D pose: no null space, no posture share) and joint PD (no task: W = M⁻¹)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ur5 = rts.scenarios.pose_scenario("ur5", duration=1.0, constraints="qp", effort_scale=0.05)
+    d = case().settings["design"]
+    tight = JointLimits.from_model(d.model, effort_scale=0.05, control_period=1e-3)
+    pd = rts.scenarios.joint_pd_baseline(d.model, d.task, d.reference, case().q0, 1.0, 2 * d.K, limits=tight)
+    for ctrl, q in ((ur5.controller, ur5.q0), (pd, case().q0)):
+        tau = ctrl(0.0, q, np.zeros(len(q))).copy()
+        limits = ctrl.limits
+        assert np.all(tau <= limits.effort_upper) and np.all(tau >= limits.effort_lower)
+        report = ctrl.last.constraints
+        assert report.solved and report.status == "solved" and np.any(report.active & LimitBit.TORQUE)
+
+
 def test_a_constrained_controller_leaves_the_compiled_loop():
     ctrl = case().controller
     log = ctrl.new_log(8)
@@ -178,7 +194,7 @@ def test_the_posture_gives_way_first_and_the_task_acceleration_is_kept():
     null = np.linalg.svd(J0)[2][-1]  # the self-motion at the start: the pose barely moves, the posture pulls back
     q = q0 + 0.1 * null / np.max(np.abs(null))
     tau_law = plain(0.0, q, v).copy()
-    M, J, Minv, Lam = _shares(plain, q, v)
+    _M, J, Minv, Lam = _shares(plain, q, v)
     tau_T = J.T @ Lam @ J @ Minv @ tau_law
     tau_N = tau_law - tau_T
     share = np.where(np.sign(tau_N) == np.sign(tau_law), np.abs(tau_N) / np.abs(tau_law), 0.0)
@@ -204,7 +220,7 @@ def test_past_the_posture_the_task_force_keeps_its_direction():
     plain = law_of(case().controller)
     q, v = case().q0, np.zeros(7)
     tau_law = plain(0.0, q, v).copy()
-    M, J, Minv, Lam = _shares(plain, q, v)
+    _M, J, Minv, Lam = _shares(plain, q, v)
     limits = JointLimits.from_model(plain.model, effort=np.maximum(np.abs(tau_law) * 0.6, 1e-3), control_period=1e-3)
     force = lambda x: Lam @ J @ Minv @ x  # noqa: E731
     angles = []
@@ -251,7 +267,7 @@ def test_a_joint_near_its_stop_brakes_in_time():
     tau = step.compute(0.0, q, v).copy()
     report = step.report
     assert report.solved and report.active[6] & LimitBit.VIABILITY
-    a_lo, a_hi = limits.acceleration_bounds(q, v)
+    _a_lo, a_hi = limits.acceleration_bounds(q, v)
     ddq = pin.aba(model, data, q, v, tau)
     assert 0.0 < a_hi[6] < 200.0 and ddq[6] == pytest.approx(a_hi[6], rel=1e-4)
     q1, v1 = q[6] + 1e-3 * v[6] + 0.5e-6 * ddq[6], v[6] + 1e-3 * ddq[6]

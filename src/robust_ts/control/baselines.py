@@ -312,7 +312,7 @@ class JointPDGravity:
         law = self._law
         self._limited, _ = limited_step(self, limits, law, law)
         if self._limited is not None:
-            self.compute = self._limited.compute  # type: ignore[method-assign]
+            self.compute = self._limited.compute  # type: ignore[method-assign,assignment]
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
         """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)``

@@ -89,8 +89,9 @@ DIRECTION_WEIGHT = 10.0
 #: The slack QP's weight on a row's violation, relative to the torque metric.
 SLACK_WEIGHT = 1e6
 #: A constraint within this (relative) of its bound at the solution is active.
-ACTIVE_TOL = 1e-7
+ACTIVE_TOL = 1e-6
 _RELAXED = int(LimitBit.RELAXED)
+_ROWS = int(Slot.ROWS)
 
 
 class LimitsWarning(RobustTSWarning, RuntimeWarning):
@@ -219,9 +220,12 @@ class LimitedStep:
         self._law_tau = F[I[Slot.LAW] : I[Slot.LAW] + n]  # written by the check when τ_law breaks a limit
         self._M, self._Jw = self._data.M, self._data.J  # views Pinocchio updates in place (as the engine's)
         dense = proxsuite.proxqp.dense
-        self._qp = dense.QP(n, 0, 2 * n, False)
-        self._settings(self._qp.settings, proxsuite)
-        self._qp_started = False
+        # the QP with the box's rows and the acceleration rows, and with the box's only (qp_terms says which serves)
+        self._qps = {2: dense.QP(n, 0, 2 * n, False), 1: dense.QP(n, 0, n, False)}
+        for qp in self._qps.values():
+            self._settings(qp.settings, proxsuite)
+        self._started = {1: False, 2: False}
+        self._rows_views = {2: (self._C, self._l, self._u), 1: (self._C[:n], self._l[:n], self._u[:n])}
         self._slack: Any = None
         self._proxsuite = proxsuite
         self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -231,15 +235,17 @@ class LimitedStep:
         self._last_law: np.ndarray = self._law_tau
         self._status = "feasible"
         self._iterations = 0
+        self._solver: Any = None  # the QP whose solve gave the last step's torque (its iterations)
         self._qidx = self._q_index()
         self.compute = self._make_compute()
 
     @staticmethod
     def _settings(settings: Any, proxsuite: Any) -> None:
         """The solver's settings: ``y`` is unit scaled (``H``'s eigenvalues 1, β, βκ; rows of unit norm), so an
-        absolute 10⁻⁷ is a torque to about 10⁻⁷ N·m and no preconditioner is needed (it would be stale anyway: the
-        matrices change every step)."""
-        settings.eps_abs = 1e-7
+        absolute 10⁻⁶ is a torque to about 10⁻⁶ N·m (the box is then met exactly by the clip of
+        :func:`~robust_ts.control.limit_kernels.active_set`) and no preconditioner is needed (it would be stale
+        anyway: the matrices change every step)."""
+        settings.eps_abs = 1e-6
         settings.eps_rel = 0.0
         settings.verbose = False
         settings.max_iter = 200
@@ -303,27 +309,27 @@ class LimitedStep:
         tau = self._tau
         how = qp_terms(F, I, self._M, J, law_tau, self._Q, tau)
         if how == 1:  # the posture's share gave way, the task share is the law's
-            self._status, self._iterations = "posture", 0
+            self._status, self._iterations, self._solver = "posture", 0, None
             if active_set(F, I, law_tau, tau, ACTIVE_TOL) & _RELAXED:
                 self._relaxed(t)
             return tau
         if how == 0:
             raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
-        qp = self._qp
-        if self._qp_started:
-            qp.update(self._H, self._g, None, None, self._C, self._l, self._u)
+        rows = int(I[_ROWS])
+        qp, (C, lo, hi) = self._qps[rows], self._rows_views[rows]
+        if self._started[rows]:
+            qp.update(self._H, self._g, None, None, C, lo, hi)
         else:
-            qp.init(self._H, self._g, None, None, self._C, self._l, self._u, compute_preconditioner=False)
-            self._qp_started = True
+            qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
+            self._started[rows] = True
         qp.solve()
         results = qp.results
-        info = results.info
-        if info.status == self._solved_status:
+        if results.info.status == self._solved_status:
             y = results.x
-            self._status, self._iterations = "solved", info.iter
+            self._status, self._solver = "solved", qp  # (its iterations are read when a report asks)
         else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
             y, self._iterations = self._solve_slack()
-            self._status = "relaxed"
+            self._status, self._solver = "relaxed", None
         if finish_qp(F, I, y, tau, ACTIVE_TOL) & _RELAXED:
             self._relaxed(t)
         return tau
@@ -367,7 +373,7 @@ class LimitedStep:
     def _task_jacobian(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """The task's own ``J`` (a task whose rows are not the frame Jacobian's)."""
         c = self.controller
-        terms = c.model.terms_at(q, v, self._terms_fid)
+        terms = c.model.terms_at(q, v, self._fid)
         return np.asarray(c.task.state(terms, v, c.reference(float(t))).J, float)
 
     def call(self, law_call: Callable[[Any, Any, Any], np.ndarray]) -> Callable[[Any, Any, Any], np.ndarray]:
@@ -429,8 +435,9 @@ class LimitedStep:
         if not self.solved:
             law = np.array(self._last_law)
             return LimitReport(t, law, law.copy(), np.zeros(self.n, np.int64), False, "feasible")
+        iterations = self._iterations if self._solver is None else int(self._solver.results.info.iter)
         return LimitReport(t, self._law_tau.copy(), self._tau.copy(), self._active.copy(), True, self._status,
-                           self._iterations)  # fmt: skip
+                           iterations)  # fmt: skip
 
     def record(self, tau_law: np.ndarray, tau: np.ndarray, active: np.ndarray) -> bool:
         """Copy the last step into a log's rows; returns whether it was solved."""

@@ -310,7 +310,8 @@ def design_gains(
     effort_ratio = _effort_ratio(torque, effort)
     issues = _issues(path_rho, sigma, torque, effort, effort_ratio, singular_threshold,
                      uncertainty.mass_deviation, limits is not None)  # fmt: skip
-    share, shares = None, {}
+    share: float | None = None
+    shares: dict[str, float] = {}
     if limits is not None:
         share, shares = _limit_shares(known, traj, duration, 10 * path_samples, limits, uncertainty.mass_deviation)
         if share > 0 and not any("effort limit" in why for why in issues):

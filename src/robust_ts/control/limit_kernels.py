@@ -85,10 +85,11 @@ class Slot(IntEnum):
     J_INDEX = 32  #: (int block) the rows of ``data.J`` to take (m), then the support mask (n: 1 where a joint moves
     #: the frame)
     LAW = 33  #: ``τ_law`` of the last step that broke a limit (n)
+    ROWS = 34  #: (int block) out of :func:`qp_terms`: 2 if the QP needs its acceleration rows, else 1 (the box's only)
 
 
 #: Slots of the head.
-N_SLOTS = 34
+N_SLOTS = 35
 
 #: No task share (a joint-space law): ``W = M⁻¹``.
 J_NONE = 0
@@ -285,6 +286,11 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
        ``τ_lo − h ≤ L y ≤ τ_hi − h`` (the box) and ``a_lo ≤ L⁻ᵀ y ≤ a_hi`` (``q̈ = M⁻¹(τ − h) = L⁻ᵀ y``), each
        scaled to unit norm.
 
+    The acceleration rows are left out (``ROWS`` = 1: the QP's first ``n`` rows only) where no torque in the box can
+    break them: ``q̈_j`` over the box is ``q̈_law,j + Σ_k (M⁻¹)_jk [τ_lo,k − τ_law,k, τ_hi,k − τ_law,k]``; when that
+    interval lies inside ``[a_lo,j, a_hi,j]`` for every joint the rows cannot be active at the solution, so the
+    QP without them has the same one (the rate box, ±τ̇_max dt around the last torque, usually makes it so).
+
     Leaves ``L``, ``L⁻¹`` and ``h_k`` in ``FACTOR``. Returns 0 if ``M`` or ``BBᵀ`` is not positive definite.
     """
     n = I[Slot.N]
@@ -389,14 +395,17 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
                 H[i, j] += (beta * kappa - 1.0) * acc
                 if j < i:
                     H[j, i] = H[i, j]
+        zu = tT  # (scratch until τ_T is formed below) Zᵀu, then p̃ = Π u = Z (Zᵀ u)
+        for r in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += Z[k, r] * u[k]
+            zu[r] = acc
         s = 0.0
-        for i in range(n):  # p̃ = Π u
+        for i in range(n):
             acc = 0.0
             for r in range(m):
-                zr = 0.0
-                for k in range(n):
-                    zr += Z[k, r] * u[k]
-                acc += Z[i, r] * zr
+                acc += Z[i, r] * zu[r]
             pt[i] = acc
             s += acc * acc
         if s > 0.0 and kappa != 1.0:
@@ -426,7 +435,22 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jsrc: np.ndarray, tau:
         for i in range(n):
             out[i] = tT[i] + s_hi * (tau[i] - tT[i])
         return 1
-    # 2. the QP in y (τ = L y + h), around y_T = L⁻¹(τ_T − h) = p̃ − L⁻¹h
+    # 2. the QP in y (τ = L y + h), around y_T = L⁻¹(τ_T − h) = p̃ − L⁻¹h; its acceleration rows only if some
+    # torque in the box could break them
+    rows = 1
+    for j in range(n):
+        centre, radius = ddq[j], 0.0
+        for k in range(n):
+            mjk = 0.0  # (M⁻¹)_jk = Σ_i L⁻¹_ij L⁻¹_ik
+            for i in range(max(j, k), n):
+                mjk += Li[i, j] * Li[i, k]
+            mid, half = 0.5 * (F[blo + k] + F[bhi + k]), 0.5 * (F[bhi + k] - F[blo + k])
+            centre += mjk * (mid - tau[k])
+            radius += abs(mjk) * half
+        if centre - radius < F[alo + j] or centre + radius > F[ahi + j]:
+            rows = 2
+            break
+    I[Slot.ROWS] = rows
     for i in range(n):
         acc = 0.0
         for k in range(i + 1):
