@@ -345,6 +345,9 @@ def test_the_limits_case_qp_against_clipping():
     assert 0.0 < s_qp["constraint_active_fraction"] < 1.0
     full = summary(qp, limits=limits)
     assert all(f["code"] != "bound_violated" for f in full["reasons"])  # a failure is the limits', if any
+    kinds = constraint_report(qp)["active_fraction_by_kind"]
+    assert kinds["torque"] > 0 and kinds["viability"] + kinds["position"] > 0  # the wrist was held off its stop
+    assert limits.closest_approach(qp.q)[1] >= 0 > limits.closest_approach(clip.q)[1]
     CASE["qp_summary"] = s_qp
 
 

@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # the names for type checkers; at run time they load on first
     from robust_ts.analysis import check_coverage, summary, sweep  # type: ignore[no-redef]
     from robust_ts.control import (
         ExponentialDecay,
+        JointLimits,
         JointPDGravity,
         OperationalSpaceController,
         Posture,
@@ -64,6 +65,7 @@ _LAZY: dict[str, str] = {
     "summary": "robust_ts.analysis",
     "sweep": "robust_ts.analysis",
     "ExponentialDecay": "robust_ts.control",
+    "JointLimits": "robust_ts.control",
     "JointPDGravity": "robust_ts.control",
     "OperationalSpaceController": "robust_ts.control",
     "Posture": "robust_ts.control",
@@ -122,6 +124,7 @@ __all__ = [
     "FixedBounds",
     "Friction",
     "InvalidArgument",
+    "JointLimits",
     "JointPDGravity",
     "MassIntervalBounds",
     "MinimumJerk",

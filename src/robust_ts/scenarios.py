@@ -506,11 +506,11 @@ _POSE_KEYS = (
 
 #: The limits case of an arm (:func:`limits_scenario`): the keywords of :func:`pose_scenario` that make it. The
 #: Panda's: its figure-eight in 3 s instead of 4 (at 40 % of the torque the shoulder's demand then exceeds its limit
-#: on about 5 % of the path), the Franka's torque-rate limit (1000 N·m/s) and the wrist (joint 7) started 1.72 rad
-#: further round, so that the path's IK comes within 1.7° of its stop (2.8973 rad) and the unconstrained law's own
-#: null-space motion takes it past.
+#: for a while), the Franka's torque-rate limit (1000 N·m/s) and the wrist (joint 7) started 1.73 rad further round,
+#: so that the path's IK comes within 0.8° of its stop (2.8973 rad, at t = 2.28 s) and the unconstrained law's own
+#: null-space motion takes it 1.5° past.
 LIMITS_CASE: dict[str, dict[str, Any]] = {
-    "panda": {"home": (0.0, -0.5, 0.0, -2.2, 0.0, 1.8, 2.503), "period": 3.0, "rate_limit": 1000.0},
+    "panda": {"home": (0.0, -0.5, 0.0, -2.2, 0.0, 1.8, 2.515), "period": 3.0, "rate_limit": 1000.0},
 }
 
 

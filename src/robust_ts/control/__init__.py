@@ -7,8 +7,11 @@ from robust_ts.control.baselines import (
     OperationalSpaceController,
     computed_torque,
 )
+from robust_ts.control.constrained import ConstrainedLog, LimitedStep, LimitReport, LimitsWarning
 from robust_ts.control.design import GainDesign, GainDesignWarning, design_gains, robust_gains_for
 from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
+from robust_ts.control.limit_kernels import LimitBit
+from robust_ts.control.limits import JointLimits
 from robust_ts.control.phi import CompiledPhi, ExponentialDecay
 from robust_ts.control.posture import Posture
 from robust_ts.control.robust import RobustTaskSpaceController
@@ -24,12 +27,18 @@ __all__ = [
     "BaselineDiagnostics",
     "ChatteringWarning",
     "CompiledPhi",
+    "ConstrainedLog",
     "ControllerDiagnostics",
     "ExponentialDecay",
     "GainDesign",
     "GainDesignWarning",
     "IKJointTrajectory",
+    "JointLimits",
     "JointPDGravity",
+    "LimitBit",
+    "LimitReport",
+    "LimitedStep",
+    "LimitsWarning",
     "OperationalSpaceController",
     "Posture",
     "RobustTaskSpaceController",

@@ -88,7 +88,9 @@ TASK_WEIGHT = 1.0
 DIRECTION_WEIGHT = 10.0
 #: The slack QP's weight on a row's violation, relative to the torque metric.
 SLACK_WEIGHT = 1e6
-#: A constraint within this (relative) of its bound at the solution is active.
+#: A constraint within ``ACTIVE_TOL (10 + |bound|)`` of its bound at the solution is active (and a torque that close
+#: to the box is put on it); the solves are accurate to about 1e-8 (at ProxSuite's 1e-6 they returned "solved" up to
+#: 2e-4 away in warm-started steps, torques a few mN·m inside a bound they should sit on).
 ACTIVE_TOL = 1e-6
 _RELAXED = int(LimitBit.RELAXED)
 _ROWS = int(Slot.ROWS)
@@ -242,10 +244,10 @@ class LimitedStep:
     @staticmethod
     def _settings(settings: Any, proxsuite: Any) -> None:
         """The solver's settings: ``y`` is unit scaled (``H``'s eigenvalues 1, β, βκ; rows of unit norm), so an
-        absolute 10⁻⁶ is a torque to about 10⁻⁶ N·m (the box is then met exactly by the clip of
+        absolute 10⁻⁸ is a torque to about 10⁻⁸ N·m (the box is then met exactly by the clip of
         :func:`~robust_ts.control.limit_kernels.active_set`) and no preconditioner is needed (it would be stale
         anyway: the matrices change every step)."""
-        settings.eps_abs = 1e-6
+        settings.eps_abs = 1e-8
         settings.eps_rel = 0.0
         settings.verbose = False
         settings.max_iter = 200

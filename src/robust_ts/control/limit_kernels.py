@@ -505,10 +505,10 @@ def finish_qp(F: np.ndarray, I: np.ndarray, y: np.ndarray, tau: np.ndarray, tol:
 
 @njit(cache=True)
 def active_set(F: np.ndarray, I: np.ndarray, tau_law: np.ndarray, tau: np.ndarray, tol: float) -> int:
-    """After the solve: ``tau`` clipped to the box (exactly; a torque within ``tol`` of a bound is put on it), each
-    joint's active constraints written to the active set (torque or rate at the box, an acceleration bound within
-    ``tol`` of ``q̈``, :data:`LimitBit.RELAXED` where ``q̈`` is past its bound by more), the last torque becomes
-    ``tau``. Returns the OR of the joints' bits."""
+    """After the solve: ``tau`` clipped to the box (exactly; a torque within ``tol (10 + |bound|)`` of a bound is put
+    on it), each joint's active constraints written to the active set (torque or rate at the box, an acceleration
+    bound within ``tol (10 + |q̈|)`` of ``q̈``, :data:`LimitBit.RELAXED` where ``q̈`` is past its bound by more), the
+    last torque becomes ``tau``. Returns the OR of the joints' bits."""
     n = I[Slot.N]
     Li = F[I[Slot.FACTOR] + n * n : I[Slot.FACTOR] + 2 * n * n].reshape((n, n))
     w = F[I[Slot.SCRATCH] : I[Slot.SCRATCH] + n]
@@ -519,10 +519,10 @@ def active_set(F: np.ndarray, I: np.ndarray, tau_law: np.ndarray, tau: np.ndarra
     for j in range(n):
         bits = 0
         x, lo, hi = tau[j], F[blo + j], F[bhi + j]
-        if x <= lo + tol * (1.0 + abs(lo)):
+        if x <= lo + tol * (10.0 + abs(lo)):
             x = lo
             bits |= _TORQUE if lo == F[tlo + j] else _RATE
-        elif x >= hi - tol * (1.0 + abs(hi)):
+        elif x >= hi - tol * (10.0 + abs(hi)):
             x = hi
             bits |= _TORQUE if hi == F[thi + j] else _RATE
         tau[j] = x
@@ -537,7 +537,7 @@ def active_set(F: np.ndarray, I: np.ndarray, tau_law: np.ndarray, tau: np.ndarra
         for k in range(j, n):
             a += Li[k, j] * w[k]
         lo, hi = F[alo + j], F[ahi + j]
-        span = 100.0 * tol * (1.0 + abs(a))  # the rows are met to the solver's tolerance in the scaled y
+        span = tol * (10.0 + abs(a))
         bits = 0
         if a <= lo + span:
             bits |= int(F[slo + j])
