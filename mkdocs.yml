@@ -15,6 +15,7 @@ nav:
   - Getting started: index.md
   - The paper's case study: paper.md
   - Bounds and the 1 kHz law: bounds.md
+  - Limits inside the law: limits.md
   - Any URDF arm: arms.md
   - MuJoCo: mujoco.md
   - Your robot: robot.md
