@@ -161,6 +161,28 @@ def test_a_square_task_and_a_joint_space_law_meet_the_box_too():
         assert report.solved and report.status == "solved" and np.any(report.active & LimitBit.TORQUE)
 
 
+def test_a_position_task_takes_its_rows_of_the_world_aligned_jacobian():
+    """A 3-D position task on the UR5: the rows are the frame's world-aligned Jacobian's (no rotation rows, so not
+    data.J's), taken after the step's crba; the box is met."""
+    from robust_ts.control.limit_kernels import J_GIVEN
+
+    robot = rts.RobotModel.from_example_robot_data("ur5")
+    q0 = np.array(rts.scenarios.HOME["ur5"])
+    reference = rts.Circle(robot.frame_pose(q0).translation, 0.05, 1.0)
+    limits = JointLimits.from_model(robot, effort_scale=0.02, control_period=1e-3)
+    ctrl = rts.RobustTaskSpaceController(robot, rts.PositionTask("xyz"), reference, K=100.0, alpha=10.0, rho=5.0,
+                                         control_period=1e-3, limits=limits)  # fmt: skip
+    assert ctrl._limited._j_mode == J_GIVEN
+    tau = ctrl(0.0, q0, np.zeros(6))
+    assert np.all(np.abs(tau) <= limits.effort_upper) and ctrl.last.constraints.solved
+    model = robot.model
+    data = model.createData()
+    pin.crba(model, data, q0, pin.Convention.WORLD)
+    after_crba = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    exact = pin.computeFrameJacobian(model, model.createData(), q0, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(after_crba, exact, atol=1e-14)
+
+
 def test_a_constrained_controller_leaves_the_compiled_loop():
     ctrl = case().controller
     log = ctrl.new_log(8)
