@@ -6,14 +6,16 @@ solver warm-starts from the step before) and a stretch where none is (the check 
 state of its stretch, so the rate box and the warm start see what a run gives them; the unconstrained law is
 timed on the same states. :func:`test_ratios_to_the_unconstrained_step` times the cases interleaved
 (:func:`robust_ts.bench.interleaved`, the :data:`~robust_ts.bench.QUANTILE` quantile of the batches), prints the
-ratios and puts them in ``extra_info`` with the issue's targets (≤ 3× active, ≤ 1.2× none active). Nothing here
-asserts a wall-clock time::
+ratios and puts them in ``extra_info`` with the issue's targets (≤ 3× active, ≤ 1.2× none active), and the same
+ratios in process CPU time (``time.process_time``: what a loaded, shared host's descheduling does not inflate).
+Nothing here asserts a wall-clock time::
 
     python -m pytest benchmarks/test_limits_bench.py --benchmark-enable -n 0 -s
 """
 
 from __future__ import annotations
 
+import time
 import warnings
 
 import numpy as np
@@ -73,6 +75,19 @@ def _cycling(ctrl, states):
     return call
 
 
+def _cpu_us(fn, calls: int, rounds: int) -> float:
+    """The least process CPU time per call [µs] over ``rounds`` batches of ``calls`` calls."""
+    for _ in range(calls // 10 + 1):
+        fn()
+    best = float("inf")
+    for _ in range(rounds):
+        start = time.process_time_ns()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.process_time_ns() - start) / calls / 1e3)
+    return best
+
+
 def _calls() -> dict[str, object]:
     ctrl, plain, active, free = _built()
     return {PLAIN_ACTIVE: _cycling(plain, active), QP_ACTIVE: _cycling(ctrl, active),
@@ -100,6 +115,9 @@ def test_ratios_to_the_unconstrained_step(benchmark):
     samples = bench.interleaved(calls, number=STRETCH, rounds=100 if benchmark.enabled else 2)
     us = {case: bench.low_quantile(s) for case, s in samples.items()}
     ratios = {"active": us[QP_ACTIVE] / us[PLAIN_ACTIVE], "none active": us[QP_FREE] / us[PLAIN_FREE]}
+    n_cpu = (5, 10 * STRETCH) if benchmark.enabled else (1, STRETCH)
+    cpu = {case: _cpu_us(call, n_cpu[1], n_cpu[0]) for case, call in calls.items()}
+    ratios_cpu = {"active": cpu[QP_ACTIVE] / cpu[PLAIN_ACTIVE], "none active": cpu[QP_FREE] / cpu[PLAIN_FREE]}
     how = {}
     for t, q, v in active:
         ctrl(t, q, v)
@@ -107,10 +125,12 @@ def test_ratios_to_the_unconstrained_step(benchmark):
         how[status] = how.get(status, 0) + 1
     benchmark.group = "panda: limits inside the law"
     benchmark.name = f"{QP_ACTIVE} (ratios in extra_info)"
-    benchmark.extra_info.update({"targets": TARGETS, "us": us, "ratio_to_unconstrained": ratios,
-                                 "check_us": us[QP_FREE] - us[PLAIN_FREE], "active_steps_by_status": how})  # fmt: skip
+    benchmark.extra_info.update({"targets": TARGETS, "us": us, "ratio_to_unconstrained": ratios, "cpu_us": cpu,
+                                 "ratio_to_unconstrained_cpu": ratios_cpu, "check_us": us[QP_FREE] - us[PLAIN_FREE],
+                                 "active_steps_by_status": how})  # fmt: skip
     benchmark(calls[QP_ACTIVE])
     print("\npanda limits: " + ", ".join(f"{k} {us[k]:.2f} µs" for k in us)
           + f"; ratios {', '.join(f'{k} {r:.2f}x (target {TARGETS[k]:g}x)' for k, r in ratios.items())}; "
-          f"active steps by status {how}")  # fmt: skip
-    assert all(np.isfinite(r) and r > 0.0 for r in ratios.values())
+          f"in CPU time {', '.join(f'{k} {r:.2f}x' for k, r in ratios_cpu.items())} "
+          f"({', '.join(f'{k} {cpu[k]:.2f} µs' for k in cpu)}); active steps by status {how}")  # fmt: skip
+    assert all(np.isfinite(r) and r > 0.0 for r in [*ratios.values(), *ratios_cpu.values()])
