@@ -37,15 +37,18 @@ self-motion once the posture is gone: on the Panda's 3 s figure-eight at 40 % to
 RMS, joint position and velocity limits broken) where ``β = 1`` tracks to 8 mm with none broken; runs went away
 whenever ``βκ`` reached about 300. A controller with no task (joint PD) skips step 1 and uses ``W = M⁻¹``.
 
-**The solver**: ProxSuite's dense ProxQP (``proxsuite.proxqp.dense``, from the Pinocchio group), n variables, the
-box as its box constraints, warm-started from the last solve. Where the rows cannot be met inside the torque box
-(a joint that cannot brake hard enough within its torque limits) a second QP with a slack per row keeps the box
-and meets the rows as closely as it can; those joints are marked ``RELAXED``.
+**The solver**: ProxSuite's dense ProxQP (``proxsuite.proxqp.dense``, from the Pinocchio group), ``n`` variables,
+warm-started from the last solve. It solves in the scaled torque ``y`` with ``τ = L y + h_k``, ``M_k = L Lᵀ``,
+where ``H = LᵀWL`` has eigenvalues 1, ``β`` and ``βκ`` whatever the arm (in torques they spanned 10⁶ on the Panda);
+the box becomes ``n`` rows and the acceleration bounds ``n`` more, left out where no torque in the box can break
+them (an interval test through ``M⁻¹``). Where the rows cannot be met inside the torque box (a joint that cannot
+brake hard enough within its torque limits) a second QP with a slack per row keeps the box and meets the rows as
+closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once).
 
 **When τ_law is feasible nothing is done** and the step returns ``τ_law`` itself, bit for bit. The check is
 one compiled call (:func:`~robust_ts.control.limit_kernels.check_step`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` by
 the known model's articulated-body pass (no ``M_k`` formed) and the acceleration bounds; on the Panda it adds
-about 1 µs to a step (``benchmarks/test_limits_bench.py`` measures it as a ratio).
+1.5–2 µs to a 7–8 µs step (``benchmarks/test_limits_bench.py`` measures it as a ratio: 1.22–1.31×).
 
 A constrained controller runs its step in Python around the compiled law (its ``compiled_step`` is ``None``, so
 the simulators' compiled loop hands it back to the Python loop).

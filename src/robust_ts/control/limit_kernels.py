@@ -1,6 +1,6 @@
 r"""The limits layer's compiled parts: joint-acceleration bounds, the feasibility check of ``τ_law`` and the QP terms.
 
-Four kernels serve :class:`~robust_ts.control.constrained.LimitedStep` (the math is in
+These kernels serve :class:`~robust_ts.control.constrained.LimitedStep` (the math is in
 :mod:`robust_ts.control.limits`). They live outside :mod:`robust_ts.kernels` (whose every module stamps every
 cached kernel, :mod:`robust_ts.kernels.caching`) and read only it, as the fault wrapper's kernels do:
 
@@ -11,8 +11,10 @@ cached kernel, :mod:`robust_ts.kernels.caching`) and read only it, as the fault 
   torque and those acceleration bounds, with ``q̈ = M_k⁻¹(τ_law − h_k)`` from the known model's articulated-body
   pass, :func:`~robust_ts.kernels.aba.articulated_body_acceleration`): one call, no ``M_k`` formed. A feasible
   ``τ_law`` is the step's torque as it is;
-- :func:`qp_terms`: the dense QP ``min ½ τᵀHτ + gᵀτ`` s.t. ``l ≤ Cτ ≤ u``, ``l_box ≤ τ ≤ u_box`` when it is not;
-- :func:`active_set`: after the solve, each joint's active constraints (:class:`LimitBit`).
+- :func:`qp_terms`: when it is not, the torque with the posture's share scaled down (a ratio test), or the dense
+  QP in the scaled torque ``y`` (``τ = L y + h_k``);
+- :func:`finish_qp` (:func:`torque_of`, :func:`active_set`): after the solve, ``τ`` and each joint's active
+  constraints (:class:`LimitBit`).
 
 Everything is packed in one float block ``F`` and one int block ``I`` (:class:`Slot`; offsets in ``I``), so that
 a check is one call with five arrays.
