@@ -16,9 +16,10 @@ import pytest
 import robust_ts as rts
 from robust_ts.analysis.metrics import constraint_report, limits_summary, summary
 from robust_ts.control.constrained import LimitedStep
-from robust_ts.control.limit_kernels import LimitBit, viability_bounds
 from robust_ts.control.limits import JointLimits
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.limit_layout import LimitBit
+from robust_ts.kernels.viability import viability_bounds
 from robust_ts.simulation.health import assess
 from robust_ts.simulation.result import Result
 from robust_ts.simulation.simulate import _compiled_step
@@ -101,6 +102,26 @@ def test_acceleration_bounds_take_the_tightest_and_keep_position_over_velocity()
     assert hi[0] == pytest.approx((2.0 - 2.5) / 1e-3) and lo[0] <= hi[0]
 
 
+def test_the_layer_s_blocks_come_from_their_layouts_and_a_misfit_is_loud():
+    """Every buffer the compiled check and QP read is a field of two blocks declared once
+    (``kernels/limit_layout.py``): the sizes are the layouts', a wrong block is a LayoutError before any call, and a
+    short one an IndexError in the kernel, never a read past its end."""
+    from robust_ts.kernels.layout import LayoutError
+    from robust_ts.kernels.limit_check import check_step
+    from robust_ts.kernels.limit_layout import LimitBlocks, LimitField, float_layout, int_layout
+
+    step = case().controller._limited
+    blocks = step.blocks
+    assert blocks.block.size == float_layout(7, 6, 7).size and blocks.int_block.size == int_layout(7, 6, 7).size
+    assert np.shares_memory(step._tau, blocks.block) and np.shares_memory(step._H, blocks.block)
+    with pytest.raises(LayoutError):
+        blocks.check(blocks.block[:-1].copy(), blocks.int_block)
+    small = LimitBlocks(7, 0, 0)
+    with pytest.raises(IndexError, match="outside its buffer"):
+        check_step(0.0, small.block[:20].copy(), small.int_block, np.zeros(7), np.zeros(7), np.zeros(7))
+    assert np.isneginf(small.field(LimitField.T_PREV)[0])  # no step yet: the first has no rate box
+
+
 # --------------------------------------------------------------------------------------------- the QP layer
 def test_a_feasible_law_torque_is_returned_as_it_is():
     """Where τ_law meets every limit the step is τ_law to the bit: the robust law, computed torque, OSC, joint PD."""
@@ -164,7 +185,7 @@ def test_a_square_task_and_a_joint_space_law_meet_the_box_too():
 def test_a_position_task_takes_its_rows_of_the_world_aligned_jacobian():
     """A 3-D position task on the UR5: the rows are the frame's world-aligned Jacobian's (no rotation rows, so not
     data.J's), taken after the step's crba; the box is met."""
-    from robust_ts.control.limit_kernels import J_GIVEN
+    from robust_ts.kernels.limit_layout import J_GIVEN
 
     robot = rts.RobotModel.from_example_robot_data("ur5")
     q0 = np.array(rts.scenarios.HOME["ur5"])

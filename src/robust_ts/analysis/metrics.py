@@ -158,7 +158,7 @@ def constraint_report(result: Result) -> dict[str, Any] | None:
 
     - ``active_fraction``: the share of samples with some constraint active (their torque is not the law's:
       :attr:`~robust_ts.simulation.result.Result.constrained`); ``active_fraction_by_kind`` by
-      :class:`~robust_ts.control.limit_kernels.LimitBit` (torque, rate, position, velocity, viability, relaxed) and
+      :class:`~robust_ts.kernels.limit_layout.LimitBit` (torque, rate, position, velocity, viability, relaxed) and
       ``active_fraction_by_joint``;
     - ``lyapunov_held_unconstrained``: whether ``V̇ ≤ −α(K‖e‖² + ‖r‖²) + εφ`` (Eq. 47) held at every sample with no
       constraint active (the damped samples near a singularity excepted, as in the run's status); it must, since
@@ -168,8 +168,8 @@ def constraint_report(result: Result) -> dict[str, Any] | None:
       constraints active there);
     - ``rho_failures_unconstrained``, ``rho_failures_constrained``: likewise for ``‖ΔA‖ ≤ ρ``.
     """
-    from robust_ts.control.limit_kernels import LimitBit
     from robust_ts.control.limits import describe_bits
+    from robust_ts.kernels.limit_layout import LimitBit
     from robust_ts.simulation.health import _damped, _spans
 
     if result.limits_active is None:

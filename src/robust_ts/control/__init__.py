@@ -10,7 +10,6 @@ from robust_ts.control.baselines import (
 from robust_ts.control.constrained import ConstrainedLog, LimitedStep, LimitReport, LimitsWarning
 from robust_ts.control.design import GainDesign, GainDesignWarning, design_gains, robust_gains_for
 from robust_ts.control.diagnostics import ControllerDiagnostics, SingularityWarning
-from robust_ts.control.limit_kernels import LimitBit
 from robust_ts.control.limits import JointLimits
 from robust_ts.control.phi import CompiledPhi, ExponentialDecay
 from robust_ts.control.posture import Posture
@@ -22,6 +21,7 @@ from robust_ts.control.sampling import (
     ultimate_error_bound,
 )
 from robust_ts.control.task_metric import inertia_metric
+from robust_ts.kernels.limit_layout import LimitBit
 
 __all__ = [
     "BaselineDiagnostics",

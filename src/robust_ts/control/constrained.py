@@ -17,7 +17,7 @@ share, ``τ = Jᵀ J̄ᵀ τ + (I − Jᵀ J̄ᵀ) τ`` with ``J̄ = M⁻¹ Jᵀ
 
 1. **The posture's share gives way first**, exactly: every constraint is linear along ``τ(s) = τ_T + s τ_N``, so
    the largest ``s ∈ [0, 1]`` that meets them all is a ratio test per row
-   (:func:`~robust_ts.control.limit_kernels.qp_terms`). Where one exists the step is ``τ(s)``: the task force,
+   (:func:`~robust_ts.kernels.limit_qp.qp_terms`). Where one exists the step is ``τ(s)``: the task force,
    hence the task acceleration and the direction the task error moves in, is the law's to round-off
    (``tests/test_limits.py`` checks it against clipping, which turns it). No QP is solved.
 2. **Then the QP**, around ``τ_T`` (the posture's share gone), in the metric
@@ -46,7 +46,7 @@ brake hard enough within its torque limits) a second QP with a slack per row kee
 closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once).
 
 **When τ_law is feasible nothing is done** and the step returns ``τ_law`` itself, bit for bit. The check is
-one compiled call (:func:`~robust_ts.control.limit_kernels.check_step`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` by
+one compiled call (:func:`~robust_ts.kernels.limit_check.check_step`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` by
 the known model's articulated-body pass (no ``M_k`` formed) and the acceleration bounds; on the Panda it adds
 1.5–2 µs to a 7–8 µs step (``benchmarks/test_limits_bench.py`` measures it as a ratio: 1.22–1.31×).
 
@@ -64,22 +64,22 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.control.limit_kernels import (
+from robust_ts.control.engine import scratch_fill
+from robust_ts.control.limits import JointLimits, describe_bits
+from robust_ts.errors import InvalidArgument, RobustTSWarning
+from robust_ts.kernels.limit_check import check_step
+from robust_ts.kernels.limit_layout import (
     ACCELERATION_BITS,
     J_GIVEN,
     J_NONE,
     J_WORLD,
     LimitBit,
-    Slot,
-    active_set,
-    block_sizes,
-    check_step,
-    finish_qp,
-    qp_terms,
-    qp_views,
+    LimitBlocks,
+    LimitField,
+    LimitInt,
+    LimitSize,
 )
-from robust_ts.control.limits import JointLimits, describe_bits
-from robust_ts.errors import InvalidArgument, RobustTSWarning
+from robust_ts.kernels.limit_qp import active_set, finish_qp, qp_terms
 from robust_ts.model.articulation import articulated_model
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.tasks.position import PositionTask
@@ -96,7 +96,7 @@ SLACK_WEIGHT = 1e6
 #: 2e-4 away in warm-started steps, torques a few mN·m inside a bound they should sit on).
 ACTIVE_TOL = 1e-6
 _RELAXED = int(LimitBit.RELAXED)
-_ROWS = int(Slot.ROWS)
+_ROWS = int(LimitSize.ROWS)
 
 
 class LimitsWarning(RobustTSWarning, RuntimeWarning):
@@ -111,7 +111,7 @@ class LimitReport:
         t: Time of the step [s].
         tau_law: The law's torque. ``(nv,)``
         tau: The torque returned. ``(nv,)``
-        active: Per joint, the :class:`~robust_ts.control.limit_kernels.LimitBit` bits of its active constraints
+        active: Per joint, the :class:`~robust_ts.kernels.limit_layout.LimitBit` bits of its active constraints
             (0 everywhere: ``tau`` is ``tau_law``). ``(nv,)``
         solved: Whether the QP ran (``τ_law`` was not feasible).
         status: ``"feasible"`` (skipped), ``"solved"``, or ``"relaxed"`` (the slack QP: some row could not be met).
@@ -190,39 +190,43 @@ class LimitedStep:
         self.beta, self.kappa = float(task_weight), float(direction_weight)
         self.n = n
         self._model, self._data = robot.model, robot.model.createData()
-        self._F, self._I = block_sizes(n)
-        limits.pack(self._F, self._I)
-        F, I = self._F, self._I
-        F[I[Slot.GRAVITY] : I[Slot.GRAVITY] + 3] = robot.model.gravity.linear
-        blocks = articulated_model(robot.model) if robot.nq == n else None
-        if blocks is not None:
-            bodies, ints = blocks
-            F[I[Slot.BODIES] : I[Slot.BODIES] + bodies.size] = bodies.ravel()
-            I[I[Slot.INTS] : I[Slot.INTS] + ints.size] = ints.ravel()
-            I[Slot.COMPILED_ABA] = 1
-        self._ddq = F[I[Slot.DDQ] : I[Slot.DDQ] + n]
-        self._active = I[I[Slot.ACTIVE] : I[Slot.ACTIVE] + n]
-        self._box_lo = F[I[Slot.BOX_LO] : I[Slot.BOX_LO] + n]
-        self._box_hi = F[I[Slot.BOX_HI] : I[Slot.BOX_HI] + n]
         self._j_mode, rows = _task_rows(controller)
         self._rows = rows
         m = 0 if self._j_mode == J_NONE else len(rows) if rows is not None else int(controller.task.m)
-        I[Slot.J_MODE], I[Slot.J_ROWS] = self._j_mode, m
-        F[I[Slot.WEIGHTS]], F[I[Slot.WEIGHTS] + 1] = self.beta, self.kappa
+        model_blocks = articulated_model(robot.model) if robot.nq == n else None
+        bodies = 0 if model_blocks is None else model_blocks[0].shape[0]
+        #: The two blocks every compiled part of the layer reads (:mod:`~robust_ts.kernels.limit_layout`).
+        self.blocks = blocks = LimitBlocks(n, m, bodies, scratch_fill())
+        self._F, self._I = blocks.block, blocks.int_block
+        limits.pack(blocks)
+        blocks.field(LimitField.GRAVITY)[:] = robot.model.gravity.linear
+        blocks.field(LimitField.WEIGHTS)[:] = self.beta, self.kappa
+        sizes = blocks.int_field(LimitInt.SIZES)
+        sizes[LimitSize.HAS_PREV], sizes[LimitSize.SOLVED], sizes[LimitSize.J_MODE] = 0, 0, self._j_mode
+        if model_blocks is not None:
+            blocks.field(LimitField.BODIES)[:] = model_blocks[0]
+            blocks.int_field(LimitInt.BODY_INTS)[:] = model_blocks[1]
+            sizes[LimitSize.COMPILED_ABA] = 1
+        self._ddq = blocks.field(LimitField.DDQ)
+        self._active = blocks.int_field(LimitInt.ACTIVE)
+        self._box_lo, self._box_hi = blocks.field(LimitField.BOX_LO), blocks.field(LimitField.BOX_HI)
         if self._j_mode != J_NONE:
             self._fid = robot.frame_id(controller.frame)
             joint = robot.model.frames[self._fid].parentJoint
-            mask = np.zeros(n, dtype=np.int64)
+            mask = blocks.int_field(LimitInt.MASK)
+            mask[:] = 0
             for j in robot.model.supports[joint]:
                 mask[robot.model.idx_vs[j] : robot.model.idx_vs[j] + robot.model.nvs[j]] = 1
             if self._j_mode == J_WORLD and rows is not None:
-                I[I[Slot.J_INDEX] : I[Slot.J_INDEX] + m] = rows
-                I[I[Slot.J_INDEX] + m : I[Slot.J_INDEX] + m + n] = mask
-        #: ``J_GIVEN``: the task rows' Jacobian, written before each QP (Fortran order, as ``data.J``).
-        self._J = np.zeros((max(m, 1), n), order="F")
-        self._Q, self._H, self._g, self._C, self._l, self._u = qp_views(n)
-        self._tau = np.zeros(n)
-        self._law_tau = F[I[Slot.LAW] : I[Slot.LAW] + n]  # written by the check when τ_law breaks a limit
+                blocks.int_field(LimitInt.J_INDEX)[:] = rows
+        #: ``J_GIVEN``: the task rows' Jacobian, written before each QP.
+        self._J = blocks.field(LimitField.TASK_JACOBIAN)
+        self._H, self._g = blocks.field(LimitField.QP_H), blocks.field(LimitField.QP_G)
+        self._C = blocks.field(LimitField.QP_C)
+        self._l, self._u = blocks.field(LimitField.QP_LOWER), blocks.field(LimitField.QP_UPPER)
+        self._tau = blocks.field(LimitField.TAU)
+        self._law_tau = blocks.field(LimitField.LAW)  # written by the check when τ_law breaks a limit
+        self._t_prev = blocks.field(LimitField.T_PREV)
         self._M, self._Jw = self._data.M, self._data.J  # views Pinocchio updates in place (as the engine's)
         dense = proxsuite.proxqp.dense
         # the QP with the box's rows and the acceleration rows, and with the box's only (qp_terms says which serves)
@@ -248,7 +252,7 @@ class LimitedStep:
     def _settings(settings: Any, proxsuite: Any) -> None:
         """The solver's settings: ``y`` is unit scaled (``H``'s eigenvalues 1, β, βκ; rows of unit norm), so an
         absolute 10⁻⁸ is a torque to about 10⁻⁸ N·m (the box is then met exactly by the clip of
-        :func:`~robust_ts.control.limit_kernels.active_set`) and no preconditioner is needed (it would be stale
+        :func:`~robust_ts.kernels.limit_qp.active_set`) and no preconditioner is needed (it would be stale
         anyway: the matrices change every step)."""
         settings.eps_abs = 1e-8
         settings.eps_rel = 0.0
@@ -261,7 +265,7 @@ class LimitedStep:
         """The step as a closure: the law, one compiled check, and the QP only if the check fails."""
         law, check, solve, F, I = self.law, check_step, self._solve, self._F, self._I
         me = self
-        if I[Slot.COMPILED_ABA] and self._qidx is None:  # the hot path: nothing but the law and the check
+        if I[LimitSize.COMPILED_ABA] and self._qidx is None:  # the hot path: nothing but the law and the check
 
             def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
                 """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
@@ -301,10 +305,9 @@ class LimitedStep:
 
     def _solve(self, t: float, q: np.ndarray, v: np.ndarray, tau_law: np.ndarray) -> np.ndarray:
         """The QP at a step whose ``τ_law`` breaks a limit."""
-        law_tau, F, I = self._law_tau, self._F, self._I  # the check copied τ_law there
+        F, I = self._F, self._I  # the check copied τ_law to its LAW field
         model, data = self._model, self._data
         pin.crba(model, data, q, pin.Convention.WORLD)
-        J = self._Jw
         if self._j_mode == J_GIVEN:
             J = self._J
             if self._rows is not None:
@@ -312,10 +315,10 @@ class LimitedStep:
             else:
                 J[:] = self._task_jacobian(t, q, v)
         tau = self._tau
-        how = qp_terms(F, I, self._M, J, law_tau, self._Q, tau)
+        how = qp_terms(F, I, self._M, self._Jw)
         if how == 1:  # the posture's share gave way, the task share is the law's
             self._status, self._iterations, self._solver = "posture", 0, None
-            if active_set(F, I, law_tau, tau, ACTIVE_TOL) & _RELAXED:
+            if active_set(F, I, ACTIVE_TOL) & _RELAXED:
                 self._relaxed(t)
             return tau
         if how == 0:
@@ -335,7 +338,7 @@ class LimitedStep:
         else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
             y, self._iterations = self._solve_slack()
             self._status, self._solver = "relaxed", None
-        if finish_qp(F, I, y, tau, ACTIVE_TOL) & _RELAXED:
+        if finish_qp(F, I, y, ACTIVE_TOL) & _RELAXED:
             self._relaxed(t)
         return tau
 
@@ -386,7 +389,7 @@ class LimitedStep:
         after, check, F, I = self._after_law, check_step, self._F, self._I
         f64 = np.dtype(np.float64)
         me = self
-        fast = bool(I[Slot.COMPILED_ABA]) and self._qidx is None
+        fast = bool(I[LimitSize.COMPILED_ABA]) and self._qidx is None
 
         def call(t: Any, q: Any, v: Any) -> np.ndarray:
             tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
@@ -403,7 +406,7 @@ class LimitedStep:
         """The limits on a ``τ_law`` already computed."""
         q_index = self._qidx
         qv = np.ascontiguousarray(q if q_index is None else q[q_index])
-        if not self._I[Slot.COMPILED_ABA]:
+        if not self._I[LimitSize.COMPILED_ABA]:
             self._python_acceleration(q, v, tau)
         if check_step(t, self._F, self._I, qv, np.ascontiguousarray(v), tau) == 0:
             self._last_law = tau
@@ -412,19 +415,19 @@ class LimitedStep:
 
     def reset(self) -> None:
         """Forget the last torque (the next step has no rate box)."""
-        self._I[Slot.HAS_PREV] = 0
-        self._F[self._I[Slot.T_PREV]] = -np.inf
+        self._I[LimitSize.HAS_PREV] = 0
+        self.blocks.field(LimitField.T_PREV)[0] = -np.inf
 
     # ------------------------------------------------------------------ results
     @property
     def solved(self) -> bool:
         """Whether the last step's torque came from the QP (else it is the law's)."""
-        return bool(self._I[Slot.SOLVED])
+        return bool(self._I[LimitSize.SOLVED])
 
     @property
     def t(self) -> float:
         """The time of the last step (``-inf`` before the first)."""
-        return float(self._F[self._I[Slot.T_PREV]])
+        return float(self._t_prev[0])
 
     @property
     def tau(self) -> np.ndarray:
@@ -446,7 +449,7 @@ class LimitedStep:
 
     def record(self, tau_law: np.ndarray, tau: np.ndarray, active: np.ndarray) -> bool:
         """Copy the last step into a log's rows; returns whether it was solved."""
-        if self._I[Slot.SOLVED]:
+        if self._I[LimitSize.SOLVED]:
             tau_law[:] = self._law_tau
             tau[:] = self._tau
             active[:] = self._active

@@ -27,7 +27,7 @@ each joint's ``q̈`` is bounded so that at the next sample
    .. math::  \ddot q \le \frac{-(2\dot q + \bar a\,dt) + \sqrt{\bar a\,(\bar a\,dt^2 - 4\,dt\,\dot q
               + 8(q_{max} - q))}}{2\,dt}
 
-   and its mirror image at ``q_min`` (:func:`~robust_ts.control.limit_kernels.viability_bounds`).
+   and its mirror image at ``q_min`` (:func:`~robust_ts.kernels.viability.viability_bounds`).
 
 Position bounds alone let a fast joint arrive at its stop unable to brake (the position constraint of the next
 sample is met, the one after cannot be); the viability bound is Del Prete's cure, in its continuous-time braking
@@ -49,8 +49,9 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from robust_ts._validate import positive
-from robust_ts.control.limit_kernels import LimitBit, Slot, acceleration_bounds, block_sizes
 from robust_ts.errors import InvalidArgument
+from robust_ts.kernels.limit_layout import LimitBit, LimitBlocks, LimitField
+from robust_ts.kernels.viability import acceleration_bounds
 from robust_ts.model.robot import RobotModel
 
 #: A limit per joint: ``None`` (the model's), a number (every joint), ``n`` numbers, or ``{joint: value}`` (a joint
@@ -255,27 +256,29 @@ class JointLimits:
         }  # fmt: skip
 
     # ------------------------------------------------------------- the math
-    def pack(self, F: np.ndarray, I: np.ndarray) -> None:
-        """Write the constraints (margins applied) into a :func:`~robust_ts.control.limit_kernels.block_sizes` block."""
-        n = self.n
+    def pack(self, blocks: LimitBlocks) -> None:
+        """Write the constraints (margins applied) and the period into the constants of a limits block
+        (:class:`~robust_ts.kernels.limit_layout.LimitBlocks` of ``n`` joints)."""
         margin = self.position_margin
         rows = {
-            Slot.TAU_LO: self.effort_lower, Slot.TAU_HI: self.effort_upper, Slot.RATE: self.rate * self.control_period,
-            Slot.Q_LO: self.position_lower + margin, Slot.Q_HI: self.position_upper - margin,
-            Slot.V_MAX: self.velocity * (1.0 - self.velocity_margin), Slot.A_STOP: self.stop_acceleration,
+            LimitField.TAU_LO: self.effort_lower, LimitField.TAU_HI: self.effort_upper,
+            LimitField.RATE: self.rate * self.control_period,
+            LimitField.Q_LO: self.position_lower + margin, LimitField.Q_HI: self.position_upper - margin,
+            LimitField.V_MAX: self.velocity * (1.0 - self.velocity_margin), LimitField.A_STOP: self.stop_acceleration,
         }  # fmt: skip
-        for slot, values in rows.items():
-            F[I[slot] : I[slot] + n] = values
-        F[I[Slot.DT]] = self.control_period
-        F[I[Slot.T_PREV]] = -np.inf
+        for field, values in rows.items():
+            blocks.field(field)[:] = values
+        blocks.field(LimitField.DT)[0] = self.control_period
+        blocks.field(LimitField.T_PREV)[0] = -np.inf
 
     def acceleration_bounds(self, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(a_lo, a_hi)``: the bounds on ``q̈`` that the position, velocity and viability constraints give at
         ``(q, v)`` (the module docstring; margins applied). ``q`` holds one coordinate per joint here."""
-        F, I = block_sizes(self.n)
-        self.pack(F, I)
-        acceleration_bounds(F, I, np.asarray(q, float), np.asarray(v, float))
-        return F[I[Slot.A_LO] : I[Slot.A_LO] + self.n].copy(), F[I[Slot.A_HI] : I[Slot.A_HI] + self.n].copy()
+        blocks = LimitBlocks(self.n, fill=np.nan)
+        self.pack(blocks)
+        q, v = (np.ascontiguousarray(x, dtype=float) for x in (q, v))
+        acceleration_bounds(blocks.block, blocks.int_block, q, v)
+        return blocks.field(LimitField.A_LO).copy(), blocks.field(LimitField.A_HI).copy()
 
     def violations(self, t: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray, *,
                    rtol: float = 1e-9) -> dict[str, int]:  # fmt: skip
@@ -317,7 +320,7 @@ class JointLimits:
 
 
 def describe_bits(bits: int) -> list[str]:
-    """The names of the :class:`~robust_ts.control.limit_kernels.LimitBit` bits set in ``bits`` (lower case)."""
+    """The names of the :class:`~robust_ts.kernels.limit_layout.LimitBit` bits set in ``bits`` (lower case)."""
     return [b.name.lower() for b in LimitBit if int(bits) & int(b)]
 
 

@@ -19,7 +19,11 @@
 - :mod:`~robust_ts.kernels.aba`: the plant's forward dynamics (articulated-body algorithm);
 - :mod:`~robust_ts.kernels.plant`: RK4 stages and the whole substep of the simulated plant;
 - :mod:`~robust_ts.kernels.closed_loop`: the sampled-data loop's control periods (step, log, samples, substep)
-  and a continuous-time run's samples (step, log, samples).
+  and a continuous-time run's samples (step, log, samples);
+- :mod:`~robust_ts.kernels.limit_layout`: the limits layer's two blocks, every field declared once;
+- :mod:`~robust_ts.kernels.viability`: Del Prete's joint-acceleration bounds (position, velocity, viability);
+- :mod:`~robust_ts.kernels.limit_check`: whether the law's torque meets every limit (one call per step);
+- :mod:`~robust_ts.kernels.limit_qp`: the posture's share given way first, else the QP's terms; the active set.
 
 What the step produces is checked: a τ that is not finite from a finite ``t, q, v`` (an overflow) sets
 :attr:`~robust_ts.kernels.abi.Status.NONFINITE_TORQUE`, and ``ctrl(t, q, v)`` raises

@@ -68,7 +68,7 @@ class Result:
         tau_law: A constrained controller's (``limits=``) own law's torque at each sample (``tau`` is what it
             applied). ``(N, nv)``
         limits_active: Its active constraints at each sample, per joint, as
-            :class:`~robust_ts.control.limit_kernels.LimitBit` bits (0: none; ``tau`` is then ``tau_law``).
+            :class:`~robust_ts.kernels.limit_layout.LimitBit` bits (0: none; ``tau`` is then ``tau_law``).
             ``(N, nv)`` int
         meta: Mode, periods, wall time, status and the controller's settings (and ``limits``, a constrained
             controller's :meth:`~robust_ts.control.limits.JointLimits.as_dict`).
