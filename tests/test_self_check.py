@@ -61,3 +61,29 @@ def test_the_check_leaves_the_step_as_built(paper: rts.scenarios.Scenario) -> No
 
 def test_tolerance_is_round_off_not_slack() -> None:
     assert RTOL <= 1e-7 and ATOL <= 1e-9
+
+
+def test_a_constrained_controller_checks_its_law_and_the_limits_acceleration() -> None:
+    """With ``limits=`` the check is the law's (τ_law against the reference law: the constrained τ is by design
+    another torque wherever a limit binds), and the limits layer's compiled q̈ is compared with ``pin.aba``; a
+    corrupted model block in the layer is refused the same way."""
+    from robust_ts.control.self_check import verify_limits
+    from robust_ts.kernels.abi import BodyColumn
+    from robust_ts.kernels.limit_layout import LimitField
+
+    sc = rts.scenarios.panda_pose()
+    ctrl = sc.controller
+    limits = rts.JointLimits.from_model(ctrl.model, effort_scale=0.4, control_period=ctrl.control_period or 1e-3)
+    constrained = ctrl.replace(limits=limits)
+    check = constrained.step_check
+    assert check.skipped is None and check.states == 3 and check.max_error < 1e-10
+    assert check.limits_error is not None and check.limits_error < 1e-10
+    assert "the limits' q̈" in str(check)
+    step = constrained._limited
+    before = step.blocks.block.copy(), step.blocks.int_block.copy()
+    step.blocks.field(LimitField.BODIES)[:, BodyColumn.MASS] *= 1.5  # another model than the controller's
+    with pytest.raises(CompiledStepMismatch, match=r"limits layer's compiled q̈ disagrees with pin\.aba"):
+        verify_limits(ctrl.step_check, step)
+    step.blocks.field(LimitField.BODIES)[:, BodyColumn.MASS] /= 1.5
+    assert np.array_equal(step.blocks.block, before[0], equal_nan=True)
+    assert np.array_equal(step.blocks.int_block, before[1])

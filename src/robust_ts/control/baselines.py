@@ -35,7 +35,7 @@ from robust_ts.control.robust import (
     limited_diagnostics,
     limited_step,
 )
-from robust_ts.control.self_check import verify_step
+from robust_ts.control.self_check import verify_limits, verify_step
 from robust_ts.errors import InvalidArgument
 from robust_ts.kernels.abi import Gains
 from robust_ts.model.robot import RobotModel
@@ -152,6 +152,8 @@ class OperationalSpaceController:
         self._limited, self._call = limited_step(self, limits, self._engine.compute, self._engine.call)
         if self._limited is not None:
             self.compute = self._limited.compute
+            # the check above is the law's (τ_law against the reference law); the limits layer's compiled q̈ beside it
+            self.step_check = verify_limits(self.step_check, self._limited)
 
     def __call__(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
         """Joint torque at time ``t`` and state ``(q, v)``. ``(nv,)`` (a buffer the next call reuses).

@@ -418,6 +418,23 @@ class LimitedStep:
         self._I[LimitSize.HAS_PREV] = 0
         self.blocks.field(LimitField.T_PREV)[0] = -np.inf
 
+    # ------------------------------------------------------------------ the self-check's
+    @property
+    def compiled_acceleration(self) -> bool:
+        """Whether the check computes ``q̈`` by its compiled articulated-body pass (else ``pin.aba``)."""
+        return bool(self._I[LimitSize.COMPILED_ABA]) and self._qidx is None
+
+    def acceleration_of(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``q̈`` of ``tau`` at ``(q, v)`` as the layer's compiled check computes it (a copy), the blocks left as they
+        were (:func:`~robust_ts.control.self_check.verify_limits`)."""
+        saved = self._F.copy(), self._I.copy()
+        try:
+            check_step(float(t), self._F, self._I, np.ascontiguousarray(q, dtype=float),
+                       np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(tau, dtype=float))  # fmt: skip
+            return self._ddq.copy()
+        finally:
+            self._F[:], self._I[:] = saved
+
     # ------------------------------------------------------------------ results
     @property
     def solved(self) -> bool:

@@ -35,7 +35,7 @@ from robust_ts.control.diagnostics import ControllerDiagnostics
 from robust_ts.control.engine import DiagnosticsLog, LawEngine, LawSpec
 from robust_ts.control.phi import ExponentialDecay, as_phi
 from robust_ts.control.posture import Posture, task_posture
-from robust_ts.control.self_check import verify_step
+from robust_ts.control.self_check import verify_limits, verify_step
 from robust_ts.control.task_metric import _metric
 from robust_ts.errors import InvalidArgument
 from robust_ts.model.robot import RobotModel
@@ -186,6 +186,8 @@ class RobustTaskSpaceController:
         self._limited, self._call = limited_step(self, limits, self._engine.compute, self._engine.call)
         if self._limited is not None:
             self.compute = self._limited.compute
+            # the check above is the law's (τ_law against the reference law); the limits layer's compiled q̈ beside it
+            self.step_check = verify_limits(self.step_check, self._limited)
         self._frozen = True
 
     def __setattr__(self, name: str, value: Any) -> None:

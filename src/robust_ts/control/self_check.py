@@ -11,13 +11,20 @@ step at a few fixed states and compares τ with :mod:`~robust_ts.control.referen
 at each state. A disagreement raises :class:`~robust_ts.errors.CompiledStepMismatch` in one line that names the
 compile cache and how to clear it. The step's state (its outputs, scratch, the smallest σ so far) is restored
 afterwards, so the first real step sees the controller as built.
+
+**With limits** (``limits=``) the check compares the *law's* step, ``τ_law`` (the engine's compiled step), with the
+reference law, the same as without: the reference is the unconstrained law, and the constrained torque is by design
+another torque wherever a limit binds (a QP's projection of ``τ_law``, whose reference would be a second QP solve,
+not an independent computation). The limits layer's own compiled arithmetic on the model is checked beside it
+(:func:`verify_limits`): at the same states the layer's check computes ``q̈ = M_k⁻¹(τ − h_k)`` by its compiled
+articulated-body pass on the packed model, compared with ``pin.aba``.
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -41,12 +48,16 @@ class StepCheck:
     max_error: float  #: the largest ``‖τ_step − τ_ref‖ / (‖τ_ref‖ + atol/rtol)`` over the states
     seconds: float
     skipped: str | None = None
+    #: With limits: the worst relative error of the limits layer's compiled ``q̈`` against ``pin.aba`` at the same
+    #: states (:func:`verify_limits`; ``None``: no limits, or a model the compiled pass does not know)
+    limits_error: float | None = None
 
     def __str__(self) -> str:
         if self.skipped:
             return f"compiled step not checked: {self.skipped}"
         worst, ms = f"{self.max_error:.1e}", f"{1e3 * self.seconds:.0f}"
-        return f"compiled step checked at {self.states} states: worst relative error {worst} ({ms} ms)"
+        limits = "" if self.limits_error is None else f"; the limits' q̈ worst relative error {self.limits_error:.1e}"
+        return f"compiled step checked at {self.states} states: worst relative error {worst} ({ms} ms){limits}"
 
 
 def check_states(
@@ -106,12 +117,41 @@ def verify_step(ctrl: Any, states: list[State] | None = None) -> StepCheck:
     return StepCheck(len(states), worst, time.perf_counter() - start)
 
 
-def _mismatch(k: int, t: float, err: float, scale: float) -> str:
+def verify_limits(check: StepCheck, step: Any, states: list[State] | None = None) -> StepCheck:
+    """``check`` (the law's, :func:`verify_step`) with the limits layer's compiled ``q̈`` compared with ``pin.aba``
+    at ``states`` (default :func:`check_states`): the layer's check (:func:`~robust_ts.kernels.limit_check.check_step`)
+    on a generic torque, the layer's blocks restored afterwards. Without a compiled pass (``pin.aba`` already) the
+    check is returned as it is.
+
+    Raises:
+        CompiledStepMismatch: ``q̈`` differs beyond ``RTOL ‖q̈_ref‖ + ATOL`` at a state.
+    """
+    if not step.compiled_acceleration:
+        return check
+    start = time.perf_counter()
+    model = step.controller.model.model
+    data = model.createData()
+    if states is None:
+        states = check_states(model)
+    worst = 0.0
+    for k, (t, q, v) in enumerate(states):
+        tau = np.asarray(pin.rnea(model, data, q, v, np.zeros(model.nv)), dtype=float) + 0.1 * v
+        got = step.acceleration_of(t, q, v, tau)
+        expected = np.asarray(pin.aba(model, data, q, v, tau), dtype=float)
+        scale, err = float(np.linalg.norm(expected)), float(np.linalg.norm(got - expected))
+        if not err <= RTOL * scale + ATOL:
+            raise CompiledStepMismatch(_mismatch(k, t, err, scale, "the limits layer's compiled q̈", "pin.aba", "ddq"))
+        worst = max(worst, err / (scale + ATOL / RTOL))
+    return replace(check, seconds=check.seconds + time.perf_counter() - start, limits_error=worst)
+
+
+def _mismatch(k: int, t: float, err: float, scale: float, what: str = "the compiled control step",
+              reference: str = "the reference law", x: str = "tau") -> str:  # fmt: skip
     from robust_ts.compile_cache import cache_folders
 
     folders = ", ".join(str(f.path) for f in cache_folders()) or "numba's cache"
     return (
-        f"the compiled control step disagrees with the reference law at check state {k} (t = {t:g} s): "
-        f"|tau - tau_ref| = {err:.3g} for |tau_ref| = {scale:.3g}; a stale or corrupt compile cache would do this: "
+        f"{what} disagrees with {reference} at check state {k} (t = {t:g} s): "
+        f"|{x} - {x}_ref| = {err:.3g} for |{x}_ref| = {scale:.3g}; a stale or corrupt compile cache would do this: "
         f"clear it with `robust-ts cache --clear` (cache: {folders}) and build the controller again"
     )
