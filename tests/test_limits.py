@@ -112,13 +112,15 @@ def test_the_layer_s_blocks_come_from_their_layouts_and_a_misfit_is_loud():
 
     step = case().controller._limited
     blocks = step.blocks
-    assert blocks.block.size == float_layout(7, 6, 7).size and blocks.int_block.size == int_layout(7, 6, 7).size
+    # a compiled law: the check reads the step's M_k, h_k (no articulated-body model of its own)
+    assert blocks.block.size == float_layout(7, 6, 0).size and blocks.int_block.size == int_layout(7, 6, 0).size
     assert np.shares_memory(step._tau, blocks.block) and np.shares_memory(step._H, blocks.block)
     with pytest.raises(LayoutError):
         blocks.check(blocks.block[:-1].copy(), blocks.int_block)
     small = LimitBlocks(7, 0, 0)
     with pytest.raises(IndexError, match="outside its buffer"):
-        check_step(0.0, small.block[:20].copy(), small.int_block, np.zeros(7), np.zeros(7), np.zeros(7))
+        check_step(0.0, small.block[:20].copy(), small.int_block, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(1),
+                   np.zeros(1, dtype=np.int64))  # fmt: skip
     assert np.isneginf(small.field(LimitField.T_PREV)[0])  # no step yet: the first has no rate box
 
 
@@ -184,8 +186,9 @@ def test_a_square_task_and_a_joint_space_law_meet_the_box_too():
 
 def test_a_position_task_takes_its_rows_of_the_world_aligned_jacobian():
     """A 3-D position task on the UR5: the rows are the frame's world-aligned Jacobian's (no rotation rows, so not
-    data.J's), taken after the step's crba; the box is met."""
-    from robust_ts.kernels.limit_layout import J_GIVEN
+    data.J's), read from the law's step (its frame Jacobian at the state) for a compiled law, after ``pin.crba``
+    otherwise; the box is met."""
+    from robust_ts.kernels.limit_layout import J_FRAME, LimitField
 
     robot = rts.RobotModel.from_example_robot_data("ur5")
     q0 = np.array(rts.scenarios.HOME["ur5"])
@@ -193,7 +196,7 @@ def test_a_position_task_takes_its_rows_of_the_world_aligned_jacobian():
     limits = JointLimits.from_model(robot, effort_scale=0.02, control_period=1e-3)
     ctrl = rts.RobustTaskSpaceController(robot, rts.PositionTask("xyz"), reference, K=100.0, alpha=10.0, rho=5.0,
                                          control_period=1e-3, limits=limits)  # fmt: skip
-    assert ctrl._limited._j_mode == J_GIVEN
+    assert ctrl._limited._j_mode == J_FRAME  # the rows of the step's own frame Jacobian
     tau = ctrl(0.0, q0, np.zeros(6))
     assert np.all(np.abs(tau) <= limits.effort_upper) and ctrl.last.constraints.solved
     model = robot.model
@@ -202,6 +205,7 @@ def test_a_position_task_takes_its_rows_of_the_world_aligned_jacobian():
     after_crba = pin.getFrameJacobian(model, data, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
     exact = pin.computeFrameJacobian(model, model.createData(), q0, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
     np.testing.assert_allclose(after_crba, exact, atol=1e-14)
+    np.testing.assert_allclose(ctrl._limited.blocks.field(LimitField.TASK_JACOBIAN), exact[:3], atol=1e-12)
 
 
 def test_a_constrained_controller_leaves_the_compiled_loop():

@@ -65,11 +65,12 @@ def test_tolerance_is_round_off_not_slack() -> None:
 
 def test_a_constrained_controller_checks_its_law_and_the_limits_acceleration() -> None:
     """With ``limits=`` the check is the law's (τ_law against the reference law: the constrained τ is by design
-    another torque wherever a limit binds), and the limits layer's compiled q̈ is compared with ``pin.aba``; a
-    corrupted model block in the layer is refused the same way."""
+    another torque wherever a limit binds), and the limits layer's compiled q̈ (here from the law's step's M_k, h_k)
+    is compared with ``pin.aba``; a step whose M_k is another model's is refused the same way, and the check leaves
+    every block as it was."""
     from robust_ts.control.self_check import verify_limits
     from robust_ts.kernels.abi import BodyColumn
-    from robust_ts.kernels.limit_layout import LimitField
+    from robust_ts.kernels.step_layout import StepField
 
     sc = rts.scenarios.panda_pose()
     ctrl = sc.controller
@@ -79,11 +80,13 @@ def test_a_constrained_controller_checks_its_law_and_the_limits_acceleration() -
     assert check.skipped is None and check.states == 3 and check.max_error < 1e-10
     assert check.limits_error is not None and check.limits_error < 1e-10
     assert "the limits' q̈" in str(check)
-    step = constrained._limited
-    before = step.blocks.block.copy(), step.blocks.int_block.copy()
-    step.blocks.field(LimitField.BODIES)[:, BodyColumn.MASS] *= 1.5  # another model than the controller's
+    step, blocks = constrained._limited, constrained.engine.blocks
+    before = step.blocks.block.copy(), step.blocks.int_block.copy(), blocks.block.copy()
+    model = blocks.field(StepField.MODEL)
+    model[:, BodyColumn.MASS] *= 1.5  # the step's kinematics on another model than the controller's
     with pytest.raises(CompiledStepMismatch, match=r"limits layer's compiled q̈ disagrees with pin\.aba"):
         verify_limits(ctrl.step_check, step)
-    step.blocks.field(LimitField.BODIES)[:, BodyColumn.MASS] /= 1.5
+    model[:, BodyColumn.MASS] /= 1.5
     assert np.array_equal(step.blocks.block, before[0], equal_nan=True)
     assert np.array_equal(step.blocks.int_block, before[1])
+    assert np.allclose(blocks.block, before[2], rtol=1e-15, atol=0.0, equal_nan=True)

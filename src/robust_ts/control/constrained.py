@@ -64,12 +64,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.control.engine import scratch_fill
+from robust_ts.control.engine import LawEngine, scratch_fill
 from robust_ts.control.limits import JointLimits, describe_bits
 from robust_ts.errors import InvalidArgument, RobustTSWarning
 from robust_ts.kernels.limit_check import check_step
 from robust_ts.kernels.limit_layout import (
     ACCELERATION_BITS,
+    J_FRAME,
     J_GIVEN,
     J_NONE,
     J_WORLD,
@@ -191,9 +192,16 @@ class LimitedStep:
         self.n = n
         self._model, self._data = robot.model, robot.model.createData()
         self._j_mode, rows = _task_rows(controller)
+        engine = getattr(controller, "engine", None)
+        #: The law's compiled step when the law is its ``compute`` (its block holds ``M_k``, ``h_k`` and the Jacobians
+        #: at the state it just stepped: the check and the QP read them there), else ``None``.
+        self._engine = engine if isinstance(engine, LawEngine) and law == engine.compute else None
+        if self._engine is not None and self._j_mode == J_GIVEN and rows is not None:
+            self._j_mode = J_FRAME  # the rows of the step's own world-aligned frame Jacobian
         self._rows = rows
         m = 0 if self._j_mode == J_NONE else len(rows) if rows is not None else int(controller.task.m)
-        model_blocks = articulated_model(robot.model) if robot.nq == n else None
+        # the compiled pass for q̈ where no step's M_k, h_k serve (a law in Python, e.g. joint PD)
+        model_blocks = articulated_model(robot.model) if robot.nq == n and self._engine is None else None
         bodies = 0 if model_blocks is None else model_blocks[0].shape[0]
         #: The two blocks every compiled part of the layer reads (:mod:`~robust_ts.kernels.limit_layout`).
         self.blocks = blocks = LimitBlocks(n, m, bodies, scratch_fill())
@@ -203,6 +211,11 @@ class LimitedStep:
         blocks.field(LimitField.WEIGHTS)[:] = self.beta, self.kappa
         sizes = blocks.int_field(LimitInt.SIZES)
         sizes[LimitSize.HAS_PREV], sizes[LimitSize.SOLVED], sizes[LimitSize.J_MODE] = 0, 0, self._j_mode
+        if self._engine is not None:
+            sizes[LimitSize.STEP_DYNAMICS] = 1
+            self._S, self._SI = self._engine.blocks.block, self._engine.blocks.int_block
+        else:  # (not read: the check's pass or pin.crba give the dynamics)
+            self._S, self._SI = np.zeros(1), np.zeros(1, dtype=np.int64)
         if model_blocks is not None:
             blocks.field(LimitField.BODIES)[:] = model_blocks[0]
             blocks.int_field(LimitInt.BODY_INTS)[:] = model_blocks[1]
@@ -217,7 +230,7 @@ class LimitedStep:
             mask[:] = 0
             for j in robot.model.supports[joint]:
                 mask[robot.model.idx_vs[j] : robot.model.idx_vs[j] + robot.model.nvs[j]] = 1
-            if self._j_mode == J_WORLD and rows is not None:
+            if self._j_mode in (J_WORLD, J_FRAME) and rows is not None:
                 blocks.int_field(LimitInt.J_INDEX)[:] = rows
         #: ``J_GIVEN``: the task rows' Jacobian, written before each QP.
         self._J = blocks.field(LimitField.TASK_JACOBIAN)
@@ -263,20 +276,27 @@ class LimitedStep:
     # ------------------------------------------------------------------ stepping
     def _make_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
         """The step as a closure: the law, one compiled check, and the QP only if the check fails."""
-        law, check, solve, F, I = self.law, check_step, self._solve, self._F, self._I
+        law, check, solve, F, I, S, SI = self.law, check_step, self._solve, self._F, self._I, self._S, self._SI
         me = self
-        if I[LimitSize.COMPILED_ABA] and self._qidx is None:  # the hot path: nothing but the law and the check
+        if self._fast:  # the hot path: nothing but the law and the check
 
             def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
                 """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
                 tau = law(t, q, v)
-                if check(t, F, I, q, v, tau) == 0:
+                broken = check(t, F, I, q, v, tau, S, SI)
+                if broken == 0:
                     me._last_law = tau
                     return tau
-                return solve(t, q, v, tau)
+                return solve(t, q, v, tau, broken)
 
             return compute
         return self._after_law_step(law)
+
+    @property
+    def _fast(self) -> bool:
+        """Whether the check needs nothing from Python: ``q̈`` from the step's ``M_k``, ``h_k`` or the compiled pass,
+        and one coordinate per joint."""
+        return bool(self._I[LimitSize.STEP_DYNAMICS] or self._I[LimitSize.COMPILED_ABA]) and self._qidx is None
 
     def _after_law_step(self, law: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
         """The step of a model the compiled pass does not know (``pin.aba`` for ``q̈``) or with nq ≠ nv."""
@@ -303,11 +323,14 @@ class LimitedStep:
         """``q̈`` of ``τ_law`` by ``pin.aba`` (a model the compiled pass does not know) into the check's block."""
         self._ddq[:] = pin.aba(self._model, self._data, q, v, tau)
 
-    def _solve(self, t: float, q: np.ndarray, v: np.ndarray, tau_law: np.ndarray) -> np.ndarray:
-        """The QP at a step whose ``τ_law`` breaks a limit."""
+    def _solve(self, t: float, q: np.ndarray, v: np.ndarray, tau_law: np.ndarray, broken: int = 1) -> np.ndarray:
+        """The QP at a step whose ``τ_law`` breaks a limit (``broken``: the check's answer)."""
         F, I = self._F, self._I  # the check copied τ_law to its LAW field
+        if broken < 0:
+            raise InvalidArgument(f"the known model's M is not positive definite at t = {t:g} s")
         model, data = self._model, self._data
-        pin.crba(model, data, q, pin.Convention.WORLD)
+        if self._engine is None:  # else the step's M_k, h_k and Jacobians at this state serve
+            pin.crba(model, data, q, pin.Convention.WORLD)
         if self._j_mode == J_GIVEN:
             J = self._J
             if self._rows is not None:
@@ -315,7 +338,7 @@ class LimitedStep:
             else:
                 J[:] = self._task_jacobian(t, q, v)
         tau = self._tau
-        how = qp_terms(F, I, self._M, self._Jw)
+        how = qp_terms(F, I, self._M, self._Jw, self._S, self._SI)
         if how == 1:  # the posture's share gave way, the task share is the law's
             self._status, self._iterations, self._solver = "posture", 0, None
             if active_set(F, I, ACTIVE_TOL) & _RELAXED:
@@ -386,18 +409,19 @@ class LimitedStep:
 
     def call(self, law_call: Callable[[Any, Any, Any], np.ndarray]) -> Callable[[Any, Any, Any], np.ndarray]:
         """The public step: ``law_call`` (the law with its input checks), then the limits."""
-        after, check, F, I = self._after_law, check_step, self._F, self._I
+        after, check, F, I, S, SI = self._after_law, check_step, self._F, self._I, self._S, self._SI
         f64 = np.dtype(np.float64)
         me = self
-        fast = bool(I[LimitSize.COMPILED_ABA]) and self._qidx is None
+        fast = self._fast
 
         def call(t: Any, q: Any, v: Any) -> np.ndarray:
             tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
             if fast and type(q) is np.ndarray and type(v) is np.ndarray and q.dtype is f64 and v.dtype is f64:
-                if check(float(t), F, I, q, v, tau) == 0:
+                broken = check(float(t), F, I, q, v, tau, S, SI)
+                if broken == 0:
                     me._last_law = tau
                     return tau
-                return me._solve(float(t), q, v, tau)
+                return me._solve(float(t), q, v, tau, broken)
             return after(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau)
 
         return call
@@ -406,12 +430,13 @@ class LimitedStep:
         """The limits on a ``τ_law`` already computed."""
         q_index = self._qidx
         qv = np.ascontiguousarray(q if q_index is None else q[q_index])
-        if not self._I[LimitSize.COMPILED_ABA]:
+        if not (self._I[LimitSize.COMPILED_ABA] or self._I[LimitSize.STEP_DYNAMICS]):
             self._python_acceleration(q, v, tau)
-        if check_step(t, self._F, self._I, qv, np.ascontiguousarray(v), tau) == 0:
+        broken = check_step(t, self._F, self._I, qv, np.ascontiguousarray(v), tau, self._S, self._SI)
+        if broken == 0:
             self._last_law = tau
             return tau
-        return self._solve(t, q, v, tau)
+        return self._solve(t, q, v, tau, broken)
 
     def reset(self) -> None:
         """Forget the last torque (the next step has no rate box)."""
@@ -421,19 +446,28 @@ class LimitedStep:
     # ------------------------------------------------------------------ the self-check's
     @property
     def compiled_acceleration(self) -> bool:
-        """Whether the check computes ``q̈`` by its compiled articulated-body pass (else ``pin.aba``)."""
-        return bool(self._I[LimitSize.COMPILED_ABA]) and self._qidx is None
+        """Whether the check computes ``q̈`` in compiled code (from the step's ``M_k``, ``h_k``, or by its
+        articulated-body pass; else ``pin.aba``)."""
+        return self._fast
 
     def acceleration_of(self, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``q̈`` of ``tau`` at ``(q, v)`` as the layer's compiled check computes it (a copy), the blocks left as they
+        """``q̈`` of ``tau`` at ``(q, v)`` as the layer's compiled check computes it (a copy; after the law's step at
+        ``(t, q, v)`` where the check reads the step's ``M_k``, ``h_k``), every block and the law's state left as they
         were (:func:`~robust_ts.control.self_check.verify_limits`)."""
-        saved = self._F.copy(), self._I.copy()
+        engine = self._engine
+        saved = [(buf, buf.copy()) for buf in (self._F, self._I, *(engine.mutable_buffers() if engine else []))]
+        remembered = engine.remember() if engine is not None else None
+        q, v, tau = (np.ascontiguousarray(x, dtype=float) for x in (q, v, tau))
         try:
-            check_step(float(t), self._F, self._I, np.ascontiguousarray(q, dtype=float),
-                       np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(tau, dtype=float))  # fmt: skip
+            if engine is not None:
+                self.law(float(t), q, v)
+            check_step(float(t), self._F, self._I, q, v, tau, self._S, self._SI)
             return self._ddq.copy()
         finally:
-            self._F[:], self._I[:] = saved
+            for buf, copy in saved:
+                buf[...] = copy
+            if engine is not None and remembered is not None:
+                engine.restore(remembered)
 
     # ------------------------------------------------------------------ results
     @property

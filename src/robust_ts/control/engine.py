@@ -455,6 +455,12 @@ class LawEngine:
             views.append(flat)
         return views
 
+    @property
+    def blocks(self) -> StepBlocks:
+        """The step's two blocks (:class:`~robust_ts.kernels.step_layout.StepBlocks`); after a step their dynamics
+        fields hold ``M_k``, ``h_k`` and the Jacobians at its state (what the limits layer reads)."""
+        return self._blocks
+
     def mutable_buffers(self) -> list[np.ndarray]:
         """Every array a step writes: the float block (parameters the step keeps, outputs, scratch, and the derived
         ρ's work and terms, which are its fields): what :func:`~robust_ts.control.self_check.verify_step` saves and

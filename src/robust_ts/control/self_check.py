@@ -136,7 +136,9 @@ def verify_limits(check: StepCheck, step: Any, states: list[State] | None = None
     worst = 0.0
     for k, (t, q, v) in enumerate(states):
         tau = np.asarray(pin.rnea(model, data, q, v, np.zeros(model.nv)), dtype=float) + 0.1 * v
-        got = step.acceleration_of(t, q, v, tau)
+        with warnings.catch_warnings():  # the law's own notes at a check state (as verify_step's)
+            warnings.simplefilter("ignore")
+            got = step.acceleration_of(t, q, v, tau)
         expected = np.asarray(pin.aba(model, data, q, v, tau), dtype=float)
         scale, err = float(np.linalg.norm(expected)), float(np.linalg.norm(got - expected))
         if not err <= RTOL * scale + ATOL:

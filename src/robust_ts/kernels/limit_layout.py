@@ -24,8 +24,8 @@ from robust_ts.kernels.abi import N_BODY_COLUMNS, N_BODY_INTS, N_BODY_WORK
 from robust_ts.kernels.layout import Layout, LayoutError
 from robust_ts.kernels.pointers import matrix_view
 
-__all__ = ["ACCELERATION_BITS", "J_GIVEN", "J_NONE", "J_WORLD", "LimitBit", "LimitBlocks", "LimitField", "LimitInt",
-           "LimitSize", "float_layout", "float_table", "int_layout", "int_table"]  # fmt: skip
+__all__ = ["ACCELERATION_BITS", "J_FRAME", "J_GIVEN", "J_NONE", "J_WORLD", "LimitBit", "LimitBlocks", "LimitField",
+           "LimitInt", "LimitSize", "float_layout", "float_table", "int_layout", "int_table"]  # fmt: skip
 
 
 class LimitBit(IntEnum):
@@ -48,6 +48,9 @@ J_NONE = 0
 J_WORLD = 1
 #: The caller writes the task rows' Jacobian (``m × n``) into :attr:`LimitField.TASK_JACOBIAN`.
 J_GIVEN = 2
+#: The task's rows ``J_INDEX`` of the frame's world-aligned Jacobian the law's step computed (with
+#: :attr:`LimitSize.STEP_DYNAMICS`: the step's ``FRAME_JACOBIAN``).
+J_FRAME = 3
 
 
 class LimitSize(IntEnum):
@@ -60,6 +63,10 @@ class LimitSize(IntEnum):
     J_MODE = 4  #: the task rows' Jacobian: :data:`J_NONE`, :data:`J_WORLD` or :data:`J_GIVEN`
     SOLVED = 5  #: whether the last step's torque came from the QP (0: it is ``τ_law``)
     ROWS = 6  #: out of the QP terms: 2 if the QP needs its acceleration rows, else 1 (the box's only)
+    #: 1: ``M_k``, ``h_k`` and the Jacobians are the law's step's (its block's fields at the state it just stepped:
+    #: :mod:`~robust_ts.kernels.step_layout`), so the check factors ``M_k`` instead of an articulated-body pass and
+    #: the QP needs no ``pin.crba``
+    STEP_DYNAMICS = 7
 
 
 N_SIZES = len(LimitSize)
@@ -92,7 +99,7 @@ class LimitField(IntEnum):
     SOURCE_LO = 19  #: which :class:`LimitBit` gives each acceleration bound (n each, as floats)
     SOURCE_HI = 20
     BODY_WORK = 21  #: the articulated-body pass's workspace (nb × N_BODY_WORK)
-    FACTOR = 22  #: ``L`` with ``M_k = L Lᵀ`` (n × n)
+    FACTOR = 22  #: ``L`` with ``M_k = L Lᵀ`` (n × n; lower triangle, the upper zero)
     INVERSE = 23  #: ``L⁻¹`` (n × n)
     BIAS = 24  #: ``h_k = τ_law − M_k q̈_law`` (n)
     TASK_JACOBIAN = 25  #: the task rows' Jacobian (m × n)
@@ -120,7 +127,7 @@ class LimitInt(IntEnum):
     INT_TABLE = 2  #: this block's own (len(LimitInt) × 3)
     ACTIVE = 3  #: out: the active set, one :class:`LimitBit` mask per joint (n)
     BODY_INTS = 4  #: the articulated-body model's ints (nb × N_BODY_INTS)
-    J_INDEX = 5  #: with :data:`J_WORLD`: the rows of ``data.J`` to take (m)
+    J_INDEX = 5  #: with :data:`J_WORLD`: the rows of ``data.J`` to take (m); with :data:`J_FRAME`: the frame's
     MASK = 6  #: with :data:`J_WORLD`: the frame's support mask (n; 1 where a joint moves the frame)
 
 

@@ -14,7 +14,9 @@ import numpy as np
 from numba import njit
 
 from robust_ts.kernels.layout import field_matrix, field_vector
+from robust_ts.kernels.limit_check import factor
 from robust_ts.kernels.limit_layout import (
+    J_FRAME,
     J_NONE,
     J_WORLD,
     LimitBit,
@@ -24,6 +26,8 @@ from robust_ts.kernels.limit_layout import (
     float_table,
     int_table,
 )
+from robust_ts.kernels.step_layout import StepField
+from robust_ts.kernels.step_layout import float_table as step_float_table
 
 _TORQUE, _RATE, _RELAXED = int(LimitBit.TORQUE), int(LimitBit.RATE), int(LimitBit.RELAXED)
 
@@ -43,14 +47,17 @@ def _interval(s_lo: float, s_hi: float, a: float, b: float, lo: float, hi: float
 
 
 @njit(cache=True)
-def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jw: np.ndarray) -> int:  # pragma: no cover - compiled
+def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jw: np.ndarray, S: np.ndarray,
+             SI: np.ndarray) -> int:  # fmt: skip  # pragma: no cover - compiled
     r"""The step's torque when removing (part of) the posture's share meets the limits, else its QP.
 
-    With ``M_k = L Lᵀ`` (``M``'s upper triangle is read: ``pin.crba``'s), ``h_k = τ_law − M_k q̈_law`` (``τ_law``
-    from ``LAW``, ``q̈_law`` from ``DDQ``) and the task rows' Jacobian ``J`` (``J_WORLD``: the task's rows
-    ``J_INDEX`` of ``data.J`` (``Jw``) on the frame's support ``MASK``, copied to ``TASK_JACOBIAN``; ``J_GIVEN``:
-    the caller wrote ``TASK_JACOBIAN``; ``J_NONE``: none), ``B = J L⁻ᵀ`` and ``Π = Bᵀ(BBᵀ)⁻¹B`` (the task share in
-    the scaled torque ``L⁻¹τ``; it depends on the row space of ``J`` only):
+    With ``M_k = L Lᵀ`` and ``h_k``: with :attr:`LimitSize.STEP_DYNAMICS` the check's (``FACTOR``, ``BIAS``, from the
+    law's step's block ``S``, ``SI``), else ``M``'s factor (its upper triangle is read: ``pin.crba``'s) and ``h_k =
+    τ_law − M_k q̈_law`` (``τ_law`` from ``LAW``, ``q̈_law`` from ``DDQ``); and the task rows' Jacobian ``J``
+    (``J_WORLD``: the task's rows ``J_INDEX`` of the world joint Jacobians on the frame's support ``MASK``: ``data.J``
+    (``Jw``), or the step's ``JACOBIANS``; ``J_FRAME``: the rows ``J_INDEX`` of the step's ``FRAME_JACOBIAN``;
+    ``J_GIVEN``: the caller wrote ``TASK_JACOBIAN``; ``J_NONE``: none; each copied to ``TASK_JACOBIAN``), ``B = J L⁻ᵀ``
+    and ``Π = Bᵀ(BBᵀ)⁻¹B`` (the task share in the scaled torque ``L⁻¹τ``; it depends on the row space of ``J`` only):
 
     1. the task share ``τ_T = L Π L⁻¹ τ_law`` and the posture's ``τ_N = τ_law − τ_T``; every constraint is linear
        along ``τ(s) = τ_T + s τ_N``: if some ``s ∈ [0, 1]`` meets them all, the largest is taken, ``τ(s)`` is
@@ -97,37 +104,41 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jw: np.ndarray) -> int
     zu = field_vector(F, T, LimitField.TASK_DOTS)
     yT = field_vector(F, T, LimitField.TARGET)
     ddq = field_vector(F, T, LimitField.DDQ)
-    if mode == J_WORLD:
-        take, mask = field_vector(I, TI, LimitInt.J_INDEX), field_vector(I, TI, LimitInt.MASK)
+    own = I[LimitSize.STEP_DYNAMICS] != 0
+    take, mask = field_vector(I, TI, LimitInt.J_INDEX), field_vector(I, TI, LimitInt.MASK)
+    if own:
+        ST = step_float_table(SI)
+        if mode == J_WORLD:  # the step's world joint Jacobians, joint k's column as row k
+            joints = field_matrix(S, ST, StepField.JACOBIANS)
+            for r in range(m):
+                for c in range(n):
+                    J[r, c] = joints[c, take[r]] if mask[c] != 0 else 0.0
+        elif mode == J_FRAME:
+            frame = field_matrix(S, ST, StepField.FRAME_JACOBIAN)
+            for r in range(m):
+                for c in range(n):
+                    J[r, c] = frame[take[r], c]
+    elif mode == J_WORLD:
         for r in range(m):
             for c in range(n):
                 J[r, c] = Jw[take[r], c] if mask[c] != 0 else 0.0
-    for j in range(n):  # L Lᵀ = M (upper triangle read)
-        acc = M[j, j]
-        for k in range(j):
-            acc -= L[j, k] * L[j, k]
-        if not acc > 0.0:
-            return 0
-        L[j, j] = np.sqrt(acc)
-        for i in range(j + 1, n):
-            acc = M[j, i]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
-        for i in range(j):
-            L[i, j] = 0.0
+    if not own and not factor(M, L):  # L Lᵀ = M (upper triangle read); with the step's, the check factored it
+        return 0
     for c in range(n):  # L⁻¹ (lower triangular), column by column
         for i in range(n):
             acc = 1.0 if i == c else 0.0
             for k in range(c, i):
                 acc -= L[i, k] * Li[k, c]
             Li[i, c] = acc / L[i, i] if i >= c else 0.0
-    for i in range(n):  # u = L⁻¹ τ_law; h = τ_law − M q̈_law
+    for i in range(n):  # u = L⁻¹ τ_law; h = τ_law − M q̈_law (the step's h_k, with its M_k)
         acc, hm = 0.0, 0.0
         for k in range(n):
             acc += Li[i, k] * tau[k]
-            hm += (M[i, k] if k >= i else M[k, i]) * ddq[k]
-        u[i], h[i] = acc, tau[i] - hm
+            if not own:
+                hm += (M[i, k] if k >= i else M[k, i]) * ddq[k]
+        u[i] = acc
+        if not own:
+            h[i] = tau[i] - hm
     for i in range(n):
         for j in range(n):
             H[i, j] = 1.0 if i == j else 0.0
