@@ -46,9 +46,12 @@ brake hard enough within its torque limits) a second QP with a slack per row kee
 closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once).
 
 **When τ_law is feasible nothing is done** and the step returns ``τ_law`` itself, bit for bit. The check is
-one compiled call (:func:`~robust_ts.kernels.limit_check.check_step`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` by
-the known model's articulated-body pass (no ``M_k`` formed) and the acceleration bounds; on the Panda it adds
-1.5–2 µs to a 7–8 µs step (``benchmarks/test_limits_bench.py`` measures it as a ratio: 1.22–1.31×).
+one compiled call (:func:`~robust_ts.kernels.limit_check.check_step`) on the layer's two blocks
+(:mod:`~robust_ts.kernels.limit_layout`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` and the acceleration bounds.
+For a compiled law ``M_k`` and ``h_k`` are the ones its step just computed (read from the step's block, factored
+once and the factor kept for the QP, which then needs no ``pin.crba``); for a law in Python (joint PD) ``q̈`` is the
+known model's articulated-body pass. On the Panda it adds about 1 µs to an 8 µs step
+(``benchmarks/test_limits_bench.py`` measures it as a ratio).
 
 A constrained controller runs its step in Python around the compiled law (its ``compiled_step`` is ``None``, so
 the simulators' compiled loop hands it back to the Python loop).
