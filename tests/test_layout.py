@@ -104,6 +104,12 @@ _NO_ADDRESSES = (
     "kernels/general_rho.py",
     "kernels/kinematics.py",
     "kernels/layout.py",
+    "kernels/limit_check.py",
+    "kernels/limit_layout.py",
+    "kernels/limit_qp.py",
+    "kernels/viability.py",
+    "control/constrained.py",
+    "control/limits.py",
     "kernels/rnea.py",
     "kernels/step.py",
     "kernels/step_layout.py",
@@ -155,6 +161,7 @@ _NOT_SLOTS = {
     "kernels/abi.py": set(),
     "kernels/closed_loop.py": {"BAD_STATE"},  # a status the loop returns
     "kernels/layout.py": {"OFFSET", "ROWS", "COLS"},  # the columns of Layout.table itself
+    "kernels/limit_layout.py": {"J_NONE", "J_WORLD", "J_GIVEN", "J_FRAME"},  # where the task rows come from: codes
     "kernels/references.py": {"CIRCLE", "FIGURE_EIGHT", "MINIMUM_JERK", "POSE_WAYPOINTS"},  # kinds: codes
     "simulation/faults.py": {"_MODE_COMPUTE", "_MODE_CHECKED", "_MODE_MEASURE"},  # modes: codes
 }
