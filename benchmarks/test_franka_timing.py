@@ -26,9 +26,8 @@ import pytest
 if sys.platform != "linux" or platform.machine() != "x86_64":
     pytest.skip(f"pylibfranka ships manylinux x86_64 wheels only; this is {sys.platform}/{platform.machine()}",
                 allow_module_level=True)  # fmt: skip
-if os.environ.get("ROBUST_TS_FRANKA_SIM") != "1":  # as tests/test_franka.py: on their own, after the suite
-    pytest.skip("franka-sim timing runs on its own, after the suite: ROBUST_TS_FRANKA_SIM=1 (.ci/run)",
-                allow_module_level=True)  # fmt: skip
+if os.environ.get("ROBUST_TS_FRANKA_SIM") == "0":  # as tests/test_franka.py
+    pytest.skip("ROBUST_TS_FRANKA_SIM=0: the franka-sim timing is skipped on request", allow_module_level=True)
 
 
 @pytest.mark.slow

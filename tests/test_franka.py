@@ -33,14 +33,16 @@ def _platform_skip() -> str | None:
     return None
 
 
-#: The sim tests drive a 1 kHz loop against franka-sim, one simulated robot per machine, for about 2 min: they run
-#: on their own, after the suite (``.ci/run`` does: ``bash .ci/install-franka-sim.sh``, then ``ROBUST_TS_FRANKA_SIM=1
-#: pytest -n 0 -p no:randomly tests/test_franka.py benchmarks/test_franka_timing.py``; docs/robot.md). Loaded, they
-#: hold: the sim and the loop run under SCHED_FIFO where permitted (robust_ts.robots.franka.realtime).
-_OPT_IN = "ROBUST_TS_FRANKA_SIM"
+#: The sim tests drive a 1 kHz loop against franka-sim, one simulated robot per machine (``FrankaSim`` takes a lock
+#: on its port, so that ``benchmarks/test_franka_timing.py`` on the other worker waits its turn), inside the README's
+#: test command; ``.ci/run`` makes the sim's venv first (``bash .ci/install-franka-sim.sh``), and the fixture makes
+#: it when missing. Loaded (the suite's other worker beside them), they hold: the sim and the loop run under
+#: SCHED_FIFO where permitted (robust_ts.robots.franka.realtime). ``ROBUST_TS_FRANKA_SIM=0`` skips them (a machine
+#: that cannot install franka-sim's venv, e.g. offline).
+_OPT_OUT = "ROBUST_TS_FRANKA_SIM"
 _WHY = _platform_skip()
-if _WHY is None and os.environ.get(_OPT_IN) != "1":
-    _WHY = f"franka-sim tests run on their own, after the suite: {_OPT_IN}=1 pytest -n 0 tests/test_franka.py (.ci/run)"
+if _WHY is None and os.environ.get(_OPT_OUT) == "0":
+    _WHY = f"{_OPT_OUT}=0: the franka-sim tests are skipped on request"
 if _WHY is not None:
     pytest.skip(_WHY, allow_module_level=True)
 
