@@ -28,7 +28,6 @@ says so once, with a :class:`PythonPathWarning` naming the piece.
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -94,16 +93,6 @@ from robust_ts.tasks.base import Task, TaskState
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.tasks.position import PositionTask
 from robust_ts.uncertainty.rho import BoundContext, DerivedRho
-
-#: Environment variable: when set (to anything but ``""`` or ``0``), every engine allocates the step's outputs and
-#: scratch (and the derived ρ's) filled with NaN instead of zeros, so that a kernel that reads a float before it
-#: writes it puts NaN in τ (``tests/test_compile_cache.py`` runs the shipped configurations so).
-POISON_SCRATCH = "ROBUST_TS_POISON_SCRATCH"
-
-
-def scratch_fill() -> float:
-    """What a new engine's outputs and scratch hold before the first step: 0, or NaN under :data:`POISON_SCRATCH`."""
-    return np.nan if os.environ.get(POISON_SCRATCH, "") not in ("", "0") else 0.0
 
 
 class PythonPathWarning(RobustTSWarning, RuntimeWarning):
@@ -280,9 +269,9 @@ class LawEngine:
         rho_sizes = DerivedRhoKernel.sizes(self.spec.rho) if derived else (0, 0, 0)
         sizes = StepSizes(self.n, self.m, self._model.njoints - 1, self.pose, self._joints is not None,
                           self.kinematics_compiled, packed.size, *rho_sizes)  # fmt: skip
-        blocks = self._blocks = StepBlocks(sizes, scratch_fill())
+        blocks = self._blocks = StepBlocks(sizes)  # outputs and scratch: 0, or NaN (scratch_fill)
         self._block, self._ints = blocks.block, blocks.int_block
-        for f in StepField:  # the constants start at 0 (the outputs and scratch at scratch_fill())
+        for f in StepField:  # the constants start at 0
             if f <= StepField.REFERENCE:
                 blocks.field(f)[...] = 0.0
         self._params = blocks.field(StepField.PARAMS)

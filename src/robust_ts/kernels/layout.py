@@ -19,6 +19,7 @@ the array it views, after that bounds check, and it is never stored or passed on
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
@@ -35,6 +36,19 @@ OFFSET, ROWS, COLS = 0, 1, 2
 
 class LayoutError(ValueError):
     """A buffer does not match its declared layout (size, dtype or a field's place)."""
+
+
+#: Environment variable: when set (to anything but ``""`` or ``0``), :func:`scratch_fill` is NaN, so that the blocks
+#: allocated with it (the control step's, :class:`~robust_ts.kernels.step_layout.StepBlocks`, and the plant's RK4
+#: block, :func:`~robust_ts.kernels.plant.rk4_allocate`) hold NaN wherever their builders write nothing, and a kernel
+#: that reads a float before it writes it puts NaN in τ (``tests/test_cache_order.py`` runs the shipped
+#: configurations so). The one switch: nothing else reads it.
+POISON_SCRATCH = "ROBUST_TS_POISON_SCRATCH"
+
+
+def scratch_fill() -> float:
+    """What a new block holds before its builder writes it: 0, or NaN under :data:`POISON_SCRATCH`."""
+    return np.nan if os.environ.get(POISON_SCRATCH, "") not in ("", "0") else 0.0
 
 
 @dataclass(frozen=True)

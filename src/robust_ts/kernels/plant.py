@@ -26,7 +26,7 @@ from robust_ts.kernels.abi import (
     RK4Int,
     RK4Row,
 )
-from robust_ts.kernels.layout import COLS, OFFSET, ROWS, Layout, LayoutError, field_matrix
+from robust_ts.kernels.layout import COLS, OFFSET, ROWS, Layout, LayoutError, field_matrix, scratch_fill
 from robust_ts.kernels.pointers import matrix_view
 
 
@@ -203,8 +203,9 @@ def rk4_layout(nv: int, bodies: int = 0, nq: int | None = None) -> Layout:
 
 def rk4_allocate(layout: Layout, nv: int, *, sinusoid: bool = False) -> np.ndarray:
     """A new block of ``layout`` (:func:`rk4_layout`): zeros, its table at its start and the sizes of ``nv``
-    velocities (the configuration flag set when the layout has a configuration field)."""
-    block = layout.allocate()
+    velocities (the configuration flag set when the layout has a configuration field); NaN instead of zeros under
+    ``ROBUST_TS_POISON_SCRATCH`` (:func:`~robust_ts.kernels.layout.scratch_fill`)."""
+    block = layout.allocate(scratch_fill())
     ints = block.view(np.int64)
     if layout.offset("table") != 0:  # the kernel reads the table at 0 (rk4_layout declares it first)
         raise LayoutError(f"{layout!r}: the table must be the first field")

@@ -35,7 +35,7 @@ from robust_ts.kernels.abi import (
 from robust_ts.kernels.body_shares import OUT_SIZE
 from robust_ts.kernels.kinematics import WORK_WIDTH
 from robust_ts.kernels.law import SPEC_SIZE, operational_space_work_size, payload_lower_bound_work_size
-from robust_ts.kernels.layout import Layout, LayoutError
+from robust_ts.kernels.layout import Layout, LayoutError, scratch_fill
 from robust_ts.kernels.pointers import matrix_view
 from robust_ts.kernels.rnea import rnea_work_size
 from robust_ts.kernels.tasks import pose_scratch_size
@@ -190,11 +190,14 @@ def int_layout(s: StepSizes) -> Layout:
 
 
 class StepBlocks:
-    """The step's two blocks for ``sizes``, allocated from their layouts with the field tables written."""
+    """The step's two blocks for ``sizes``, allocated from their layouts with the field tables written; the float
+    block's elements are ``fill``, by default :func:`~robust_ts.kernels.layout.scratch_fill` (0, or NaN under
+    ``ROBUST_TS_POISON_SCRATCH``)."""
 
-    def __init__(self, sizes: StepSizes, fill: float = 0.0) -> None:
+    def __init__(self, sizes: StepSizes, fill: float | None = None) -> None:
         self.sizes = sizes
         self.floats, self.ints = float_layout(sizes), int_layout(sizes)
+        fill = scratch_fill() if fill is None else fill
         #: The float block (every element ``fill``) and the int block (zeros but for the tables).
         self.block, self.int_block = self.floats.allocate(fill), self.ints.allocate(0)
         self.ints.view(self.int_block, "float_table")[:] = self.floats.table(StepField)
