@@ -18,14 +18,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 #: The test files run with bounds checks (the one place that says which): the kernels' own tests, the compiled law's
 #: parity with the oracle over every configuration it covers, and the compiled kinematics and bias forces against
-#: Pinocchio (every kernel of the step runs in them). Measured cold, in one process: 118 tests, about 3.3 min
-#: (180 s of CPU). tests/test_engine.py would add about 3 min, so it is not in.
+#: Pinocchio (every kernel of the step runs in them). tests/test_engine.py is not in (minutes more).
 BOUNDSCHECKED = (
     "tests/test_kernels.py",
     "tests/test_parity.py",
     "tests/test_kinematics.py",
     "tests/test_rnea.py",
 )
+#: Of those, not the oracle's own tests (``test_oracle_*`` of tests/test_parity.py check the Python oracle, by
+#: finite differences and hypothesis, and run no kernel that the parity tests do not).
+DESELECT = "not test_oracle_"
 #: A guard against a hung process, not a measurement.
 TIMEOUT = 1800
 
@@ -71,9 +73,10 @@ def test_bounds_checks_catch_an_out_of_range_index(tmp_path):
 def test_kernel_and_parity_tests_pass_with_bounds_checks(tmp_path):
     """:data:`BOUNDSCHECKED` in a pytest of its own, bounds checks on, cache empty: it must pass (its output is
     the failure message)."""
-    args = ["-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", *BOUNDSCHECKED]
+    args = ["-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", "-k", DESELECT, *BOUNDSCHECKED]
     proc = _run(args, tmp_path / "cache", boundscheck=True)
     summary = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
-    report = f"pytest {' '.join(BOUNDSCHECKED)} with NUMBA_BOUNDSCHECK=1 failed:\n{proc.stdout[-20000:]}\n{proc.stderr}"
+    run = f"pytest -k {DESELECT!r} {' '.join(BOUNDSCHECKED)}"
+    report = f"{run} with NUMBA_BOUNDSCHECK=1 failed:\n{proc.stdout[-20000:]}\n{proc.stderr}"
     assert proc.returncode == 0, report
     assert " passed" in summary and "failed" not in summary and "error" not in summary, report
