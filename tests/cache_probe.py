@@ -10,18 +10,19 @@ or loads its kernels, the step's entry among them), then evaluates each one's pu
 substeps of the plant under that torque. The ``.npz`` holds ``<config>/tau``, ``<config>/rho``, ``<config>/status``
 (and ``<config>/q``, ``<config>/v`` for the MuJoCo plant) and a JSON ``meta``:
 
-- ``configs``: per configuration, the key ``(pose, derived, payload, general)`` of its step entry
-  (:func:`robust_ts.kernels.step.task_step_at`) and whether the engine's scratch (and the derived ρ's) held NaN or
-  zeros before the first call (``ROBUST_TS_POISON_SCRATCH``);
+- ``configs``: per configuration, the key of its step entry (:func:`robust_ts.kernels.step.task_step_at`,
+  :func:`entry_key`) and whether the step's block held NaN before the first call (``ROBUST_TS_POISON_SCRATCH``);
 - ``entries``: every step entry the process asked for, in order, with the configuration that asked first and
   whether numba compiled it here or loaded it from the cache;
 - ``requests``: the entry keys each configuration's build asked for (a baseline's build also designs the robust
   law, so it asks for the robust law's entry first);
-- ``errors``: what a configuration's evaluation raised, if it did (the others are still evaluated).
+- ``errors``: what a configuration's evaluation raised, if it did (the others are still evaluated);
+- ``cpu``: CPU seconds of the imports, of each build and of the whole process.
 
-``--build-only`` builds (compiles) and writes only ``meta``. The probe uses the public API, plus the entry's
-closure and the engine's reference to :func:`~robust_ts.kernels.step.task_step_at`, so it runs on the commit before
-the fix too (``PYTHONPATH=<old>/src``).
+``--build-only`` builds (compiles) and writes only ``meta``. The probe uses the public API (``engine.entry``,
+``engine.mutable_buffers()``, numba's ``Dispatcher.stats``) plus two internals, in one marked section: the entry's
+closure (what configuration an entry is) and the engine's reference to
+:func:`~robust_ts.kernels.step.task_step_at` (which entries a build asks for).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import argparse
 import json
 import os
 import sys
+import time
 import warnings
 from collections.abc import Callable
 from dataclasses import replace
@@ -141,11 +143,29 @@ def engine_of(controller: Any) -> Any:
     return inner.engine
 
 
-def entry_key(entry: Any) -> list[bool]:
-    """``(pose, derived, payload, general)`` of a step entry (a dispatcher): the values its closure holds."""
+def nan_before_first_call(controller: Any) -> bool:
+    """Whether the engine's blocks (:meth:`~robust_ts.control.engine.LawEngine.mutable_buffers`: the step's float
+    block, whose outputs, scratch and derived ρ's work are fields of it) hold NaN before the first call: under
+    ``ROBUST_TS_POISON_SCRATCH`` they do, else never (an unused minimum starts at ``inf``, nothing at NaN)."""
+    return any(bool(np.isnan(b).any()) for b in engine_of(controller).mutable_buffers())
+
+
+# --------------------------------------------------------------------------------- the one place with internals
+# What the public API does not say, and the probe needs: which step entry (robust_ts.kernels.step.task_step_at)
+# each build asks for, and what configuration an entry is. The entry's *configuration* is read from the values its
+# closure holds (``is_pose``, ``rho``, ``bound``, ``general_rho``; ``entry_data`` for an entry that takes ``data``'s
+# buffers), not from its name, so that a broken naming (two configurations under one name) still tells them apart.
+# The requests are recorded by wrapping the engine module's reference to ``task_step_at`` (the engine imports it
+# by name). Everything else the probe reads is public: ``engine.entry``, ``mutable_buffers()``, numba's
+# ``Dispatcher.stats``.
+_CLOSURE = ("is_pose", "rho", "bound", "general_rho")
+
+
+def entry_key(entry: Any) -> str:
+    """``<function>:<pieces>`` of a step entry (a dispatcher), e.g. ``entry:is_pose,bound``."""
     fn = entry.py_func
     cells = dict(zip(fn.__code__.co_freevars, (c.cell_contents for c in fn.__closure__ or ()), strict=True))
-    return [cells[name] is not None for name in ("is_pose", "rho", "bound", "general_rho")]
+    return f"{fn.__code__.co_name}:" + ",".join(name for name in _CLOSURE if cells[name] is not None)
 
 
 class EntryLog:
@@ -157,7 +177,7 @@ class EntryLog:
         import robust_ts.control.engine as engine_module
 
         self.building = ""
-        self.requests: dict[str, list[list[bool]]] = {}  # configuration -> keys its build asked for, in order
+        self.requests: dict[str, list[str]] = {}  # configuration -> keys its build asked for, in order
         self.entries: list[tuple[str, Any]] = []  # (first asker, dispatcher), in the order first asked for
         inner = engine_module.task_step_at
 
@@ -185,6 +205,7 @@ class EntryLog:
         return {"entries": entries, "requests": self.requests}
 
 
+# ------------------------------------------------------------------------------------------------ evaluation
 def evaluate(name: str, sc: Any, out: dict[str, np.ndarray]) -> None:
     """Into ``out``: τ, ρ and status of ``sc.controller`` at :func:`states`, then τ, ρ and ``q`` of a short run of
     the scenario (:data:`RUN_DURATION`; the simulator's compiled loop where it has one), and the MuJoCo plant's
@@ -225,30 +246,26 @@ def main(argv: list[str] | None = None) -> int:
         p.error("set NUMBA_CACHE_DIR (the tests never touch the repository's own cache)")
     warnings.simplefilter("ignore")  # design warnings are not what this probes
     log = EntryLog()
-    built = {}
+    built, cpu = {}, {"import": time.process_time()}
     for name in args.configs:  # every entry compiled or loaded before any configuration runs
         log.building = name
+        start = time.process_time()
         built[name] = CONFIGS[name]()
+        cpu[name] = time.process_time() - start
     configs: dict[str, Any] = {}
     arrays: dict[str, np.ndarray] = {}
     errors: dict[str, str] = {}
     for name, sc in built.items():
         engine = engine_of(sc.controller)
-        work, rho = engine._work, getattr(engine, "_rho_kernel", None)
-        rho_scratch = np.concatenate((rho.work, rho.out)) if rho is not None else np.full(1, np.nan)
-        configs[name] = {
-            "key": entry_key(engine.entry),
-            "fused": bool(engine.fused),
-            "scratch_nan": bool(np.isnan(work).all()),
-            "scratch_zero": bool((work == 0.0).all()),
-            "rho_scratch_nan": bool(np.isnan(rho_scratch).all()),
-        }
+        configs[name] = {"key": entry_key(engine.entry), "fused": bool(engine.fused),
+                         "nan": nan_before_first_call(sc.controller)}  # fmt: skip
         if not args.build_only:
             try:
                 evaluate(name, sc, arrays)
             except Exception as exc:  # reported (what it computed so far is kept), the others still evaluated
                 errors[name] = f"{type(exc).__name__}: {exc}"
-    meta = {"configs": configs, "errors": errors, **log.report()}
+    cpu["total"] = time.process_time()
+    meta = {"configs": configs, "errors": errors, "cpu": cpu, **log.report()}
     np.savez(args.dump, meta=np.array(json.dumps(meta)), **arrays)
     return 0
 

@@ -3,16 +3,26 @@
 The step has one compiled entry per configuration (:func:`robust_ts.kernels.step.task_step_at`). Before the fix
 every entry had one name, and its compiled symbol was that name plus a per-process counter: two entries compiled
 first in two processes defined one symbol. A process that loaded both from the cache still ran each one right when
-called from Python, but the simulator's compiled loops, which call the step through its address (looked up by
-symbol name), ran one configuration's step on the other's buffers: the tuned two-link run reported ``status
-failed``, with ρ ~ 1e-302. So the probe runs each configuration's closed loop for a few periods too.
+called from Python, but the simulator's compiled loops, which take the step as a first-class function (its address,
+looked up by symbol name), ran one configuration's step on the other's blocks: the tuned two-link run reported
+``status failed``, with ρ ~ 1e-302. So the probe runs each configuration's closed loop for a few periods too.
 
 Every process here is ``tests/cache_probe.py`` (it builds configurations and dumps their τ at fixed states and
 along a short run), with ``NUMBA_CACHE_DIR`` in a scratch folder, so the repository's own cache is neither read
-nor written. The reference is one process that compiles every configuration with an empty cache of its own
-(nothing loaded from disk); the other tests start from a copy of its cache. Run on the commit before the fix
-(``PYTHONPATH=<old>/src``), the cache-order and recipe tests fail (and the poison test, which needs the fix's
-``ROBUST_TS_POISON_SCRATCH``).
+nor written. Compiling is what these tests cost (a fresh compile of every configuration is minutes of CPU), so
+they compile as little as they can and share what they compiled:
+
+- the reference: one process compiles every configuration with an empty cache of its own (nothing loaded);
+- the forward fill: another empty cache, filled by two processes (:data:`FORWARD`), alongside the reference;
+- the cache-order test checks a fresh process that loads everything from the forward fill;
+- the recipe deletes only the step entries from a copy of the forward fill and compiles each entry alone in a
+  process of its own, in the other order (the configurations backward): the second order in which one cache is
+  filled, and the issue's recipe for every pair of entries at once; then it loads them all in one process, both
+  ways round;
+- the poison test loads the reference's cache with the step's and the plant's blocks NaN until written.
+
+``ROBUST_TS_CACHE_TEST_CONFIGS=paper,tuned`` narrows every test to those configurations (a quick run; the full set
+is what CI runs).
 """
 
 from __future__ import annotations
@@ -34,29 +44,24 @@ import pytest
 from cache_probe import CONFIGS
 
 PROBE = Path(__file__).with_name("cache_probe.py")
-#: Every shipped configuration the probe builds.
-ALL: tuple[str, ...] = tuple(CONFIGS)
-#: Two ways of filling one cache: the configurations each process builds, process after process. Each starts
-#: processes with a two-link case whose entry is not cached yet: that build compiles its step entry before any other
-#: function, and numba numbers a process's compiled functions in the order it compiles them (the symbol's ``v1``),
-#: so that before the fix the paper's and the tuned entry, compiled first in two processes, got one symbol. (A
-#: process whose build compiles other kernels first, as a 6-D design does, gives its entry another number.)
-ORDERS: dict[str, tuple[tuple[str, ...], ...]] = {
-    "forward": (
-        ("paper", "panda_pose", "osc"),
-        ("tuned", "computed_torque", "any_arm_panda"),
-        ("faults", "mujoco", "ur5_pose"),
-    ),
-    "backward": (
-        ("tuned", "any_arm_panda"),
-        ("paper", "faults", "ur5_pose"),
-        ("computed_torque", "osc", "panda_pose", "mujoco"),
-    ),
-}
+_ONLY = [c for c in os.environ.get("ROBUST_TS_CACHE_TEST_CONFIGS", "").split(",") if c]
+#: Every shipped configuration the probe builds (or the ones ``ROBUST_TS_CACHE_TEST_CONFIGS`` names).
+ALL: tuple[str, ...] = tuple(c for c in CONFIGS if not _ONLY or c in _ONLY)
+#: The forward fill: the configurations each process builds, process after process. Each process starts with a
+#: two-link case whose entry is not cached yet: numba numbers a process's compiled functions in the order it
+#: compiles them (the symbol's ``v1``), so that before the fix the paper's and the tuned entry, each compiled first
+#: in its process, got one symbol.
+FORWARD: tuple[tuple[str, ...], ...] = tuple(
+    tuple(c for c in group if c in ALL)
+    for group in (
+        ("paper", "panda_pose", "osc", "ur5_pose"),
+        ("tuned", "computed_torque", "any_arm_panda", "faults", "mujoco"),
+    )
+)
 #: The step entries' cache files: ``step._configured.<locals>.entry-….nbi/.nbc`` before the fix,
 #: ``step.entry__<configuration>-….nbi/.nbc`` after it.
 ENTRY_FILES = "step.*entry*"
-#: Environment variable of :mod:`robust_ts.control.engine` that fills new scratch with NaN.
+#: Environment variable of :mod:`robust_ts.kernels.layout` that fills new blocks with NaN.
 POISON_SCRATCH = "ROBUST_TS_POISON_SCRATCH"
 #: Same compiled code on the same input: the same τ (to the bit, in practice).
 TOL = 1e-12
@@ -74,12 +79,12 @@ class Probe:
     arrays: dict[str, np.ndarray]
     cache: Path
 
-    def key(self, config: str) -> tuple[bool, ...]:
-        return tuple(self.meta["configs"][config]["key"])
+    def key(self, config: str) -> str:
+        return str(self.meta["configs"][config]["key"])
 
-    def compiled(self) -> list[tuple[bool, ...]]:
+    def compiled(self) -> list[str]:
         """The entries this process compiled (rather than loaded from the cache)."""
-        return [tuple(e["key"]) for e in self.meta["entries"] if e["compiled"]]
+        return [str(e["key"]) for e in self.meta["entries"] if e["compiled"]]
 
 
 def probe(configs: Iterable[str], cache: Path, dump: Path, *, build_only: bool = False, **env: str) -> Probe:
@@ -120,60 +125,68 @@ def nothing_compiled(got: Probe, label: str) -> list[str]:
     return [f"{label}: compiled {key} instead of loading it" for key in got.compiled()]
 
 
+@dataclass
+class Fills:
+    """The two caches every test starts from, filled at once, two processes at a time: the reference's (one
+    process, every configuration) and the forward fill's (:data:`FORWARD`, one process after another)."""
+
+    reference: Future[Probe]
+    forward: Future[list[Probe]]
+    folder: Path
+
+    def settled(self) -> Probe:
+        """The reference, once its process is done: every entry compiled there (none loaded), nothing raised."""
+        ref = self.reference.result()
+        assert not ref.meta["errors"], ref.meta["errors"]
+        assert all(e["compiled"] and not e["loaded"] for e in ref.meta["entries"]), "the reference loaded a step"
+        return ref
+
+    def copy(self, cache: Path, to: Path) -> Path:
+        shutil.copytree(cache, to)
+        return to
+
+
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """Every configuration compiled in one process with an empty cache of its own, started at once and awaited by
-    ``.result()`` (so that it runs alongside the first test's processes)."""
-    folder = tmp_path_factory.mktemp("reference")
-    with ThreadPoolExecutor(1) as pool:
-        future: Future[Probe] = pool.submit(probe, ALL, folder / "cache", folder / "reference.npz")
-        yield future
+def fills(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    folder = tmp_path_factory.mktemp("fills")
 
+    def forward() -> list[Probe]:
+        # each also runs its configurations, so that the closed loops' and plants' kernels are cached too
+        groups = [group for group in FORWARD if group]
+        return [probe(group, folder / "forward", folder / f"forward-{i}.npz") for i, group in enumerate(groups)]
 
-def settled(reference: Future[Probe]) -> Probe:
-    """The reference, once its process is done: every entry compiled there (none loaded), nothing raised."""
-    ref = reference.result()
-    assert not ref.meta["errors"], ref.meta["errors"]
-    assert all(e["compiled"] and not e["loaded"] for e in ref.meta["entries"]), "the reference loaded a step"
-    return ref
-
-
-def copy_of_reference_cache(ref: Probe, to: Path) -> Path:
-    shutil.copytree(ref.cache, to)
-    return to
+    with ThreadPoolExecutor(WORKERS) as pool:
+        ref = pool.submit(probe, ALL, folder / "reference", folder / "reference.npz")
+        yield Fills(ref, pool.submit(forward), folder)
 
 
 # ---------------------------------------------------------------------------------------------- 1. cache order
 @pytest.mark.slow
-def test_one_cache_filled_in_either_order_gives_each_configuration_its_fresh_compile_torque(reference, tmp_path):
-    assert all(sorted(c for group in groups for c in group) == sorted(ALL) for groups in ORDERS.values())
-
-    def fill_then_check(order: str) -> tuple[list[Probe], Probe]:
-        cache = tmp_path / order
-        fills = [probe(group, cache, tmp_path / f"{order}-{i}.npz", build_only=True)
-                 for i, group in enumerate(ORDERS[order])]  # fmt: skip
-        loading = ALL if order == "forward" else ALL[::-1]  # the check loads the entries in either order too
-        return fills, probe(loading, cache, tmp_path / f"{order}-check.npz")
-
-    runs = dict(zip(ORDERS, in_parallel([lambda o=o: fill_then_check(o) for o in ORDERS]), strict=True))
-    ref = settled(reference)
-    for order, (fills, _) in runs.items():  # the premise of ORDERS: the two-link entries compiled in two processes
-        where = {key: i for i, fill in enumerate(fills) for key in fill.compiled()}
-        assert where[ref.key("paper")] != where[ref.key("tuned")], (order, where)
-    checks = {order: check for order, (_, check) in runs.items()}
-    bad = [m for order, got in checks.items() for m in nothing_compiled(got, order)]
-    bad += [m for order, got in checks.items() for m in mismatches(got, ref, ALL, order)]
+def test_one_cache_filled_by_several_processes_gives_each_configuration_its_fresh_compile_torque(fills, tmp_path):
+    """The forward fill (:data:`FORWARD`: two processes, each starting with a two-link case), then a fresh process
+    that loads every configuration from it: the torque of the fresh compile, at the states and along the closed
+    loop. (The other order is the recipe's, below.)"""
+    assert sorted(c for group in FORWARD for c in group) == sorted(ALL)
+    ref, filled = fills.settled(), fills.forward.result()
+    # the premise of FORWARD: the two-link entries compiled in two processes
+    where = {key: i for i, fill in enumerate(filled) for key in fill.compiled()}
+    if {"paper", "tuned"} <= set(ALL):
+        assert where[ref.key("paper")] != where[ref.key("tuned")], where
+    assert set(where) == {ref.key(c) for c in ALL}, where
+    got = probe(ALL, fills.folder / "forward", tmp_path / "check.npz")
+    bad = nothing_compiled(got, "forward") + mismatches(got, ref, ALL, "forward")
     assert not bad, "\n".join(bad)
 
 
 # ---------------------------------------------------------------------------------------------- 2. the recipe
 def representatives(ref: Probe) -> tuple[list[str], list[str]]:
     """One configuration per distinct entry key, in two phases: those whose build asks for their own entry only,
-    then the others (a baseline's build designs the robust law first), whose other entries phase 1 compiles."""
-    by_key: dict[tuple[bool, ...], list[str]] = {}
-    for config in ALL:
+    then the others (a baseline's build designs the robust law first), whose other entries phase 1 compiles.
+    Backward: the configurations' order reversed, the other order in which a cache is filled here."""
+    by_key: dict[str, list[str]] = {}
+    for config in ALL[::-1]:
         by_key.setdefault(ref.key(config), []).append(config)
-    asks = {c: [tuple(k) for k in ref.meta["requests"][c]] for c in ALL}
+    asks = {c: [str(k) for k in ref.meta["requests"][c]] for c in ALL}
     alone, after = [], []
     for key, configs in by_key.items():
         own = [c for c in configs if asks[c] == [key]]
@@ -186,17 +199,20 @@ def representatives(ref: Probe) -> tuple[list[str], list[str]]:
 
 
 @pytest.mark.slow
-def test_entries_compiled_alone_in_separate_processes_then_loaded_together_run_their_own_steps(reference, tmp_path):
-    """The issue's recipe for every pair of configurations with different entries, at once: fill the cache, delete
-    the step entries, compile each entry alone (the only entry compiled in its process, so that before the fix
-    each got the same symbol), then load them all in one fresh process, in both orders, and check every
-    configuration's τ; and the issue's own pair (build tuned, build paper, run them) in a process of its own.
+def test_entries_compiled_alone_in_separate_processes_then_loaded_together_run_their_own_steps(fills, tmp_path):
+    """The issue's recipe for every pair of configurations with different entries, at once: take a filled cache
+    (the forward fill's), delete the step entries, compile each entry alone (the only entry compiled in its process,
+    so that before the fix each got the same symbol), then load them all in one fresh process, in both orders, and
+    check every configuration's τ.
 
     Loading all the entries in one process puts every pair (A, B) in it, in both orders across the two check
-    processes: the pairwise recipe's 15 pairs in 6 compiles and 3 checks instead of 30 compiles and 15 checks."""
-    ref = settled(reference)
-    assert ref.key("tuned") != ref.key("paper")  # the issue's pair has two entries
-    cache = copy_of_reference_cache(ref, tmp_path / "cache")
+    processes: the pairwise recipe's pairs in one compile per entry and two checks. This is also the second order
+    in which one cache is filled by several processes (configurations backward, one entry per process)."""
+    ref = fills.settled()
+    fills.forward.result()
+    if {"paper", "tuned"} <= set(ALL):
+        assert ref.key("tuned") != ref.key("paper")  # the issue's pair has two entries
+    cache = fills.copy(fills.folder / "forward", tmp_path / "cache")
     entries = sorted(cache.rglob(ENTRY_FILES))
     keys = {ref.key(c) for c in ALL}
     assert len([p for p in entries if p.suffix == ".nbc"]) >= len(keys), [p.name for p in entries]
@@ -217,29 +233,29 @@ def test_entries_compiled_alone_in_separate_processes_then_loaded_together_run_t
         [
             lambda: ("all, forward", probe(ALL, cache, tmp_path / "forward.npz")),
             lambda: ("all, backward", probe(ALL[::-1], cache, tmp_path / "backward.npz")),
-            lambda: ("tuned then paper", probe(["tuned", "paper"], cache, tmp_path / "pair.npz")),
         ]
     )
     bad = [m for label, got in checks for m in nothing_compiled(got, label)]
-    bad += [m for label, got in checks for m in mismatches(got, ref, got.meta["configs"], label)]
+    bad += [m for label, got in checks for m in mismatches(got, ref, ALL, label)]
     assert not bad, "\n".join(bad)
 
 
-# ---------------------------------------------------------------------------------------------- 3. poisoned scratch
+# ---------------------------------------------------------------------------------------------- 3. poisoned blocks
 @pytest.mark.slow
-def test_no_kernel_reads_scratch_before_writing_it(reference, tmp_path):
-    """With the engines' outputs and scratch (and the derived ρ's) NaN until written, every configuration's τ is
-    finite and the unpoisoned one: no kernel reads a float of them before writing it, in any configuration."""
-    from robust_ts.control import engine
+def test_no_kernel_reads_a_block_before_writing_it(fills, tmp_path):
+    """With the step's blocks (outputs, dynamics, scratch, the derived ρ's work and terms) and the plant's RK4
+    block NaN wherever their builders write nothing, every configuration's τ, along the run too, is finite and
+    the unpoisoned one: no kernel reads a float of them before writing it, in any configuration."""
+    from robust_ts.kernels import layout
 
-    assert engine.POISON_SCRATCH == POISON_SCRATCH
-    ref = settled(reference)
-    cache = copy_of_reference_cache(ref, tmp_path / "cache")
+    assert layout.POISON_SCRATCH == POISON_SCRATCH
+    ref = fills.settled()
+    cache = fills.copy(fills.folder / "reference", tmp_path / "cache")
     got = probe(ALL, cache, tmp_path / "poisoned.npz", **{POISON_SCRATCH: "1"})
     configs = got.meta["configs"]
-    # the poison is live (scratch all NaN before the first call), and absent from the reference
-    assert {c: (m["scratch_nan"], m["rho_scratch_nan"]) for c, m in configs.items()} == {c: (True, True) for c in ALL}
-    assert all(m["scratch_zero"] for m in ref.meta["configs"].values())
+    # the poison is live (NaN in the step's block before the first call), and absent from the reference
+    assert {c: m["nan"] for c, m in configs.items()} == dict.fromkeys(ALL, True)
+    assert {c: m["nan"] for c, m in ref.meta["configs"].items()} == dict.fromkeys(ALL, False)
     bad = [f"{k} not finite: {a}" for k, a in got.arrays.items() if not np.all(np.isfinite(a))]
-    bad += mismatches(got, ref, ALL, "poisoned")
+    bad += nothing_compiled(got, "poisoned") + mismatches(got, ref, ALL, "poisoned")
     assert not bad, "\n".join(bad)
