@@ -10,16 +10,20 @@ looked up by symbol name), ran one configuration's step on the other's blocks: t
 Every process here is ``tests/cache_probe.py`` (it builds configurations and dumps their τ at fixed states and
 along a short run), with ``NUMBA_CACHE_DIR`` in a scratch folder, so the repository's own cache is neither read
 nor written. Compiling is what these tests cost (a fresh compile of every configuration is minutes of CPU), so
-they compile as little as they can and share what they compiled:
+they compile every kernel once and every step entry three times, and share what they compiled:
 
 - the reference: one process compiles every configuration with an empty cache of its own (nothing loaded);
-- the forward fill: another empty cache, filled by two processes (:data:`FORWARD`), alongside the reference;
+- the forward fill: a copy of that cache without the step entries (the only functions numba caches that a factory
+  makes, :func:`robust_ts.kernels.caching.content_named`), whose entries two processes compile again
+  (:data:`FORWARD`, one after the other), each starting with a two-link case: with every other kernel loaded, its
+  entry is the first function the process compiles, so that before the fix the two got one symbol;
 - the cache-order test checks a fresh process that loads everything from the forward fill;
-- the recipe deletes only the step entries from a copy of the forward fill and compiles each entry alone in a
-  process of its own, in the other order (the configurations backward): the second order in which one cache is
-  filled, and the issue's recipe for every pair of entries at once; then it loads them all in one process, both
+- the recipe deletes the step entries from a copy of the forward fill again and compiles each entry alone in a
+  process of its own, the configurations backward: the second order in which the entries are filled by several
+  processes, and the issue's recipe for every pair of entries at once; then it loads them all in one process, both
   ways round;
-- the poison test loads the reference's cache with the step's and the plant's blocks NaN until written.
+- the poison test loads the reference's cache with the step's and the plant's blocks NaN until written (run
+  beside the forward fill).
 
 ``ROBUST_TS_CACHE_TEST_CONFIGS=paper,tuned`` narrows every test to those configurations (a quick run; the full set
 is what CI runs).
@@ -47,10 +51,12 @@ PROBE = Path(__file__).with_name("cache_probe.py")
 _ONLY = [c for c in os.environ.get("ROBUST_TS_CACHE_TEST_CONFIGS", "").split(",") if c]
 #: Every shipped configuration the probe builds (or the ones ``ROBUST_TS_CACHE_TEST_CONFIGS`` names).
 ALL: tuple[str, ...] = tuple(c for c in CONFIGS if not _ONLY or c in _ONLY)
-#: The forward fill: the configurations each process builds, process after process. Each process starts with a
-#: two-link case whose entry is not cached yet: numba numbers a process's compiled functions in the order it
-#: compiles them (the symbol's ``v1``), so that before the fix the paper's and the tuned entry, each compiled first
-#: in its process, got one symbol.
+#: The forward fill: the configurations each process builds, process after process, on the reference's cache
+#: without its step entries. Each process starts with a two-link case whose entry is not cached yet: numba numbers
+#: a process's compiled functions in the order it compiles them (the symbol's ``v1``), and every other kernel is
+#: loaded, so that before the fix the paper's and the tuned entry, each compiled first in its process, got one
+#: symbol. (Filled from an empty cache instead, the first process compiles hundreds of kernels before its entry, and
+#: the two entries' numbers differ: that fill passed with the fix undone.)
 FORWARD: tuple[tuple[str, ...], ...] = tuple(
     tuple(c for c in group if c in ALL)
     for group in (
@@ -125,13 +131,25 @@ def nothing_compiled(got: Probe, label: str) -> list[str]:
     return [f"{label}: compiled {key} instead of loading it" for key in got.compiled()]
 
 
+def without_entries(cache: Path) -> Path:
+    """``cache`` with its step entries' files deleted (every other kernel stays)."""
+    entries = sorted(cache.rglob(ENTRY_FILES))
+    assert any(p.suffix == ".nbc" for p in entries), f"no step entry in {cache}"
+    for path in entries:
+        path.unlink()
+    assert any(cache.rglob("*.nbc")), "the other kernels stay cached"
+    return cache
+
+
 @dataclass
 class Fills:
-    """The two caches every test starts from, filled at once, two processes at a time: the reference's (one
-    process, every configuration) and the forward fill's (:data:`FORWARD`, one process after another)."""
+    """What every test starts from, two processes at a time: the reference (one process, every configuration, an
+    empty cache), then at once the forward fill (:data:`FORWARD`, one process after the other, on the reference's
+    cache without its entries) and the poisoned run (on the reference's cache)."""
 
     reference: Future[Probe]
     forward: Future[list[Probe]]
+    poisoned: Future[Probe]
     folder: Path
 
     def settled(self) -> Probe:
@@ -149,15 +167,21 @@ class Fills:
 @pytest.fixture(scope="module")
 def fills(tmp_path_factory: pytest.TempPathFactory) -> Any:
     folder = tmp_path_factory.mktemp("fills")
-
-    def forward() -> list[Probe]:
-        # each also runs its configurations, so that the closed loops' and plants' kernels are cached too
-        groups = [group for group in FORWARD if group]
-        return [probe(group, folder / "forward", folder / f"forward-{i}.npz") for i, group in enumerate(groups)]
-
     with ThreadPoolExecutor(WORKERS) as pool:
         ref = pool.submit(probe, ALL, folder / "reference", folder / "reference.npz")
-        yield Fills(ref, pool.submit(forward), folder)
+
+        def forward() -> list[Probe]:
+            ref.result()
+            cache = without_entries(shutil.copytree(folder / "reference", folder / "forward"))
+            groups = [group for group in FORWARD if group]
+            return [probe(group, cache, folder / f"forward-{i}.npz", build_only=True) for i, group in enumerate(groups)]
+
+        def poisoned() -> Probe:
+            ref.result()
+            cache = shutil.copytree(folder / "reference", folder / "poisoned")
+            return probe(ALL, cache, folder / "poisoned.npz", **{POISON_SCRATCH: "1"})
+
+        yield Fills(ref, pool.submit(forward), pool.submit(poisoned), folder)
 
 
 # ---------------------------------------------------------------------------------------------- 1. cache order
@@ -201,7 +225,7 @@ def representatives(ref: Probe) -> tuple[list[str], list[str]]:
 @pytest.mark.slow
 def test_entries_compiled_alone_in_separate_processes_then_loaded_together_run_their_own_steps(fills, tmp_path):
     """The issue's recipe for every pair of configurations with different entries, at once: take a filled cache
-    (the forward fill's), delete the step entries, compile each entry alone (the only entry compiled in its process,
+    (the forward fill's), delete its step entries, compile each entry alone (the only entry compiled in its process,
     so that before the fix each got the same symbol), then load them all in one fresh process, in both orders, and
     check every configuration's τ.
 
@@ -212,16 +236,10 @@ def test_entries_compiled_alone_in_separate_processes_then_loaded_together_run_t
     fills.forward.result()
     if {"paper", "tuned"} <= set(ALL):
         assert ref.key("tuned") != ref.key("paper")  # the issue's pair has two entries
-    cache = fills.copy(fills.folder / "forward", tmp_path / "cache")
-    entries = sorted(cache.rglob(ENTRY_FILES))
-    keys = {ref.key(c) for c in ALL}
-    assert len([p for p in entries if p.suffix == ".nbc"]) >= len(keys), [p.name for p in entries]
-    for path in entries:
-        path.unlink()
-    assert any(cache.rglob("*.nbc")), "the other kernels stay cached"
+    cache = without_entries(fills.copy(fills.folder / "forward", tmp_path / "cache"))
 
     alone, after = representatives(ref)
-    assert len(alone) + len(after) == len(keys)
+    assert len(alone) + len(after) == len({ref.key(c) for c in ALL})
     compiles = {}
     for phase in (alone, after):
         runs = in_parallel([lambda c=c: probe([c], cache, tmp_path / f"alone-{c}.npz", build_only=True) for c in phase])
@@ -242,16 +260,14 @@ def test_entries_compiled_alone_in_separate_processes_then_loaded_together_run_t
 
 # ---------------------------------------------------------------------------------------------- 3. poisoned blocks
 @pytest.mark.slow
-def test_no_kernel_reads_a_block_before_writing_it(fills, tmp_path):
+def test_no_kernel_reads_a_block_before_writing_it(fills):
     """With the step's blocks (outputs, dynamics, scratch, the derived ρ's work and terms) and the plant's RK4
     block NaN wherever their builders write nothing, every configuration's τ, along the run too, is finite and
     the unpoisoned one: no kernel reads a float of them before writing it, in any configuration."""
     from robust_ts.kernels import layout
 
     assert layout.POISON_SCRATCH == POISON_SCRATCH
-    ref = fills.settled()
-    cache = fills.copy(fills.folder / "reference", tmp_path / "cache")
-    got = probe(ALL, cache, tmp_path / "poisoned.npz", **{POISON_SCRATCH: "1"})
+    ref, got = fills.settled(), fills.poisoned.result()
     configs = got.meta["configs"]
     # the poison is live (NaN in the step's block before the first call), and absent from the reference
     assert {c: m["nan"] for c, m in configs.items()} == dict.fromkeys(ALL, True)
