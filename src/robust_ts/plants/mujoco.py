@@ -601,6 +601,7 @@ class MuJoCoSubstepper:
         layout, block, fn = rk4_block(plant._torques, q0, v0, self.h)
         self._block = check_rk4_block(layout, block)  # the Pinocchio plant's block, with no bodies
         self._X = X = layout.view(block, "x")
+        X[R.TAU, :] = 0.0  # the stages read row TAU as zero (τ is MuJoCo's ctrl): written, not left to the allocation
         self._disturbance_fn = fn  # a Python T_d(t), or None (compiled)
         self.q, self.v, self.tau = X[R.DELTA, :nv], X[R.V, :nv], d.ctrl  # τ is held in the motors' ctrl
         self._nv = nv
