@@ -187,9 +187,9 @@ def fills(tmp_path_factory: pytest.TempPathFactory) -> Any:
 # ---------------------------------------------------------------------------------------------- 1. cache order
 @pytest.mark.slow
 def test_one_cache_filled_by_several_processes_gives_each_configuration_its_fresh_compile_torque(fills, tmp_path):
-    """The forward fill (:data:`FORWARD`: two processes, each starting with a two-link case), then a fresh process
-    that loads every configuration from it: the torque of the fresh compile, at the states and along the closed
-    loop. (The other order is the recipe's, below.)"""
+    """The forward fill (:data:`FORWARD`: two processes, each starting with a two-link case), then two fresh
+    processes that load every configuration from it, forward and backward: the torque of the fresh compile, at the
+    states and along the closed loop. (The other fill order is the recipe's, below.)"""
     assert sorted(c for group in FORWARD for c in group) == sorted(ALL)
     ref, filled = fills.settled(), fills.forward.result()
     # the premise of FORWARD: the two-link entries compiled in two processes
@@ -197,8 +197,17 @@ def test_one_cache_filled_by_several_processes_gives_each_configuration_its_fres
     if {"paper", "tuned"} <= set(ALL):
         assert where[ref.key("paper")] != where[ref.key("tuned")], where
     assert set(where) == {ref.key(c) for c in ALL}, where
-    got = probe(ALL, fills.folder / "forward", tmp_path / "check.npz")
-    bad = nothing_compiled(got, "forward") + mismatches(got, ref, ALL, "forward")
+    # both ways round: of two colliding entries the one loaded last wins, and an entry with more pieces compiled in
+    # runs a configuration with fewer right (its flags select them), so only one of the two orders may show it
+    cache = fills.folder / "forward"
+    checks = in_parallel(
+        [
+            lambda: ("forward fill, loaded forward", probe(ALL, cache, tmp_path / "forward.npz")),
+            lambda: ("forward fill, loaded backward", probe(ALL[::-1], cache, tmp_path / "backward.npz")),
+        ]
+    )
+    bad = [m for label, got in checks for m in nothing_compiled(got, label)]
+    bad += [m for label, got in checks for m in mismatches(got, ref, ALL, label)]
     assert not bad, "\n".join(bad)
 
 
