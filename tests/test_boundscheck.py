@@ -16,18 +16,25 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The test files run with bounds checks (the one place that says which): the kernels' own tests, the compiled law's
-#: parity with the oracle over every configuration it covers, and the compiled kinematics and bias forces against
-#: Pinocchio (every kernel of the step runs in them). tests/test_engine.py is not in (minutes more).
+#: What runs with bounds checks (the one place that says which): the kernels' own tests, the compiled kinematics and
+#: bias forces against Pinocchio, and the compiled law's parity with the oracle on the configurations that together
+#: run every kernel of the step (each configuration compiles its own entry, with bounds checks seconds apiece, so
+#: not all 30 of tests/test_parity.py): the polynomial ρ on a circle, the derived ρ (m = n), fixed bounds and a
+#: minimum-jerk reference, ρ given from Python with its own φ, the OSC and computed-torque baselines, the pose task
+#: with the general derived ρ, payload bound, posture and figure-eight, pose waypoints, a weighted task metric with a
+#: payload, and the damped law at a singular pose.
+_PARITY = "tests/test_parity.py::test_parity_with_oracle"
 BOUNDSCHECKED = (
     "tests/test_kernels.py",
-    "tests/test_parity.py",
     "tests/test_kinematics.py",
     "tests/test_rnea.py",
-)
-#: Of those, not the oracle's own tests (``test_oracle_*`` of tests/test_parity.py check the Python oracle, by
-#: finite differences and hypothesis, and run no kernel that the parity tests do not).
-DESELECT = "not test_oracle_"
+    *(f"{_PARITY}[{name}-call]" for name in (
+        "paper_two_link", "tuned_two_link", "two_link_fixed_bounds_minjerk", "two_link_callable_rho_custom_phi",
+        "two_link_osc", "panda_pose", "panda_pose_computed_torque", "ur5_pose_waypoints_fixed",
+        "panda_position_weighted_metric_payload",
+    )),
+    "tests/test_parity.py::test_parity_at_a_singular_pose[paper_two_link-call]",
+)  # fmt: skip
 #: A guard against a hung process, not a measurement.
 TIMEOUT = 1800
 
@@ -73,10 +80,10 @@ def test_bounds_checks_catch_an_out_of_range_index(tmp_path):
 def test_kernel_and_parity_tests_pass_with_bounds_checks(tmp_path):
     """:data:`BOUNDSCHECKED` in a pytest of its own, bounds checks on, cache empty: it must pass (its output is
     the failure message)."""
-    args = ["-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", "-k", DESELECT, *BOUNDSCHECKED]
+    args = ["-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", *BOUNDSCHECKED]
     proc = _run(args, tmp_path / "cache", boundscheck=True)
     summary = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
-    run = f"pytest -k {DESELECT!r} {' '.join(BOUNDSCHECKED)}"
+    run = f"pytest {' '.join(BOUNDSCHECKED)}"
     report = f"{run} with NUMBA_BOUNDSCHECK=1 failed:\n{proc.stdout[-20000:]}\n{proc.stderr}"
     assert proc.returncode == 0, report
     assert " passed" in summary and "failed" not in summary and "error" not in summary, report

@@ -67,9 +67,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ts.control.engine import LawEngine, scratch_fill
+from robust_ts.control.engine import LawEngine
 from robust_ts.control.limits import JointLimits, describe_bits
 from robust_ts.errors import InvalidArgument, RobustTSWarning
+from robust_ts.kernels.layout import scratch_fill
 from robust_ts.kernels.limit_check import check_step
 from robust_ts.kernels.limit_layout import (
     ACCELERATION_BITS,
