@@ -86,3 +86,23 @@ def test_kernels_import_nothing_above_them():
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("robust_ts"):
                 assert node.module.startswith("robust_ts.kernels"), f"{path.name} imports {node.module}"
+
+
+def test_every_warning_the_package_defines_is_a_robust_ts_warning():
+    """One filter silences or raises all of them: ``warnings.simplefilter("error", rts.RobustTSWarning)``."""
+    import importlib
+    import pkgutil
+
+    import robust_ts
+    from robust_ts.errors import RobustTSWarning
+
+    found = {}
+    for info in pkgutil.walk_packages(robust_ts.__path__, "robust_ts."):
+        if info.name.startswith(("robust_ts.robots", "robust_ts.viz")):  # optional extras (their imports may fail)
+            continue
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if isinstance(obj, type) and issubclass(obj, Warning) and obj.__module__ == info.name:
+                found[f"{info.name}.{name}"] = obj
+    assert "robust_ts.control.design.GainDesignWarning" in found
+    assert [k for k, cls in found.items() if not issubclass(cls, RobustTSWarning)] == []

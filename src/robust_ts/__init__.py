@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # the names for type checkers; at run time they load on first
         computed_torque,
         design_gains,
     )
-    from robust_ts.errors import InvalidArgument, RobustTSError, SimulationDiverged
+    from robust_ts.errors import InvalidArgument, RobustTSError, RobustTSWarning, SimulationDiverged
     from robust_ts.model import RobotModel, bundled_urdf
     from robust_ts.plants import Friction, Plant
     from robust_ts.simulation import Result, apply_faults, simulate  # type: ignore[no-redef]
@@ -74,6 +74,7 @@ _LAZY: dict[str, str] = {
     "design_gains": "robust_ts.control",
     "InvalidArgument": "robust_ts.errors",
     "RobustTSError": "robust_ts.errors",
+    "RobustTSWarning": "robust_ts.errors",
     "SimulationDiverged": "robust_ts.errors",
     "RobotModel": "robust_ts.model",
     "bundled_urdf": "robust_ts.model",
@@ -142,6 +143,7 @@ __all__ = [
     "Result",
     "RobotModel",
     "RobustTSError",
+    "RobustTSWarning",
     "RobustTaskSpaceController",
     "SimulationDiverged",
     "SplitModel",

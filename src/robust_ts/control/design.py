@@ -58,7 +58,7 @@ from robust_ts.control.posture import Posture
 from robust_ts.control.robust import RobustTaskSpaceController
 from robust_ts.control.sampling import ultimate_error_bound
 from robust_ts.control.task_metric import inertia_metric
-from robust_ts.errors import InvalidArgument
+from robust_ts.errors import InvalidArgument, RobustTSWarning
 from robust_ts.model.robot import RobotModel
 from robust_ts.tasks.base import Task
 from robust_ts.tasks.pose import PoseTask
@@ -68,7 +68,7 @@ from robust_ts.uncertainty.rho import DerivedRho
 from robust_ts.uncertainty.sets import UncertaintySet
 
 
-class GainDesignWarning(UserWarning):
+class GainDesignWarning(RobustTSWarning):
     """The design cannot certify the run (singular path, not enough torque): the reasons are in the message."""
 
 
