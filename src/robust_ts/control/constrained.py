@@ -83,7 +83,7 @@ from robust_ts.kernels.limit_layout import (
     LimitInt,
     LimitSize,
 )
-from robust_ts.kernels.limit_qp import active_set, finish_qp, qp_terms
+from robust_ts.kernels.limit_qp import active_set, check_terms, finish_qp, qp_terms
 from robust_ts.model.articulation import articulated_model
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.tasks.position import PositionTask
@@ -281,6 +281,19 @@ class LimitedStep:
         """The step as a closure: the law, one compiled check, and the QP only if the check fails."""
         law, check, solve, F, I, S, SI = self.law, check_step, self._solve, self._F, self._I, self._S, self._SI
         me = self
+        if self._one_call:  # the hot path: the law and one compiled call (the check, and the QP's terms if needed)
+            terms, after_terms = check_terms, self._after_terms
+
+            def compute_one(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+                """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
+                tau = law(t, q, v)
+                how = terms(t, F, I, q, v, tau, S, SI)
+                if how == 0:
+                    me._last_law = tau
+                    return tau
+                return after_terms(t, how)
+
+            return compute_one
         if self._fast:  # the hot path: nothing but the law and the check
 
             def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -294,6 +307,12 @@ class LimitedStep:
 
             return compute
         return self._after_law_step(law)
+
+    @property
+    def _one_call(self) -> bool:
+        """Whether the check and the QP's terms are one compiled call: :attr:`_fast`, with the law's step's
+        ``M_k``, ``h_k`` and task rows (nothing from Python between them)."""
+        return self._fast and bool(self._I[LimitSize.STEP_DYNAMICS]) and self._j_mode != J_GIVEN
 
     @property
     def _fast(self) -> bool:
@@ -340,33 +359,40 @@ class LimitedStep:
                 J[:] = pin.getFrameJacobian(model, data, self._fid, pin.LOCAL_WORLD_ALIGNED)[self._rows]
             else:
                 J[:] = self._task_jacobian(t, q, v)
-        tau = self._tau
-        how = qp_terms(F, I, self._M, self._Jw, self._S, self._SI)
-        if how == 1:  # the posture's share gave way, the task share is the law's
+        return self._after_terms(t, 4 + qp_terms(F, I, self._M, self._Jw, self._S, self._SI))
+
+    def _after_terms(self, t: float, how: int) -> np.ndarray:
+        """The step once the QP's terms are written (``how``: :func:`~robust_ts.kernels.limit_qp.check_terms`'s
+        answer, ``4 +`` that of :func:`~robust_ts.kernels.limit_qp.qp_terms`, or −1 from the check)."""
+        F, I = self._F, self._I
+        if how == 6:  # the QP
+            rows = int(I[_ROWS])
+            qp = self._qps[rows]
+            C, lo, hi = self._rows_views[rows]
+            if self._started[rows]:
+                qp.update(self._H, self._g, None, None, C, lo, hi)
+            else:
+                qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
+                self._started[rows] = True
+            qp.solve()
+            results = qp.results
+            if results.info.status == self._solved_status:
+                y = results.x
+                self._status, self._solver = "solved", qp  # (its iterations are read when a report asks)
+            else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
+                y, self._iterations = self._solve_slack()
+                self._status, self._solver = "relaxed", None
+            if finish_qp(F, I, y, ACTIVE_TOL) & _RELAXED:
+                self._relaxed(t)
+            return self._tau
+        if how == 5:  # the posture's share gave way, the task share is the law's
             self._status, self._iterations, self._solver = "posture", 0, None
             if active_set(F, I, ACTIVE_TOL) & _RELAXED:
                 self._relaxed(t)
-            return tau
-        if how == 0:
-            raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
-        rows = int(I[_ROWS])
-        qp, (C, lo, hi) = self._qps[rows], self._rows_views[rows]
-        if self._started[rows]:
-            qp.update(self._H, self._g, None, None, C, lo, hi)
-        else:
-            qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
-            self._started[rows] = True
-        qp.solve()
-        results = qp.results
-        if results.info.status == self._solved_status:
-            y = results.x
-            self._status, self._solver = "solved", qp  # (its iterations are read when a report asks)
-        else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
-            y, self._iterations = self._solve_slack()
-            self._status, self._solver = "relaxed", None
-        if finish_qp(F, I, y, ACTIVE_TOL) & _RELAXED:
-            self._relaxed(t)
-        return tau
+            return self._tau
+        if how < 0:
+            raise InvalidArgument(f"the known model's M is not positive definite at t = {t:g} s")
+        raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
 
     def _relaxed(self, t: float) -> None:
         """A joint's acceleration bound was not met inside the torque box: say so (once)."""
@@ -416,6 +442,20 @@ class LimitedStep:
         f64 = np.dtype(np.float64)
         me = self
         fast = self._fast
+        if self._one_call:
+            terms, after_terms = check_terms, self._after_terms
+
+            def call_one(t: Any, q: Any, v: Any) -> np.ndarray:
+                tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
+                if type(q) is np.ndarray and type(v) is np.ndarray and q.dtype is f64 and v.dtype is f64:
+                    how = terms(float(t), F, I, q, v, tau, S, SI)
+                    if how == 0:
+                        me._last_law = tau
+                        return tau
+                    return after_terms(float(t), how)
+                return after(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau)
+
+            return call_one
 
         def call(t: Any, q: Any, v: Any) -> np.ndarray:
             tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from robust_ts.kernels.layout import field_matrix, field_vector
-from robust_ts.kernels.limit_check import factor
+from robust_ts.kernels.limit_check import check_step, factor
 from robust_ts.kernels.limit_layout import (
     J_FRAME,
     J_NONE,
@@ -31,7 +31,7 @@ from robust_ts.kernels.step_layout import float_table as step_float_table
 
 _TORQUE, _RATE, _RELAXED = int(LimitBit.TORQUE), int(LimitBit.RATE), int(LimitBit.RELAXED)
 
-__all__ = ["active_set", "finish_qp", "qp_terms", "torque_of"]
+__all__ = ["active_set", "check_terms", "finish_qp", "qp_terms", "torque_of"]
 
 
 @njit(cache=True, inline="always")
@@ -269,6 +269,23 @@ def qp_terms(F: np.ndarray, I: np.ndarray, M: np.ndarray, Jw: np.ndarray, S: np.
         lo_out[n + i] = max(alo[i] / norm, -1e20)
         hi_out[n + i] = min(ahi[i] / norm, 1e20)
     return 2
+
+
+@njit(cache=True)
+def check_terms(t: float, F: np.ndarray, I: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                S: np.ndarray, SI: np.ndarray) -> int:  # fmt: skip  # pragma: no cover - compiled
+    """:func:`~robust_ts.kernels.limit_check.check_step` then, if ``τ_law`` breaks a limit, :func:`qp_terms`, in one
+    call: for a law whose step's block ``S``, ``SI`` holds ``M_k``, ``h_k`` and the Jacobians
+    (:attr:`LimitSize.STEP_DYNAMICS`, task rows ``J_WORLD``, ``J_FRAME`` or ``J_NONE``: nothing from Python between
+    the two). Returns 0 (feasible: the check's), −1 (``M_k`` not positive definite) or ``4 + how``, ``how`` the
+    terms' answer (0: not positive definite, 1: the posture's share gave way, 2: the QP's terms written).
+    """
+    broken = check_step(t, F, I, q, v, tau, S, SI)
+    if broken <= 0:
+        return broken
+    ST = step_float_table(SI)
+    M = field_matrix(S, ST, StepField.MASS_MATRIX)  # (not read: with the step's dynamics qp_terms reads S, SI)
+    return 4 + qp_terms(F, I, M, M, S, SI)
 
 
 @njit(cache=True)
