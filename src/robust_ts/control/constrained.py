@@ -99,6 +99,11 @@ SLACK_WEIGHT = 1e6
 #: to the box is put on it); the solves are accurate to about 1e-8 (at ProxSuite's 1e-6 they returned "solved" up to
 #: 2e-4 away in warm-started steps, torques a few mN·m inside a bound they should sit on).
 ACTIVE_TOL = 1e-6
+#: ProxSuite's proximal step ``ρ`` and inverse penalty ``μ_in``, set at every update: the smallest it allows
+#: (``mu_min_in``). ``H``'s eigenvalues are at least 1 and the rows of unit norm, so the problem needs no
+#: regularisation; left to itself a warm-started run's ``μ_in`` settled at 10⁻⁶ (2.25 iterations a solve on the
+#: benchmark's active steps) where at 10⁻⁸ a solve takes 1.55 and lands nearer the exact solution.
+PROXIMAL = 1e-8
 _RELAXED = int(LimitBit.RELAXED)
 _ROWS = int(LimitSize.ROWS)
 
@@ -275,6 +280,8 @@ class LimitedStep:
         settings.verbose = False
         settings.max_iter = 200
         settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        settings.default_rho = PROXIMAL
+        settings.default_mu_in = PROXIMAL
 
     # ------------------------------------------------------------------ stepping
     def _make_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
@@ -370,7 +377,7 @@ class LimitedStep:
             qp = self._qps[rows]
             C, lo, hi = self._rows_views[rows]
             if self._started[rows]:
-                qp.update(self._H, self._g, None, None, C, lo, hi)
+                qp.update(self._H, self._g, None, None, C, lo, hi, False, PROXIMAL, None, PROXIMAL)
             else:
                 qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
                 self._started[rows] = True
@@ -423,7 +430,7 @@ class LimitedStep:
         Cs[:, :n], Cs[n:, n:] = C, np.eye(n)
         qp = self._slack
         if self._slack_started:
-            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi)
+            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi, rho=PROXIMAL, mu_in=PROXIMAL)
         else:
             qp.init(Hs, gs, None, None, Cs, lo, hi, compute_preconditioner=False)
             self._slack_started = True
