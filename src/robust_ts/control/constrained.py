@@ -254,8 +254,12 @@ class LimitedStep:
         self._qps = {2: dense.QP(n, 0, 2 * n, False), 1: dense.QP(n, 0, n, False)}
         for qp in self._qps.values():
             self._settings(qp.settings, proxsuite)
-        self._started = {1: False, 2: False}
+        self._started = [False, False, False]  # by ROWS
         self._rows_views = {2: (self._C, self._l, self._u), 1: (self._C[:n], self._l[:n], self._u[:n])}
+        #: By ROWS (1, 2): the QP, its rows' views and its ``results.info`` (a member of the QP's results: read
+        #: after each solve, no lookups in the step).
+        self._by_rows: list[Any] = [None, *((self._qps[r], *self._rows_views[r], self._qps[r].results.info)
+                                            for r in (1, 2))]  # fmt: skip
         self._slack: Any = None
         self._proxsuite = proxsuite
         self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -373,18 +377,16 @@ class LimitedStep:
         answer, ``4 +`` that of :func:`~robust_ts.kernels.limit_qp.qp_terms`, or −1 from the check)."""
         F, I = self._F, self._I
         if how == 6:  # the QP
-            rows = int(I[_ROWS])
-            qp = self._qps[rows]
-            C, lo, hi = self._rows_views[rows]
+            rows = I[_ROWS]
+            qp, C, lo, hi, info = self._by_rows[rows]
             if self._started[rows]:
                 qp.update(self._H, self._g, None, None, C, lo, hi, False, PROXIMAL, None, PROXIMAL)
             else:
                 qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
                 self._started[rows] = True
             qp.solve()
-            results = qp.results
-            if results.info.status == self._solved_status:
-                y = results.x
+            if info.status == self._solved_status:
+                y = qp.results.x
                 self._status, self._solver = "solved", qp  # (its iterations are read when a report asks)
             else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
                 y, self._iterations = self._solve_slack()
