@@ -43,13 +43,15 @@ where ``H = LᵀWL`` has eigenvalues 1, ``β`` and ``βκ`` whatever the arm (in
 the box becomes ``n`` rows and the acceleration bounds ``n`` more, left out where no torque in the box can break
 them (an interval test through ``M⁻¹``). Where the rows cannot be met inside the torque box (a joint that cannot
 brake hard enough within its torque limits) a second QP with a slack per row keeps the box and meets the rows as
-closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once).
+closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once). ProxSuite's ``ρ`` and
+``μ_in`` are held at :data:`PROXIMAL` (see there).
 
 **When τ_law is feasible nothing is done** and the step returns ``τ_law`` itself, bit for bit. The check is
 one compiled call (:func:`~robust_ts.kernels.limit_check.check_step`) on the layer's two blocks
 (:mod:`~robust_ts.kernels.limit_layout`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` and the acceleration bounds.
 For a compiled law ``M_k`` and ``h_k`` are the ones its step just computed (read from the step's block, factored
-once and the factor kept for the QP, which then needs no ``pin.crba``); for a law in Python (joint PD) ``q̈`` is the
+once and the factor kept for the QP, which then needs no ``pin.crba``), and the check and the QP's terms are one
+compiled call (:func:`~robust_ts.kernels.limit_qp.check_terms`); for a law in Python (joint PD) ``q̈`` is the
 known model's articulated-body pass. On the Panda it adds about 1 µs to an 8 µs step
 (``benchmarks/test_limits_bench.py`` measures it as a ratio).
 
