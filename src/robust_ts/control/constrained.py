@@ -43,13 +43,15 @@ where ``H = LᵀWL`` has eigenvalues 1, ``β`` and ``βκ`` whatever the arm (in
 the box becomes ``n`` rows and the acceleration bounds ``n`` more, left out where no torque in the box can break
 them (an interval test through ``M⁻¹``). Where the rows cannot be met inside the torque box (a joint that cannot
 brake hard enough within its torque limits) a second QP with a slack per row keeps the box and meets the rows as
-closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once).
+closely as it can; those joints are marked ``RELAXED`` (a :class:`LimitsWarning`, once). ProxSuite's ``ρ`` and
+``μ_in`` are held at :data:`PROXIMAL` (see there).
 
 **When τ_law is feasible nothing is done** and the step returns ``τ_law`` itself, bit for bit. The check is
 one compiled call (:func:`~robust_ts.kernels.limit_check.check_step`) on the layer's two blocks
 (:mod:`~robust_ts.kernels.limit_layout`): the two boxes, ``q̈ = M_k⁻¹(τ_law − h_k)`` and the acceleration bounds.
 For a compiled law ``M_k`` and ``h_k`` are the ones its step just computed (read from the step's block, factored
-once and the factor kept for the QP, which then needs no ``pin.crba``); for a law in Python (joint PD) ``q̈`` is the
+once and the factor kept for the QP, which then needs no ``pin.crba``), and the check and the QP's terms are one
+compiled call (:func:`~robust_ts.kernels.limit_qp.check_terms`); for a law in Python (joint PD) ``q̈`` is the
 known model's articulated-body pass. On the Panda it adds about 1 µs to an 8 µs step
 (``benchmarks/test_limits_bench.py`` measures it as a ratio).
 
@@ -84,7 +86,7 @@ from robust_ts.kernels.limit_layout import (
     LimitInt,
     LimitSize,
 )
-from robust_ts.kernels.limit_qp import active_set, finish_qp, qp_terms
+from robust_ts.kernels.limit_qp import active_set, check_terms, finish_qp, qp_terms
 from robust_ts.model.articulation import articulated_model
 from robust_ts.tasks.pose import PoseTask
 from robust_ts.tasks.position import PositionTask
@@ -100,6 +102,11 @@ SLACK_WEIGHT = 1e6
 #: to the box is put on it); the solves are accurate to about 1e-8 (at ProxSuite's 1e-6 they returned "solved" up to
 #: 2e-4 away in warm-started steps, torques a few mN·m inside a bound they should sit on).
 ACTIVE_TOL = 1e-6
+#: ProxSuite's proximal step ``ρ`` and inverse penalty ``μ_in``, set at every update: the smallest it allows
+#: (``mu_min_in``). ``H``'s eigenvalues are at least 1 and the rows of unit norm, so the problem needs no
+#: regularisation; left to itself a warm-started run's ``μ_in`` settled at 10⁻⁶ (2.25 iterations a solve on the
+#: benchmark's active steps) where at 10⁻⁸ a solve takes 1.55 and lands nearer the exact solution.
+PROXIMAL = 1e-8
 _RELAXED = int(LimitBit.RELAXED)
 _ROWS = int(LimitSize.ROWS)
 
@@ -250,8 +257,12 @@ class LimitedStep:
         self._qps = {2: dense.QP(n, 0, 2 * n, False), 1: dense.QP(n, 0, n, False)}
         for qp in self._qps.values():
             self._settings(qp.settings, proxsuite)
-        self._started = {1: False, 2: False}
+        self._started = [False, False, False]  # by ROWS
         self._rows_views = {2: (self._C, self._l, self._u), 1: (self._C[:n], self._l[:n], self._u[:n])}
+        #: By ROWS (1, 2): the QP, its rows' views and its ``results.info`` (a member of the QP's results: read
+        #: after each solve, no lookups in the step).
+        self._by_rows: list[Any] = [None, *((self._qps[r], *self._rows_views[r], self._qps[r].results.info)
+                                            for r in (1, 2))]  # fmt: skip
         self._slack: Any = None
         self._proxsuite = proxsuite
         self._solved_status = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -276,12 +287,27 @@ class LimitedStep:
         settings.verbose = False
         settings.max_iter = 200
         settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        settings.default_rho = PROXIMAL
+        settings.default_mu_in = PROXIMAL
 
     # ------------------------------------------------------------------ stepping
     def _make_compute(self) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
         """The step as a closure: the law, one compiled check, and the QP only if the check fails."""
         law, check, solve, F, I, S, SI = self.law, check_step, self._solve, self._F, self._I, self._S, self._SI
         me = self
+        if self._one_call:  # the hot path: the law and one compiled call (the check, and the QP's terms if needed)
+            terms, after_terms = check_terms, self._after_terms
+
+            def compute_one(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+                """τ at ``(t, q, v)``: the law's, or the QP's when the law's breaks a limit."""
+                tau = law(t, q, v)
+                how = terms(t, F, I, q, v, tau, S, SI)
+                if how == 0:
+                    me._last_law = tau
+                    return tau
+                return after_terms(t, how)
+
+            return compute_one
         if self._fast:  # the hot path: nothing but the law and the check
 
             def compute(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -295,6 +321,12 @@ class LimitedStep:
 
             return compute
         return self._after_law_step(law)
+
+    @property
+    def _one_call(self) -> bool:
+        """Whether the check and the QP's terms are one compiled call: :attr:`_fast`, with the law's step's
+        ``M_k``, ``h_k`` and task rows (nothing from Python between them)."""
+        return self._fast and bool(self._I[LimitSize.STEP_DYNAMICS]) and self._j_mode != J_GIVEN
 
     @property
     def _fast(self) -> bool:
@@ -341,33 +373,38 @@ class LimitedStep:
                 J[:] = pin.getFrameJacobian(model, data, self._fid, pin.LOCAL_WORLD_ALIGNED)[self._rows]
             else:
                 J[:] = self._task_jacobian(t, q, v)
-        tau = self._tau
-        how = qp_terms(F, I, self._M, self._Jw, self._S, self._SI)
-        if how == 1:  # the posture's share gave way, the task share is the law's
+        return self._after_terms(t, 4 + qp_terms(F, I, self._M, self._Jw, self._S, self._SI))
+
+    def _after_terms(self, t: float, how: int) -> np.ndarray:
+        """The step once the QP's terms are written (``how``: :func:`~robust_ts.kernels.limit_qp.check_terms`'s
+        answer, ``4 +`` that of :func:`~robust_ts.kernels.limit_qp.qp_terms`, or −1 from the check)."""
+        F, I = self._F, self._I
+        if how == 6:  # the QP
+            rows = I[_ROWS]
+            qp, C, lo, hi, info = self._by_rows[rows]
+            if self._started[rows]:
+                qp.update(self._H, self._g, None, None, C, lo, hi, False, PROXIMAL, None, PROXIMAL)
+            else:
+                qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
+                self._started[rows] = True
+            qp.solve()
+            if info.status == self._solved_status:
+                y = qp.results.x
+                self._status, self._solver = "solved", qp  # (its iterations are read when a report asks)
+            else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
+                y, self._iterations = self._solve_slack()
+                self._status, self._solver = "relaxed", None
+            if finish_qp(F, I, y, ACTIVE_TOL) & _RELAXED:
+                self._relaxed(t)
+            return self._tau
+        if how == 5:  # the posture's share gave way, the task share is the law's
             self._status, self._iterations, self._solver = "posture", 0, None
             if active_set(F, I, ACTIVE_TOL) & _RELAXED:
                 self._relaxed(t)
-            return tau
-        if how == 0:
-            raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
-        rows = int(I[_ROWS])
-        qp, (C, lo, hi) = self._qps[rows], self._rows_views[rows]
-        if self._started[rows]:
-            qp.update(self._H, self._g, None, None, C, lo, hi)
-        else:
-            qp.init(self._H, self._g, None, None, C, lo, hi, compute_preconditioner=False)
-            self._started[rows] = True
-        qp.solve()
-        results = qp.results
-        if results.info.status == self._solved_status:
-            y = results.x
-            self._status, self._solver = "solved", qp  # (its iterations are read when a report asks)
-        else:  # the rows cannot all be met inside the box: keep the box, meet the rows as closely as possible
-            y, self._iterations = self._solve_slack()
-            self._status, self._solver = "relaxed", None
-        if finish_qp(F, I, y, ACTIVE_TOL) & _RELAXED:
-            self._relaxed(t)
-        return tau
+            return self._tau
+        if how < 0:
+            raise InvalidArgument(f"the known model's M is not positive definite at t = {t:g} s")
+        raise InvalidArgument(f"the known model's M (or J M⁻¹ Jᵀ) is not positive definite at t = {t:g} s")
 
     def _relaxed(self, t: float) -> None:
         """A joint's acceleration bound was not met inside the torque box: say so (once)."""
@@ -398,7 +435,7 @@ class LimitedStep:
         Cs[:, :n], Cs[n:, n:] = C, np.eye(n)
         qp = self._slack
         if self._slack_started:
-            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi)
+            qp.update(H=Hs, g=gs, C=Cs, l=lo, u=hi, rho=PROXIMAL, mu_in=PROXIMAL)
         else:
             qp.init(Hs, gs, None, None, Cs, lo, hi, compute_preconditioner=False)
             self._slack_started = True
@@ -417,6 +454,20 @@ class LimitedStep:
         f64 = np.dtype(np.float64)
         me = self
         fast = self._fast
+        if self._one_call:
+            terms, after_terms = check_terms, self._after_terms
+
+            def call_one(t: Any, q: Any, v: Any) -> np.ndarray:
+                tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
+                if type(q) is np.ndarray and type(v) is np.ndarray and q.dtype is f64 and v.dtype is f64:
+                    how = terms(float(t), F, I, q, v, tau, S, SI)
+                    if how == 0:
+                        me._last_law = tau
+                        return tau
+                    return after_terms(float(t), how)
+                return after(float(t), np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau)
+
+            return call_one
 
         def call(t: Any, q: Any, v: Any) -> np.ndarray:
             tau = law_call(t, q, v)  # checks t, q, v (raises InvalidArgument for a wrong one)
